@@ -25,10 +25,11 @@ bench:
   flow_grid: 4                       # side of the coarse grid the flows are upsampled from
   seed: 0
   motion: iterative                  # iterative (DESIGN §3) or linear
-  # Largest events per bin a backend runs at, per device. naive: ~20 s per forward + backward already at
-  # 10 events per bin on 2 CPU cores; batched: several GiB of RAM at 100k.
+  # Largest events per bin a backend runs at, per device. naive: ~1 s per forward + backward at 10 events
+  # per bin on one core, ~11 s at 100, ~2 min and several GiB at 1000 (its cost is linear in the events);
+  # batched: several GiB of RAM at 100k.
   max_events_per_bin:
-    cpu: {naive: 10, batched: 100000, kernel: 1000000}
+    cpu: {naive: 1000, batched: 100000, kernel: 1000000}
     cuda: {naive: 10, batched: 1000000, kernel: 1000000}
   # CPU threads (torch.set_num_threads) for every case; null = all CPUs of this process.
   threads: null
@@ -41,6 +42,10 @@ bench:
     repeats: 10                      # at most this many timed calls ...
     min_repeats: 3                   # ... at least this many ...
     budget_s: 20.0                   # ... stopping once the timed calls of a phase took this long
+  # Per-backend changes of `timing`: the naive backend's calls take minutes at its largest sizes, and it
+  # has nothing to warm up (no JIT, no thread pool), so it is timed without warm-up, from one call on.
+  backend_timing:
+    naive: {warmup: 0, min_repeats: 1}
   # --- one online learning step (DESIGN §7, §12): T network forwards, flows, CM + geometric loss,
   # backward, Adam, split by phase.
   pipeline:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The paper's Figure 2 speed study on this machine, as one evdepth-bench run (one MLflow run):
-#   CM op: backends naive (<= 10 events/bin), batched (<= 100k), kernel (<= 1M) x events per bin
+#   CM op: backends naive (<= 1000 events/bin), batched (<= 100k), kernel (<= 1M) x events per bin
 #   1, 10, ..., 1M x CPU (and CUDA where torch sees a GPU) x phases warp, splat, warp+splat, backward, total;
 #   protocol B = 1, T = 10, 128x128, base = T, 10% of every bin padding events outside the image;
 #   plus one online learning step (10 bins, 128x160, batch 1) split by phase, for batched and kernel.

@@ -106,3 +106,18 @@ def test_isolated_case_runs_in_a_fresh_process():
     rows = measure_case_isolated(BenchCase("cm", "batched", "cpu", 4), tiny(isolate_cpu=True))
     assert [r.phase for r in rows] == list(PHASES)
     assert all(r.events_per_bin == 4 and r.H == 24 for r in rows)
+
+
+def test_backend_timing_overrides_one_backend_and_survives_the_worker_round_trip():
+    from dataclasses import replace
+
+    config = replace(tiny(), backend_timing={"naive": {"warmup": 0, "min_repeats": 1, "repeats": 1}})
+    assert config.timing_for("naive") == TimingPolicy(warmup=0, repeats=1, min_repeats=1, budget_s=1e-6)
+    assert config.timing_for("batched") == FAST
+    assert study_config_from_dict(study_config_to_dict(config)) == config
+    with pytest.raises(EvdepthInputError, match="backend_timing.naive"):
+        replace(tiny(), backend_timing={"naive": {"warm_up": 0}})
+    with pytest.raises(EvdepthInputError, match="min_repeats"):
+        replace(tiny(), backend_timing={"naive": {"min_repeats": 5}})  # above repeats = 2
+    with pytest.raises(EvdepthInputError, match="mapping"):
+        replace(tiny(), backend_timing={"naive": 3})

@@ -19,11 +19,12 @@ PAPER_EVENTS_PER_BIN: tuple[int, ...] = (1, 10, 100, 1_000, 10_000, 100_000, 1_0
 
 
 def _default_caps() -> dict[str, dict[str, int]]:
-    # The naive backend needs ~20 s for forward + backward at 10 events per bin on one 2-core machine
-    # (its backward materialises a flows-sized gradient for every scalar flow sample), so it stops there;
-    # the batched one needs several GiB of RAM at 100k events per bin and ~10x more at 1M.
+    # The naive backend's cost is linear in the events: ~1 s per forward + backward at 10 events per bin on
+    # one core, ~2 min and several GiB at 1000 (its backward materialises a flows-sized gradient for every
+    # scalar flow sample); on CUDA every scalar op is a kernel launch, so it stops at 10 there. The batched
+    # backend needs several GiB of RAM at 100k events per bin on CPU and ~10x more at 1M.
     return {
-        "cpu": {"naive": 10, "batched": 100_000, "kernel": 1_000_000},
+        "cpu": {"naive": 1000, "batched": 100_000, "kernel": 1_000_000},
         "cuda": {"naive": 10, "batched": 1_000_000, "kernel": 1_000_000},
     }
 
@@ -90,15 +91,30 @@ class StudyConfig:
 
     ``threads`` None means all CPUs available to the process. ``isolate_cpu`` runs every CPU case in a fresh
     process (required for the honest RSS-based memory figures); ``case_timeout_s`` bounds each such process.
+    ``backend_timing[backend]`` overrides fields of ``timing`` for one backend (e.g. fewer calls of the
+    naive backend, whose calls take minutes at its largest sizes); see :meth:`timing_for`.
     """
 
     cm: CMStudyConfig = field(default_factory=CMStudyConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     timing: TimingPolicy = field(default_factory=TimingPolicy)
+    backend_timing: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     threads: int | None = None
     isolate_cpu: bool = True
     isolate_cuda: bool = False
     case_timeout_s: float = 3600.0
+
+    def __post_init__(self) -> None:
+        for backend, values in self.backend_timing.items():
+            if not isinstance(values, Mapping):
+                raise input_error(f"bench.backend_timing.{backend}", backend, "a mapping of timing fields",
+                                  repr(values))
+            self.timing_for(backend)  # unknown keys or bad values fail here, not in the middle of a study
+
+    def timing_for(self, backend: str) -> TimingPolicy:
+        """The timing policy of ``backend``: ``timing`` with that backend's ``backend_timing`` fields."""
+        values = {**dataclasses.asdict(self.timing), **dict(self.backend_timing.get(backend, {}))}
+        return _build(TimingPolicy, values, f"bench.backend_timing.{backend}")
 
 
 def _build(cls: type, values: Mapping[str, Any], source: str) -> Any:
@@ -120,7 +136,7 @@ def _build(cls: type, values: Mapping[str, Any], source: str) -> Any:
     return cls(**kwargs)
 
 
-_STUDY_KEYS = ("threads", "isolate_cpu", "isolate_cuda", "case_timeout_s")
+_STUDY_KEYS = ("backend_timing", "threads", "isolate_cpu", "isolate_cuda", "case_timeout_s")
 
 
 def study_config_from_dict(values: Mapping[str, Any], source: str = "bench") -> StudyConfig:
@@ -144,4 +160,5 @@ def study_config_to_dict(config: StudyConfig) -> dict[str, Any]:
     out["timing"] = dataclasses.asdict(config.timing)
     out["pipeline"] = dataclasses.asdict(config.pipeline)
     out.update({k: getattr(config, k) for k in _STUDY_KEYS})
+    out["backend_timing"] = {b: dict(v) for b, v in config.backend_timing.items()}
     return out

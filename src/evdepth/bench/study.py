@@ -213,7 +213,7 @@ def measure_case(case: BenchCase, config: StudyConfig) -> list[Measurement]:
             del state
         sync = synchronizer(case.device)
         for phase in phases:
-            stats = time_phase(phase.run, phase.setup, config.timing, sync)
+            stats = time_phase(phase.run, phase.setup, config.timing_for(case.backend), sync)
             rows.append(_row(case, config, phase.name, stats, peaks[phase.name], method, threads))
         return rows
     if case.study == "pipeline":
@@ -226,7 +226,7 @@ def measure_case(case: BenchCase, config: StudyConfig) -> list[Measurement]:
         del state, warm_parts, warm_start
         parts, start = learning_step_parts(case.backend, case.events_per_bin, case.device, config.pipeline)
         peaks = learning_step_memory(parts, start, case.device)
-        stats = time_learning_steps(parts, start, config.timing, case.device)
+        stats = time_learning_steps(parts, start, config.timing_for(case.backend), case.device)
         return [_row(case, config, name, s, peaks[name], method, threads) for name, s in stats.items()]
     raise input_error("bench", "study", f"one of {list(STUDIES)}", repr(case.study))
 
