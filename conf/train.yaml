@@ -6,6 +6,7 @@
 #   evdepth-train schedule=online                   # online learning on a stream
 #   evdepth-train -m schedule.geo_weight=0,0.05 hydra/launcher=local_joblib   # a sweep (parent + child runs)
 #   evdepth-train resume=outputs/<date>/<time>      # resume a killed run into the same MLflow run
+#   evdepth-train schedule=online resume=outputs/<date>/<time>   # online: the stream goes on at the next window
 defaults:
   - dataset: synthetic
   - model: depth_pose_net
@@ -23,6 +24,8 @@ seed: 0
 # torch CPU threads (intra-op); null keeps torch's default.
 threads: null
 # Resume: a run folder (outputs/...), its checkpoints/ folder or a checkpoint file; null starts anew.
+# Pass the killed run's schedule and overrides again (a mismatch is an error naming it). Online runs go on
+# at the next window of their stream; pretrain_online keeps its finished stages and resumes the one killed.
 resume: null
 
 # Slices and batches of the offline schedule (evdepth.data.datamodule.EventDataModule).

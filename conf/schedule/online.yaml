@@ -1,4 +1,6 @@
 # Online schedule (DESIGN.md §7): one continuous stream, batch 1, a learning step every `window` bins.
+# A killed run resumes from its last checkpoint, at the next window of the stream, into the same MLflow run:
+#   evdepth-train schedule=online <the same overrides> resume=<its run dir>
 kind: online
 lr: 1.0e-5
 grad_clip: 1.0
@@ -17,4 +19,4 @@ heldout:                # checkpoints every `every` windows, evaluated on held-o
   split: test
   sequences: 1
   max_bins: 100
-  every: 50             # K: windows between checkpoints / evaluations
+  every: 50             # K: windows between checkpoints / evaluations (the points a killed run resumes from)

@@ -2,6 +2,8 @@
 # another domain of the synthetic world) from that checkpoint; compared with the frozen pretrained net
 # (PT), online learning from it (PT+OL) and online learning from scratch (TFS). One parent MLflow run,
 # one child run per stage / variant; the parent holds the comparison plot.
+# Resume a killed run (finished stages are kept, the interrupted one continues from its checkpoint):
+#   evdepth-train schedule=pretrain_online <the same overrides> resume=<its run dir>
 defaults:
   - online
   - /dataset@stream_dataset: synthetic_checker

@@ -83,6 +83,20 @@ def test_state_is_carried_and_reset(net):
     torch.testing.assert_close(p3, p1)
 
 
+def test_restored_state_continues_the_sequence_exactly(net):
+    frames = torch.rand(3, 2, 2, 48, 64)
+    net(frames[0])
+    saved = net.hidden.clone()
+    expected = [net(f) for f in frames[1:]]
+    net.reset()
+    net.restore(saved)
+    for (d, p), f in zip(expected, frames[1:], strict=True):
+        d2, p2 = net(f)
+        assert torch.equal(d2, d) and torch.equal(p2, p)
+    with pytest.raises(EvdepthInputError, match="hidden"):
+        net.restore(torch.zeros(2, 32, 6, 8))  # 32 channels, the net has 64
+
+
 def test_hidden_state_starts_at_zero(net):
     frame = torch.rand(1, 2, 48, 64)
     net(frame)

@@ -92,6 +92,7 @@ def test_resume_after_interruption_continues_the_same_run(tiny, store, tmp_path,
     history = client.get_metric_history(record.run_id, "train/loss")
     assert len(history) > logged_before  # nothing lost: the old points stay, new ones follow
     assert max(m.step for m in history) > max(m.step for m in history[:logged_before])
+    assert len({m.step for m in history}) == len(history)  # steps redone after the checkpoint: logged once
     assert _optimizer_steps(result.stages[0].checkpoint) == 4  # continued from step 2, not from 0
     assert result.stages[0].checkpoint.parent == run_dir / "checkpoints"
 

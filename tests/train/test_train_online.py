@@ -1,4 +1,5 @@
-"""Online schedule and pretrain -> online (parent and child runs) end to end into a temporary MLflow store."""
+"""Online schedule and pretrain -> online (parent and child runs) end to end into a temporary MLflow store;
+a killed online run and a killed pretrain -> online run resume into the same runs."""
 
 from __future__ import annotations
 
@@ -9,6 +10,11 @@ import torch
 from mlflow.tracking import MlflowClient
 from train_helpers import TINY_STREAM
 
+from evdepth.errors import EvdepthInputError
+from evdepth.train.checkpoints import latest_checkpoint, read_run_record
+from evdepth.train.components import dataset_files
+from evdepth.train.offline import OfflineSchedule
+from evdepth.train.online import EventStream, OnlineSchedule
 from evdepth.train.runner import train
 
 
@@ -80,3 +86,159 @@ def test_pretrain_online_creates_a_parent_with_child_runs(tiny, store, tmp_path)
     assert not _same(tfs_start, pretrained)  # from scratch
     for name in ("PT", "PT_OL", "TFS"):
         assert f"{name}/heldout_abs_rel" in parent.data.metrics
+
+
+def test_a_stream_started_at_window_k_continues_the_full_stream_there(tiny, cache_root):
+    cfg = tiny()
+    files = dataset_files(cfg.dataset, str(cache_root), "train", 2, "test", 0)  # 2 files of 4 windows
+    full = EventStream(files, 5, passes=2, max_windows=14)
+    order = [(w.sequence, w.index) for w in full]
+    assert len(order) == len(full) == 14 and order[:5] == [(0, 0), (0, 1), (0, 2), (0, 3), (1, 0)]
+    for k in (0, 3, 4, 9, 14):
+        resumed = EventStream(files, 5, passes=2, max_windows=14, start=k)
+        assert [(w.sequence, w.index) for w in resumed] == order[k:] and len(resumed) == 14 - k
+        if k < 14:
+            position = full.position(k)
+            assert (position.sequence, position.index) == order[k] and position.pass_index == k // 8
+    with pytest.raises(EvdepthInputError, match="start"):
+        EventStream(files, 5, passes=2, max_windows=14, start=15)
+
+
+class StreamRecorder:
+    """Patches :class:`OnlineSchedule` to record every window it learns on, and to die at a chosen one."""
+
+    def __init__(self, monkeypatch) -> None:
+        self.windows: list[tuple[bool, int, int, float]] = []  # (learn, sequence, index in it, loss)
+        self.kill_at: int | None = None  # raise in the window after this many windows of a learning run
+        step, loss = OnlineSchedule.training_step, OnlineSchedule.window_loss
+
+        def training_step(module, item, batch_idx):
+            if module.learn and module.windows_seen == self.kill_at:
+                self.kill_at = None
+                raise RuntimeError("simulated kill")
+            step(module, item, batch_idx)
+            self.windows.append((module.learn, item.sequence, item.index, module.recorded_loss))
+
+        def window_loss(module, *args):
+            terms = loss(module, *args)
+            module.recorded_loss = float(terms.total.detach())
+            return terms
+
+        monkeypatch.setattr(OnlineSchedule, "training_step", training_step)
+        monkeypatch.setattr(OnlineSchedule, "window_loss", window_loss)
+
+
+def _steps(client: MlflowClient, run_id: str, key: str) -> list[int]:
+    return sorted(m.step for m in client.get_metric_history(run_id, key))
+
+
+def _adam_steps(path) -> int:
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    return int(ckpt["optimizer_states"][0]["state"][0]["step"])
+
+
+@pytest.mark.slow
+def test_killed_online_run_resumes_its_stream_into_the_same_run(tiny, store, tmp_path, monkeypatch):
+    # 1 sequence of 20 bins = 4 windows of 5; checkpoints (curve points) at 0, 2, 4; metrics every window.
+    recorder = StreamRecorder(monkeypatch)
+    recorder.kill_at = 3  # dies in window 3 (index 3), after logging steps 1..3; last checkpoint: step 2
+    run_dir = tmp_path / "run"
+    with pytest.raises(RuntimeError, match="simulated kill"):
+        train(tiny("schedule=online", *TINY_STREAM), run_dir)
+    ckpt_dir = run_dir / "checkpoints"
+    record = read_run_record(ckpt_dir)
+    client = MlflowClient(store)
+    assert client.get_run(record.run_id).info.status == "FAILED"
+    assert _steps(client, record.run_id, "train/loss") == [1, 2, 3]
+    assert latest_checkpoint(ckpt_dir) == ckpt_dir / "window=000002.ckpt"
+    saved = torch.load(ckpt_dir / "window=000002.ckpt", map_location="cpu", weights_only=False)["online"]
+    assert saved["windows_seen"] == 2 and saved["hidden"] is not None
+    assert saved["next"] == {"window": 2, "pass_index": 0, "sequence": 0, "index": 2}
+    killed = recorder.windows[:]
+
+    # Resuming with another schedule or another stream is refused, naming the checkpoint.
+    with pytest.raises(EvdepthInputError, match="OfflineSchedule"):
+        train(tiny(f"resume={run_dir}"), tmp_path / "wrong_schedule")
+    with pytest.raises(EvdepthInputError, match="window=000002.ckpt"):
+        train(
+            tiny("schedule=online", *TINY_STREAM, "schedule.stream.sequences=2", f"resume={run_dir}"),
+            tmp_path / "wrong_stream",
+        )
+
+    recorder.windows.clear()
+    result = train(tiny("schedule=online", *TINY_STREAM, f"resume={run_dir}"), tmp_path / "resumed")
+    assert result.run_id == record.run_id and client.get_run(record.run_id).info.status == "FINISHED"
+    # The stream continues at the window after the checkpoint: sequence 0, window 2 (bins 10..14) ...
+    assert [(s, i) for _, s, i, _ in recorder.windows] == [(0, 2), (0, 3)]
+    # ... from the same weights, Adam state and hidden state: window 2 gives the loss it gave before.
+    assert recorder.windows[0][3] == pytest.approx(killed[2][3], rel=1e-5)
+    # One point per step, none lost: steps 1..3 from the killed run, 4 after the resume.
+    assert _steps(client, record.run_id, "train/loss") == [1, 2, 3, 4]
+    assert _steps(client, record.run_id, "heldout/abs_rel") == [0, 2, 4]
+    stage = result.stages[0]
+    assert [p.step for p in stage.curve] == [0, 2, 4]  # the curve (and its plot) covers the whole run
+    assert stage.checkpoint == ckpt_dir / "last.ckpt" and _adam_steps(stage.checkpoint) == 4
+    assert stage.throughput["online/windows"] == 4
+    assert (tmp_path / "resumed" / "heldout_curve.png").is_file()
+
+
+def test_online_resume_without_a_checkpoint_names_the_folder(tiny, tmp_path):
+    (tmp_path / "run" / "checkpoints").mkdir(parents=True)
+    with pytest.raises(EvdepthInputError, match="no checkpoint in .*checkpoints"):
+        train(tiny("schedule=online", f"resume={tmp_path / 'run'}"), tmp_path / "resumed")
+    with pytest.raises(EvdepthInputError, match="pretrain_online run"):
+        train(tiny("schedule=pretrain_online", f"resume={tmp_path / 'run'}"), tmp_path / "resumed")
+
+
+@pytest.mark.slow
+def test_interrupted_pretrain_online_resumes_its_stages(tiny, store, tmp_path, monkeypatch):
+    overrides = (
+        "schedule=pretrain_online",
+        *TINY_STREAM,
+        "schedule.stream_dataset.splits.train=1",
+        "schedule.stream_dataset.splits.test=1",
+        "evaluate.enabled=false",
+        "trainer.max_steps=2",
+        "schedule.variants=[PT+OL,TFS]",
+    )
+    recorder = StreamRecorder(monkeypatch)
+    recorder.kill_at = 3  # pretrain finishes; PT+OL dies in window 3; TFS has not started
+    run_dir = tmp_path / "run"
+    with pytest.raises(RuntimeError, match="simulated kill"):
+        train(tiny(*overrides), run_dir)
+    parent_id = read_run_record(run_dir).run_id
+    pt_ol_id = read_run_record(run_dir / "PT_OL" / "checkpoints").run_id
+    assert [p.parent.name for p in run_dir.glob("*/stage.json")] == ["pretrain"]
+    with pytest.raises(EvdepthInputError, match="schedule=pretrain_online"):
+        train(tiny("schedule=online", *TINY_STREAM, f"resume={run_dir}"), tmp_path / "wrong_schedule")
+
+    recorder.windows.clear()
+    offline_batches = []
+    step = OfflineSchedule.training_step
+    monkeypatch.setattr(
+        OfflineSchedule, "training_step", lambda m, b, i: offline_batches.append(i) or step(m, b, i)
+    )
+    result = train(tiny(*overrides, f"resume={run_dir}"), tmp_path / "resumed")
+    assert result.run_id == parent_id and result.run_dir == run_dir
+    assert offline_batches == []  # the finished pretrain stage is not redone
+    # PT+OL continues at window 2, then TFS runs its whole stream.
+    assert [(learn, s, i) for learn, s, i, _ in recorder.windows] == [
+        (True, 0, 2),
+        (True, 0, 3),
+        *[(True, 0, i) for i in range(4)],
+    ]
+    client = MlflowClient(store)
+    experiment = client.get_run(parent_id).info.experiment_id
+    children = client.search_runs([experiment], filter_string=f"tags.mlflow.parentRunId = '{parent_id}'")
+    by_name = {c.info.run_name: c for c in children}
+    assert len(children) == 3 and set(by_name) == {"pretrain", "PT+OL", "TFS"}
+    assert all(c.info.status == "FINISHED" for c in children)
+    assert client.get_run(parent_id).info.status == "FINISHED"
+    assert by_name["PT+OL"].info.run_id == pt_ol_id  # resumed into its own child run
+    assert _steps(client, pt_ol_id, "train/loss") == [1, 2, 3, 4]
+    assert {s.name: [p.step for p in s.curve] for s in result.stages[1:]} == {
+        "PT+OL": [0, 2, 4],
+        "TFS": [0, 2, 4],
+    }
+    assert "plots/transfer_curves.png" in {a.path for a in client.list_artifacts(parent_id, "plots")}
+    assert (run_dir / "transfer_curves.png").is_file()

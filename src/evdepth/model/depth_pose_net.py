@@ -92,6 +92,18 @@ class DepthPoseNet(nn.Module):
         """Clear the hidden state; the next call starts from zeros (start of a new sequence)."""
         self._hidden = None
 
+    def restore(self, hidden: Tensor) -> None:
+        """Set the hidden state to ``hidden`` (B, hidden_channels, H/8, W/8), e.g. a resumed run's state.
+
+        The next call must then bring frames of that batch size and resolution (checked as usual).
+        """
+        if not isinstance(hidden, Tensor) or hidden.ndim != 4 or hidden.shape[1] != self.hidden_channels:
+            found = tuple(hidden.shape) if isinstance(hidden, Tensor) else type(hidden).__name__
+            raise input_error(
+                "DepthPoseNet", "hidden", f"a tensor of shape (B, {self.hidden_channels}, H/8, W/8)", found
+            )
+        self._hidden = hidden.detach()
+
     def detach(self) -> None:
         """Cut the autograd graph behind the hidden state, keeping its value (truncated BPTT)."""
         if self._hidden is not None:

@@ -1,15 +1,17 @@
 """Checkpoints: atomic writes, the MLflow run id stored next to them, and finding what to resume from.
 
-A run's checkpoint folder holds Lightning checkpoints (``step=000100.ckpt``, ``last.ckpt``) and
-``run.json`` — the MLflow tracking URI, experiment and run id of the run that wrote them — so that a
-killed run resumes into the same MLflow run. Every file is written to a temporary file in the same
-folder and moved into place with ``os.replace``: a reader never sees half a checkpoint.
+A run's checkpoint folder holds Lightning checkpoints (``step=000100.ckpt`` offline,
+``window=000050.ckpt`` online, ``last.ckpt``) and ``run.json`` — the MLflow tracking URI, experiment
+and run id of the run that wrote them — so that a killed run resumes into the same MLflow run. Every
+file is written to a temporary file in the same folder and moved into place with ``os.replace``: a
+reader never sees half a checkpoint.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -38,12 +40,16 @@ class AtomicCheckpointIO(TorchCheckpointIO):
 
 @dataclass
 class RunRecord:
-    """Where a run logs: enough to reopen the same MLflow run when resuming."""
+    """Where a run logs: enough to reopen the same MLflow run when resuming.
+
+    ``schedule`` names the schedule of a multi-stage parent run (``pretrain_online``); None otherwise.
+    """
 
     tracking_uri: str
     experiment_id: str
     run_id: str
     parent_run_id: str | None = None
+    schedule: str | None = None
 
 
 def write_run_record(ckpt_dir: str | os.PathLike, record: RunRecord) -> Path:
@@ -65,27 +71,44 @@ def read_run_record(ckpt_dir: str | os.PathLike) -> RunRecord | None:
         raise input_error(str(path), "run record", "JSON with tracking_uri, experiment_id, run_id", e) from e
 
 
+_STEP_IN_NAME = re.compile(r"=(\d+)$")
+
+
+def _progress(path: Path) -> tuple[int, float]:
+    """Sort key of a checkpoint: the step in its name (``step=000100`` / ``window=000050``), then mtime."""
+    match = _STEP_IN_NAME.search(path.stem)
+    return (int(match.group(1)) if match else -1, path.stat().st_mtime)
+
+
+def latest_checkpoint(ckpt_dir: str | os.PathLike) -> Path | None:
+    """The checkpoint to resume from in ``ckpt_dir``: ``last.ckpt``, else the ``*.ckpt`` of the highest step
+    in its name (newest first among equals); None if the folder holds none (or does not exist)."""
+    path = Path(ckpt_dir)
+    if (path / LAST).is_file():
+        return path / LAST
+    found = sorted(path.glob("*.ckpt"), key=_progress) if path.is_dir() else []
+    return found[-1] if found else None
+
+
 def resolve_resume(resume: str | os.PathLike) -> tuple[Path, Path]:
     """(checkpoint file, checkpoint folder) to resume from.
 
-    ``resume`` is a checkpoint file, a checkpoint folder (its ``last.ckpt``, else the newest ``*.ckpt``)
-    or a run folder with a ``checkpoints/`` subfolder. Raises a clear error if nothing usable is there.
+    ``resume`` is a checkpoint file, a checkpoint folder (:func:`latest_checkpoint`) or a run folder with
+    a ``checkpoints/`` subfolder. Raises a clear error if nothing usable is there.
     """
     path = Path(resume).expanduser()
     if path.is_dir() and (path / "checkpoints").is_dir():
         path = path / "checkpoints"
     if path.is_dir():
-        if (path / LAST).is_file():
-            return path / LAST, path
-        found = sorted(path.glob("*.ckpt"), key=lambda p: p.stat().st_mtime)
-        if not found:
+        found = latest_checkpoint(path)
+        if found is None:
             raise input_error(
                 "resume",
                 "resume",
                 "a checkpoint file or a folder with *.ckpt files",
                 f"no checkpoint in {path}",
             )
-        return found[-1], path
+        return found, path
     if not path.is_file():
         raise input_error(
             "resume", "resume", "an existing checkpoint file or folder", f"'{path}' does not exist"
@@ -132,3 +155,16 @@ def load_net_weights(net: torch.nn.Module, path: str | os.PathLike, prefix: str 
         raise input_error(
             str(path), "state_dict", f"weights matching {type(net).__name__}", str(e).splitlines()[0] + " ..."
         ) from e
+
+
+def check_schedule_of(path: str | os.PathLike, ckpt: dict[str, Any], expected: str, option: str) -> None:
+    """A clear error unless checkpoint ``ckpt`` (loaded from ``path``) was written by the schedule module
+    ``expected`` (e.g. ``"OnlineSchedule"``); ``option`` is the ``schedule=`` choice that resumes it."""
+    found = (ckpt.get("evdepth") or {}).get("schedule")
+    if found != expected:
+        raise input_error(
+            str(path),
+            "evdepth.schedule",
+            f"a checkpoint of {expected} (written by schedule={option}) to resume with schedule={option}",
+            repr(found),
+        )

@@ -4,6 +4,9 @@
 sequence files every ``every`` windows — and at the start, before any learning — and saves a checkpoint
 at each of these points; so every curve point is a checkpoint evaluated on the held-out data. The
 curve is written as CSV and plotted (PNG) with :func:`plot_curves`.
+
+The points gathered so far are the callback's state (saved in every checkpoint, point of that step
+included), so a resumed run's curve covers every step since the start.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 
@@ -102,12 +106,19 @@ class HeldOutCurve(L.Callback):
         self.on_point = on_point
         self.points: list[CurvePoint] = []
 
+    def state_dict(self) -> dict[str, Any]:
+        return {"points": [asdict(p) for p in self.points]}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.points = [CurvePoint(**p) for p in state_dict["points"]]
+
     def _evaluate(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         step = module.windows_seen
         if self.points and self.points[-1].step == step:
             return
         ckpt = self.ckpt_dir / f"window={step:06d}.ckpt"
-        trainer.save_checkpoint(ckpt)
+        # Evaluate and log first, then checkpoint (its state holds this point): a run killed before the
+        # checkpoint redoes the point from the previous one, and the duplicate log is dropped (no gap).
         result = evaluate_sequences(
             module.net,
             self.files,
@@ -130,6 +141,7 @@ class HeldOutCurve(L.Callback):
         self.points.append(point)
         if self.on_point is not None:
             self.on_point(point)
+        trainer.save_checkpoint(ckpt)
 
     def on_train_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         self._evaluate(trainer, module)

@@ -4,7 +4,8 @@ Each training batch is a :class:`~evdepth.data.datamodule.ClipBatch` of B slices
 sequences, so the recurrent state is reset first). The net steps through the bins; after every
 window of T bins the window's depth maps and poses give T flow maps, the loss ``L_CM + λ·L_geo``
 is computed, one Adam step is taken (gradient clip) and the state is detached. One optimiser step
-per window, so Lightning's ``global_step`` counts learning steps.
+per window, so Lightning's ``global_step`` counts learning steps. ``train/steps_skipped`` counts the
+windows of a batch without a learning step (no gradient path; under DDP: on no rank).
 
 Validation: the same forward over the val slices without learning; logs ``val/loss``, ``val/cm``,
 ``val/geo`` and ``val/rsat`` (mean RSAT of the windows, DESIGN §4).
@@ -40,7 +41,7 @@ class OfflineSchedule(RecurrentSchedule):
         for w, events in enumerate(batch.windows):
             depths, poses = self.forward_window(batch.frames[:, w * T : (w + 1) * T])
             terms = self.window_loss(depths, poses, batch.K, events)
-            steps += self.learning_step(terms.total)
+            steps += self.learning_step(terms.total, (depths, poses))
             totals.append(terms.total.detach())
             cms.append(terms.cm.detach())
             geos.append(terms.geo.detach())

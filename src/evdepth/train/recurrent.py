@@ -4,10 +4,15 @@ DESIGN.md §6: the network keeps its hidden state across bins; after every loss 
 is one backward pass and one optimiser step, then the state is detached (not reset); it is reset at
 the start of every new sequence. Schedules use Lightning's manual optimisation
 (``automatic_optimization = False``) so that one training batch can hold several TBPTT steps.
+
+Under data parallelism (DDP) every rank must take part in every gradient all-reduce, so the ranks
+agree on each learning step first (:meth:`RecurrentSchedule.learning_step`).
 """
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import lightning as L
@@ -105,14 +110,37 @@ class RecurrentSchedule(L.LightningModule):
             geo_weight=self.learning.geo_weight,
         )
 
-    def learning_step(self, loss: Tensor) -> bool:
+    def learning_step(self, loss: Tensor, outputs: Sequence[Tensor] = ()) -> bool:
         """One TBPTT step: backward, gradient clip, Adam step, then detach the recurrent state.
 
-        Returns False (and skips the step) when the loss has no gradient path (e.g. a window
-        without events), so no optimiser step is taken on a zero gradient.
+        Args:
+            loss: the window's scalar loss.
+            outputs: the network outputs the loss was computed from (depths, poses): the graph a rank
+                without a gradient path backpropagates a zero through under DDP.
+
+        Returns False (and skips the step) when the loss has no gradient path (e.g. a window whose
+        loss is a constant), so no optimiser step is taken on a zero gradient. Under DDP the ranks
+        decide together: if any rank's loss has a gradient path, every rank runs backward and steps —
+        a rank without one backpropagates ``0 · Σ outputs``, so its DDP hooks join the all-reduce with
+        zero gradients (the step is then the mean over ranks of the gradients, zero counted for it) —
+        and if none has, all skip. Deciding alone would leave one rank waiting in the all-reduce forever.
         """
-        stepped = False
-        if loss.requires_grad:
+        has_path = loss.requires_grad
+        step = has_path
+        if self.trainer.world_size > 1:
+            step = self.trainer.strategy.reduce_boolean_decision(has_path, all=False)
+        if step:
+            if not has_path:
+                connected = [o for o in outputs if o.requires_grad]
+                if not connected:
+                    raise input_error(
+                        "learning_step",
+                        "outputs",
+                        "the network outputs of the window (needed under DDP when this rank's loss has "
+                        "no gradient path but another rank's has)",
+                        "none with a gradient path",
+                    )
+                loss = sum(o.sum() for o in connected) * 0.0
             opt = self.optimizers()
             opt.zero_grad(set_to_none=True)
             self.manual_backward(loss)
@@ -121,9 +149,8 @@ class RecurrentSchedule(L.LightningModule):
                     opt, gradient_clip_val=self.learning.grad_clip, gradient_clip_algorithm="norm"
                 )
             opt.step()
-            stepped = True
         self.net.detach()
-        return stepped
+        return step
 
     @torch.no_grad()
     def make_preview(
@@ -147,3 +174,27 @@ class RecurrentSchedule(L.LightningModule):
         if gt_depth is not None:
             images["depth_gt"] = depth_rgb(gt_depth[0].float().cpu().numpy())
         return images
+
+
+def recurrent_state(net: nn.Module) -> Tensor | None:
+    """The net's hidden state (``DepthPoseNet.hidden``: (B, C, H/8, W/8)), detached; None if it has none."""
+    hidden = getattr(net, "hidden", None)
+    return hidden.detach() if isinstance(hidden, Tensor) else None
+
+
+def restore_recurrent_state(net: nn.Module, hidden: Tensor | None) -> None:
+    """Put a hidden state saved by :func:`recurrent_state` back into ``net`` (None: reset).
+
+    A net without a ``restore(hidden)`` method (``DepthPoseNet`` has one) is reset instead, with a
+    warning (the resumed stream then restarts its memory at the resume point, as at the start of a
+    sequence).
+    """
+    if hidden is None:
+        net.reset()
+    elif callable(getattr(net, "restore", None)):
+        net.restore(hidden)
+    else:
+        warnings.warn(
+            f"{type(net).__name__} has no settable hidden state: reset at the resume point", stacklevel=2
+        )
+        net.reset()

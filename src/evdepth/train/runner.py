@@ -5,6 +5,14 @@ run; ``pretrain_online`` is a parent run with one child run per stage (pretrain,
 variants PT, PT+OL, TFS); in a sweep every job's run is a child of the sweep's parent run
 (:mod:`evdepth.train.sweep`). Checkpoints go to ``<run dir>/checkpoints`` next to ``run.json`` (the
 MLflow run to resume into, :mod:`evdepth.train.checkpoints`).
+
+Resume (``resume=<run dir>``, the same schedule and config): offline and online runs continue from the
+latest checkpoint of the folder into the same MLflow run (new checkpoints go to the same folder, the
+other outputs to the new run dir); online runs continue the stream at the next window
+(:mod:`evdepth.train.online`). A ``pretrain_online`` run folder holds the parent run's ``run.json`` and one
+folder per stage (``pretrain/``, ``PT/``, ``PT_OL/``, ``TFS/``); a finished stage leaves ``stage.json`` and
+is not redone, the interrupted one resumes from its checkpoints into its own child run, the rest run,
+then the comparison plot is made — all in the original folder.
 """
 
 from __future__ import annotations
@@ -14,7 +22,7 @@ import os
 import platform
 import time
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import lightning as L
@@ -31,8 +39,11 @@ from evdepth.eval.evaluate import EvalResult, evaluate_sequences
 from evdepth.tracking.mlflow_store import git_revision
 from evdepth.train.checkpoints import (
     LAST,
+    RUN_FILE,
     AtomicCheckpointIO,
-    RunRecord,
+    check_schedule_of,
+    latest_checkpoint,
+    load_checkpoint,
     load_net_weights,
     read_run_record,
     resolve_resume,
@@ -53,6 +64,10 @@ warnings.filterwarnings("ignore", message=".*ModelCheckpoint with manual optimiz
 warnings.filterwarnings("ignore", message=".*Checkpoint directory .* exists and is not empty.*")
 
 SCHEDULES = ("offline", "online", "pretrain_online")
+#: The schedule module whose checkpoints each single-stage schedule resumes from.
+SCHEDULE_MODULES = {"offline": OfflineSchedule.__name__, "online": OnlineSchedule.__name__}
+#: A finished stage of a multi-stage run leaves this file (its :class:`StageResult`) in its folder.
+STAGE_FILE = "stage.json"
 #: The online variants of the transfer study: initial weights, learning on/off.
 VARIANTS = {"PT": ("pretrained", False), "PT+OL": ("pretrained", True), "TFS": ("scratch", True)}
 
@@ -73,6 +88,33 @@ class StageResult:
     baseline: dict[str, float] = field(default_factory=dict)
     curve: list[CurvePoint] = field(default_factory=list)
     throughput: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return asdict(self) | {"checkpoint": str(self.checkpoint)}
+
+    @classmethod
+    def from_json(cls, values: dict) -> StageResult:
+        curve = [CurvePoint(**p) for p in values["curve"]]
+        return cls(**values | {"checkpoint": Path(values["checkpoint"]), "curve": curve})
+
+
+def write_stage_result(folder: Path, result: StageResult) -> Path:
+    """Mark the stage of ``folder`` finished: its result as ``stage.json``, atomically."""
+    path = folder / STAGE_FILE
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(result.to_json(), indent=2))
+    return path
+
+
+def read_stage_result(folder: Path) -> StageResult | None:
+    """The result of the finished stage of ``folder``; None if it did not finish."""
+    path = folder / STAGE_FILE
+    if not path.is_file():
+        return None
+    try:
+        return StageResult.from_json(json.loads(path.read_text()))
+    except (json.JSONDecodeError, TypeError, KeyError) as e:
+        raise input_error(str(path), "stage result", "the JSON a finished stage writes", e) from e
 
 
 @dataclass
@@ -201,9 +243,28 @@ def _trainer(
     )
 
 
-def _check_resume_compatible(cfg: DictConfig, ckpt: Path) -> None:
-    """A clear error if the checkpoint's network does not fit the configured model."""
+def _check_resume_compatible(cfg: DictConfig, ckpt: Path, kind: str) -> None:
+    """A clear error if the checkpoint is not of schedule ``kind`` or its network does not fit the model."""
+    check_schedule_of(ckpt, load_checkpoint(ckpt), SCHEDULE_MODULES[kind], kind)
     load_net_weights(build_net(cfg.model), ckpt)
+
+
+def _reopen(cfg: DictConfig, ckpt_dir: Path, resume_ckpt: Path | None) -> TrainingRun | None:
+    """The MLflow run recorded in ``ckpt_dir`` (rank 0 with logging on; else None), marked as resumed."""
+    if not cfg.logger.enabled or not _is_rank_zero():
+        return None
+    record = read_run_record(ckpt_dir)
+    if record is None:
+        raise input_error(
+            "resume",
+            RUN_FILE,
+            f"the MLflow run record next to {resume_ckpt or 'the checkpoints'}",
+            f"no {RUN_FILE} in {ckpt_dir}",
+        )
+    run = TrainingRun.reopen(record)
+    run.log_text(OmegaConf.to_yaml(cfg, resolve=True), f"config_resume_{int(time.time())}.yaml")
+    run.set_tags({"evdepth.resumed_from": str(resume_ckpt or ckpt_dir)})
+    return run
 
 
 def offline_stage(
@@ -276,19 +337,38 @@ def online_stage(
     init_checkpoint: str | os.PathLike | None = None,
     name: str = "online",
     min_events: int = 10,
+    resume: Path | None = None,
+    ckpt_dir: Path | None = None,
 ) -> StageResult:
-    """Online learning on the stream of ``stream_files``; checkpoints evaluated on ``heldout_files``."""
+    """Online learning on the stream of ``stream_files``; checkpoints evaluated on ``heldout_files``.
+
+    ``resume``: a checkpoint of this stage to continue from (weights, Adam state, stream position,
+    hidden state, the held-out curve so far; ``init_checkpoint`` is then ignored). Checkpoints go to
+    ``ckpt_dir`` (default ``<run_dir>/checkpoints``).
+    """
     sc = cfg.schedule
-    ckpt_dir = run_dir / "checkpoints"
+    ckpt_dir = ckpt_dir or run_dir / "checkpoints"
     if run is not None:
         write_run_record(ckpt_dir, run.record)
     net, backend = build_net(cfg.model), build_backend(cfg.backend)
-    if init_checkpoint is not None:
-        load_net_weights(net, init_checkpoint)
     module = OnlineSchedule(net, backend, learning, learn=learn, log_every=sc.log_every)
+    checkpoint = None
+    if resume is not None:
+        checkpoint = load_checkpoint(resume)
+        module.resume_from(checkpoint, resume)
+    elif init_checkpoint is not None:
+        load_net_weights(net, init_checkpoint)
     stream = EventStream(
-        stream_files, learning.window, min_events, passes=sc.stream.passes, max_windows=sc.stream.max_windows
+        stream_files,
+        learning.window,
+        min_events,
+        passes=sc.stream.passes,
+        max_windows=sc.stream.max_windows,
+        start=module.windows_seen,
     )
+    if checkpoint is not None:
+        stream.check_layout(checkpoint["online"]["stream"] or {}, str(resume))
+    module.stream = stream
 
     def log_point(point: CurvePoint) -> None:
         if run is not None:
@@ -302,6 +382,8 @@ def online_stage(
             )
 
     curve = HeldOutCurve(heldout_files, sc.heldout.every, ckpt_dir, sc.heldout.max_bins, on_point=log_point)
+    if checkpoint is not None and curve.state_key in checkpoint.get("callbacks", {}):
+        curve.load_state_dict(checkpoint["callbacks"][curve.state_key])
     trainer = _trainer(
         cfg,
         run,
@@ -369,42 +451,90 @@ def _stream_files(cfg: DictConfig, dataset_cfg: DictConfig) -> tuple[list[Path],
     return stream, heldout
 
 
-def _pretrain_online(cfg: DictConfig, run_dir: Path, parent_of_job: str | None) -> TrainResult:
+def _transfer_folder(resume: str | os.PathLike, logging: bool) -> Path:
+    """The run folder of a ``pretrain_online`` run to resume; a clear error if ``resume`` is not one."""
+    expected = "the folder of a pretrain_online run (its parent's run.json, stage folders pretrain/, ...)"
+    path = Path(resume).expanduser()
+    if not path.is_dir():
+        raise input_error("resume", "resume", expected, f"'{path}' is not a folder")
+    record = read_run_record(path)
+    if record is not None and record.schedule != "pretrain_online":
+        raise input_error(str(path / RUN_FILE), "schedule", f"{expected}: 'pretrain_online'", record.schedule)
+    if record is None and (logging or not (path / "pretrain").is_dir()):
+        what = f"no {RUN_FILE}" + ("" if logging else " and no pretrain/")
+        raise input_error("resume", "resume", expected, f"{what} in {path}")
+    return path
+
+
+def _pretrain_online(
+    cfg: DictConfig, run_dir: Path, parent_of_job: str | None, resume: str | os.PathLike | None = None
+) -> TrainResult:
+    """Pretrain offline, then the online variants (module docstring); ``resume``: a killed run's folder."""
     sc = cfg.schedule
     unknown = [v for v in sc.variants if v not in VARIANTS]
     if unknown:
         raise input_error("schedule.variants", "variants", f"names among {list(VARIANTS)}", unknown)
-    parent = _start_run(cfg, "parent", _default_run_name(cfg), parent_of_job)
+    logging = cfg.logger.enabled and _is_rank_zero()
+    if resume is None:
+        parent = _start_run(cfg, "parent", _default_run_name(cfg), parent_of_job)
+        if parent is not None:
+            write_run_record(run_dir, replace(parent.record, schedule="pretrain_online"))
+    else:
+        run_dir = _transfer_folder(resume, logging)
+        parent = _reopen(cfg, run_dir, None)
     parent_id = parent.run_id if parent is not None else None
     open_runs = [parent] if parent is not None else []
-
-    def child(name: str) -> TrainingRun | None:
-        run = _start_run(cfg, name, name, parent_id)
-        if run is not None:
-            open_runs.append(run)
-        return run
 
     def close(run: TrainingRun | None) -> None:
         if run is not None:
             run.finish()
             open_runs.remove(run)
 
+    def stage(name: str, kind: str, run_stage) -> StageResult:
+        """Run stage ``name`` (``run_stage(folder, run, ckpt)``) unless it finished; resume it if started."""
+        folder = run_dir / _file_safe(name)
+        done = read_stage_result(folder)
+        if done is not None:
+            if parent is not None and done.run_id is not None:
+                status = parent.client.get_run(done.run_id).info.status
+                if status != "FINISHED":  # killed between stage.json and closing its run
+                    parent.client.set_terminated(done.run_id, "FINISHED")
+            return done
+        ckpt_dir = folder / "checkpoints"
+        ckpt = latest_checkpoint(ckpt_dir)
+        if ckpt is not None:
+            _check_resume_compatible(cfg, ckpt, kind)
+        if logging and read_run_record(ckpt_dir) is not None:
+            run = _reopen(cfg, ckpt_dir, ckpt)
+        else:
+            run = _start_run(cfg, name, name, parent_id)
+        if run is not None:
+            open_runs.append(run)
+        result = run_stage(folder, run, ckpt)
+        write_stage_result(folder, result)
+        close(run)
+        return result
+
     try:
         pre_learning = learning_config(sc, **{k: sc.pretrain[k] for k in ("lr", "grad_clip", "geo_weight")})
-        pre_run = child("pretrain")
         stages = [
-            offline_stage(cfg, run_dir / "pretrain", pre_run, pre_learning, cfg.dataset, name="pretrain")
+            stage(
+                "pretrain",
+                "offline",
+                lambda folder, run, ckpt: offline_stage(
+                    cfg, folder, run, pre_learning, cfg.dataset, name="pretrain", resume=ckpt
+                ),
+            )
         ]
-        close(pre_run)
         stream_files, heldout_files = _stream_files(cfg, sc.stream_dataset)
         online_learning = learning_config(sc)
         for variant in sc.variants:
             init, learn = VARIANTS[variant]
-            run = child(variant)
-            stages.append(
-                online_stage(
+
+            def run_online(folder, run, ckpt, variant=variant, init=init, learn=learn) -> StageResult:
+                return online_stage(
                     cfg,
-                    run_dir / _file_safe(variant),
+                    folder,
                     run,
                     online_learning,
                     stream_files,
@@ -413,9 +543,10 @@ def _pretrain_online(cfg: DictConfig, run_dir: Path, parent_of_job: str | None) 
                     init_checkpoint=stages[0].checkpoint if init == "pretrained" else None,
                     name=variant,
                     min_events=sc.stream_dataset.get("min_events_per_bin", 10),
+                    resume=ckpt,
                 )
-            )
-            close(run)
+
+            stages.append(stage(variant, "online", run_online))
         curves = {s.name: s.curve for s in stages[1:]}
         png = plot_curves(
             curves,
@@ -439,11 +570,39 @@ def _pretrain_online(cfg: DictConfig, run_dir: Path, parent_of_job: str | None) 
     finally:
         for run in open_runs:  # only after an error
             run.finish("FAILED")
+    _write_result(run_dir, parent_id, stages, multi_stage=True)
     return TrainResult(run_id=parent_id, run_dir=run_dir, stages=stages)
 
 
+def _write_result(run_dir: Path, run_id: str | None, stages: list[StageResult], multi_stage: bool) -> None:
+    """``result.json`` (rank 0 only): the job's MLflow run and its stage's result fields, or for a
+    multi-stage job the list of its stages' results under ``stages``."""
+    if not _is_rank_zero():
+        return
+    values = {"run_id": run_id} | (
+        {"stages": [s.to_json() for s in stages]} if multi_stage else stages[0].to_json()
+    )
+    with atomic_path(run_dir / "result.json") as tmp:
+        tmp.write_text(json.dumps(values, indent=2, default=str))
+
+
+def _refuse_transfer_folder(resume: str | os.PathLike, kind: str) -> None:
+    """A clear error if a single-stage schedule is asked to resume a pretrain_online run folder."""
+    record = read_run_record(resume) if Path(resume).is_dir() else None
+    if record is not None and record.schedule == "pretrain_online":
+        raise input_error(
+            "resume",
+            "schedule",
+            f"schedule=pretrain_online to resume the pretrain_online run folder {resume}",
+            f"schedule={kind}",
+        )
+
+
 def train(cfg: DictConfig, run_dir: str | os.PathLike) -> TrainResult:
-    """Run the training job of ``cfg`` (the composed ``train`` config) with outputs in ``run_dir``."""
+    """Run the training job of ``cfg`` (the composed ``train`` config) with outputs in ``run_dir``.
+
+    With ``cfg.resume`` set, continue the killed run of that folder (module docstring).
+    """
     run_dir = Path(run_dir)
     kind = _check_schedule(cfg)
     if cfg.threads is not None:
@@ -452,36 +611,14 @@ def train(cfg: DictConfig, run_dir: str | os.PathLike) -> TrainResult:
     parent = sweep_parent()
     parent_id = parent.run_id if parent is not None else None
     if kind == "pretrain_online":
-        if cfg.resume is not None:
-            raise input_error(
-                "resume",
-                "resume",
-                "null for schedule=pretrain_online (resume its stages with schedule=offline / online)",
-                cfg.resume,
-            )
-        return _pretrain_online(cfg, run_dir, parent_id)
+        return _pretrain_online(cfg, run_dir, parent_id, resume=cfg.resume)
 
     resume_ckpt = ckpt_dir = None
-    run: TrainingRun | None = None
     if cfg.resume is not None:
-        if kind != "offline":
-            raise input_error(
-                "resume", "resume", "null for schedule=online (online runs restart their stream)", cfg.resume
-            )
+        _refuse_transfer_folder(cfg.resume, kind)
         resume_ckpt, ckpt_dir = resolve_resume(cfg.resume)
-        _check_resume_compatible(cfg, resume_ckpt)
-        record: RunRecord | None = read_run_record(ckpt_dir)
-        if cfg.logger.enabled and _is_rank_zero():
-            if record is None:
-                raise input_error(
-                    "resume",
-                    "run.json",
-                    f"the MLflow run record next to {resume_ckpt}",
-                    f"no run.json in {ckpt_dir}",
-                )
-            run = TrainingRun.reopen(record)
-            run.log_text(OmegaConf.to_yaml(cfg, resolve=True), f"config_resume_{int(time.time())}.yaml")
-            run.set_tags({"evdepth.resumed_from": str(resume_ckpt)})
+        _check_resume_compatible(cfg, resume_ckpt, kind)
+        run = _reopen(cfg, ckpt_dir, resume_ckpt)
     else:
         run = _start_run(cfg, kind, _default_run_name(cfg), parent_id)
 
@@ -494,7 +631,6 @@ def train(cfg: DictConfig, run_dir: str | os.PathLike) -> TrainResult:
             )
         else:
             stream_files, heldout_files = _stream_files(cfg, cfg.dataset)
-            init = cfg.schedule.init_checkpoint
             stage = online_stage(
                 cfg,
                 run_dir,
@@ -503,17 +639,14 @@ def train(cfg: DictConfig, run_dir: str | os.PathLike) -> TrainResult:
                 stream_files,
                 heldout_files,
                 learn=cfg.schedule.learn,
-                init_checkpoint=init,
+                init_checkpoint=cfg.schedule.init_checkpoint,
                 min_events=cfg.dataset.get("min_events_per_bin", 10),
+                resume=resume_ckpt,
+                ckpt_dir=ckpt_dir,
             )
         status = "FINISHED"
     finally:
         if run is not None:
             run.finish(status)
-    summary = run_dir / "result.json"
-    if _is_rank_zero():
-        with atomic_path(summary) as tmp:
-            tmp.write_text(
-                json.dumps({"run_id": run.run_id if run else None} | asdict(stage), indent=2, default=str)
-            )
+    _write_result(run_dir, run.run_id if run else None, [stage], multi_stage=False)
     return TrainResult(run_id=run.run_id if run else None, run_dir=run_dir, stages=[stage])
