@@ -1,14 +1,24 @@
-# Shared by the ablation recipes (sourced): a shortened main job per sweep point, 2 parallel joblib jobs with
-# one torch thread each, one MLflow parent run per sweep (child run per point), a summary CSV at the end.
-#   ABLATION_MINUTES (default 5): training budget per point; EVDEPTH_TRAIN (default evdepth-train).
+# Shared by the ablation recipes (sourced): one Hydra multirun per sweep, 2 parallel joblib jobs with one
+# torch thread each, one MLflow parent run per sweep (a child run per point), then a summary CSV of the
+# children (swept params, held-out figures, wall time) and a CSV of their train/loss per learning step.
+#   ABLATION_STEPS (default 600): learning steps per point of a main-job sweep (a step budget, so points
+#     compare at equal training whatever the load of the machine; wall time is reported alongside);
+#   ABLATION_MINUTES (default 20): wall-clock guard per point; EVDEPTH_TRAIN (default evdepth-train).
 set -euo pipefail
-minutes="${ABLATION_MINUTES:-5}"
+steps="${ABLATION_STEPS:-600}"
+minutes="${ABLATION_MINUTES:-20}"
 train="${EVDEPTH_TRAIN:-evdepth-train}"
-run_ablation() {  # run_ablation <name> <sweep overrides...>
+jobs_dir="$(dirname "${BASH_SOURCE[0]}")"
+run_sweep() {  # run_sweep <name> <overrides...>: any multirun, summarised
   local name="$1"; shift
   local sweep_dir="multirun/ablation_${name}/$(date +%Y-%m-%d_%H-%M-%S)"
-  "$train" -m experiment=main hydra/launcher=local_joblib threads=1 \
-    "trainer.max_time=00:00:$(printf '%02d' "$minutes"):00" "hydra.sweep.dir=$sweep_dir" \
+  "$train" -m hydra/launcher=local_joblib threads=1 "hydra.sweep.dir=$sweep_dir" \
     "logger.experiment_name=ablation_${name}" "$@"
-  python "$(dirname "${BASH_SOURCE[0]}")/ablation_summary.py" "$sweep_dir" --out "$sweep_dir/summary.csv"
+  python "$jobs_dir/ablation_summary.py" "$sweep_dir" --out "$sweep_dir/summary.csv" \
+    --history "$sweep_dir/train_loss.csv"
+}
+run_ablation() {  # run_ablation <name> <sweep overrides...>: the main job per point, with a step budget
+  local name="$1"; shift
+  run_sweep "$name" experiment=main "trainer.max_steps=$steps" \
+    "trainer.max_time=00:00:$(printf '%02d' "$minutes"):00" "$@"
 }

@@ -4,8 +4,8 @@ Runs ``evdepth-train schedule=pretrain_online`` (one MLflow parent run; child ru
 TFS) and copies the comparison plot (held-out AbsRel and RSAT vs learning steps) and the curves' CSV
 to --out.
 
-    python jobs/transfer_study.py --out outputs/transfer                       # room_noise -> room_checker
-    python jobs/transfer_study.py --source synthetic --target synthetic_drone --minutes 8 --windows 400
+    python jobs/transfer_study.py --out outputs/transfer        # forest drone: noise -> blob textures
+    python jobs/transfer_study.py --source synthetic --target synthetic_checker --minutes 8 --windows 400
 """
 
 from __future__ import annotations
@@ -17,12 +17,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from evdepth.atomic import write_csv_rows
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("outputs/transfer"))
-    ap.add_argument("--source", default="synthetic", help="dataset option of domain A (pretraining)")
-    ap.add_argument("--target", default="synthetic_checker", help="dataset option of domain B (the stream)")
+    ap.add_argument("--source", default="synthetic_drone", help="dataset option of domain A (pretraining)")
+    ap.add_argument("--target", default="synthetic_drone_blobs", help="dataset option of domain B (stream)")
     ap.add_argument("--minutes", type=int, default=6, help="offline pretraining budget")
     ap.add_argument("--stream-sequences", type=int, default=6)
     ap.add_argument("--every", type=int, default=20, help="windows between held-out evaluations")
@@ -58,10 +60,7 @@ def main() -> None:
     for path in sorted(run_dir.glob("curve_*.csv")):
         with open(path, newline="") as fh:
             rows += list(csv.DictReader(fh))
-    with open(args.out / "transfer_curves.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv_rows(args.out / "transfer_curves.csv", list(rows[0]), rows)
     print(f"wrote {args.out / 'transfer_curves.png'} and {args.out / 'transfer_curves.csv'}")
 
 

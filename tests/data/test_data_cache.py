@@ -150,6 +150,23 @@ def test_process_pool_matches_in_process_generation(tmp_path):
         assert np.array_equal(ea.t, eb.t) and np.array_equal(ea.x, eb.x)
 
 
+def _generate_in_a_loky_job(root: str) -> int:
+    cfg = config(splits={"train": 2, "val": 0, "test": 0})
+    return ensure_dataset(cfg, root, num_workers=2, generator=toy_generator, progress=False).generated
+
+
+@pytest.mark.slow
+def test_process_pool_works_inside_a_joblib_loky_job(tmp_path):
+    # What a Hydra multirun with the joblib launcher does when the dataset is not cached yet: a pool of
+    # spawned generator processes inside a loky worker (it used to hang, re-spawning failing children).
+    joblib = pytest.importorskip("joblib")
+    with joblib.parallel_config(backend="loky", n_jobs=2):
+        counts = joblib.Parallel(timeout=240)(
+            joblib.delayed(_generate_in_a_loky_job)(str(tmp_path / name)) for name in ("a", "b")
+        )
+    assert counts == [2, 2]
+
+
 def test_worker_error_stops_the_pool_cleanly(tmp_path):
     with pytest.raises(EvdepthInputError, match="broken one"):
         ensure_dataset(config(), tmp_path, num_workers=2, generator=failing_generator, progress=False)

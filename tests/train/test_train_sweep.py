@@ -3,6 +3,11 @@ offline DDP over 2 CPU processes (one MLflow run)."""
 
 from __future__ import annotations
 
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 from mlflow.tracking import MlflowClient
 from train_helpers import TINY_DATASET, TINY_RUN, run_cli
@@ -48,6 +53,24 @@ def test_joblib_multirun_creates_a_parent_run_with_one_child_per_job(cache_root,
     # The store and the experiment existed before any job started.
     assert all(parents[0].info.start_time <= r.info.start_time for r in children)
     assert len(list(sweep_dir.glob("*/checkpoints/last.ckpt"))) == 2
+    # jobs/ablation_summary.py: one row per child with the swept param, and the per-step loss history.
+    summary, history = tmp_path / "summary.csv", tmp_path / "history.csv"
+    script = Path(__file__).resolve().parents[2] / "jobs" / "ablation_summary.py"
+    done = subprocess.run(
+        [sys.executable, str(script), str(sweep_dir), "--out", str(summary), "--history", str(history)],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    with open(summary, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted(float(r["schedule.geo_weight"]) for r in rows) == [0.0, 0.05]
+    assert all(float(r["wall_s"]) > 0 and r["status"] == "FINISHED" for r in rows)
+    with open(history, newline="") as f:
+        points = list(csv.DictReader(f))
+    for child in children:
+        logged = sorted(client.get_metric_history(child.info.run_id, "train/loss"), key=lambda m: m.step)
+        mine = [p for p in points if p["run_id"] == child.info.run_id]
+        assert [float(p["train/loss"]) for p in mine] == [m.value for m in logged]
 
 
 def test_ddp_over_two_cpu_processes(cache_root, store, tmp_path):
