@@ -38,9 +38,14 @@ class CMBackend(abc.ABC):
         half-width in bins. ``iwe`` and ``iwt`` are (B, 2, T+1, H, W), channels (neg, pos). Gradients flow
         to ``flows`` only.
         """
-        shape = validate_cm_inputs(xy, z, bin, p, batch, flows, base)
+        shape = self._validate_inputs(xy, z, bin, p, batch, flows, base)
         base = check_base(base)
         return self._warp_splat(xy.detach(), z.detach(), bin, p.detach(), batch, flows, base, shape)
+
+    def _validate_inputs(self, xy, z, bin, p, batch, flows, base) -> CMShape:
+        """:func:`~evdepth.backends.inputs.validate_cm_inputs`; a backend may override it with a faster check
+        that accepts exactly the same inputs and raises the same errors."""
+        return validate_cm_inputs(xy, z, bin, p, batch, flows, base)
 
     @abc.abstractmethod
     def _warp_splat(

@@ -66,13 +66,16 @@ def validate_cm_inputs(
     flows: torch.Tensor,
     base: object,
     source: str = _SOURCE,
+    check_values: bool = True,
 ) -> CMShape:
     """Check the arguments of ``warp_splat`` against DESIGN.md §3 and return the call's sizes.
 
     Expected: ``flows`` (B, T, 2, H, W) floating, B, T >= 1, H, W >= 2; ``xy`` (N, 2), ``z`` (N,) and
     ``p`` (N,) of the same floating dtype and device as ``flows``; ``bin`` and ``batch`` (N,) int64 on that
     device; ``batch`` in [0, B), ``bin`` in [0, T), ``z`` in [bin, bin + 1], ``xy`` finite, ``p`` nonzero (its
-    sign is the polarity); ``base`` an integer >= 1. N may be 0.
+    sign is the polarity); ``base`` an integer >= 1. N may be 0. ``check_values=False`` checks types, shapes,
+    dtypes and devices only (for a backend that checks the per-event values its own, faster way and calls this
+    function again, in full, to report a bad value).
     """
     for name, value in (("xy", xy), ("z", z), ("bin", bin), ("p", p), ("batch", batch), ("flows", flows)):
         if not isinstance(value, torch.Tensor):
@@ -100,8 +103,8 @@ def validate_cm_inputs(
     for name, value in (("bin", bin), ("batch", batch)):
         if value.dtype != torch.int64 or value.device != flows.device:
             raise input_error(source, name, f"dtype torch.int64 on device {flows.device}", _describe(value))
-    if n == 0:
-        return CMShape(num_windows, num_bins, height, width, 0)
+    if n == 0 or not check_values:
+        return CMShape(num_windows, num_bins, height, width, n)
 
     def first_bad(mask: torch.Tensor) -> int:
         return int(torch.nonzero(mask)[0, 0])

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 
 from evdepth.backends.base import CMBackend
-from evdepth.backends.inputs import CMShape
-from evdepth.backends.kernel import ops
+from evdepth.backends.inputs import CMShape, validate_cm_inputs
+from evdepth.backends.kernel import loader, ops
 
 #: Fewest events per parallel CPU task (``at::parallel_for`` grain): small calls stay on one thread, where
 #: starting threads would cost more than it saves. It never changes the results.
@@ -30,6 +30,20 @@ class KernelBackend(CMBackend):
 
             raise input_error("kernel backend", "grain", "an integer >= 1", repr(grain))
         self.grain = grain
+
+    def _validate_inputs(self, xy, z, bin, p, batch, flows, base) -> CMShape:
+        """The shared validation, with its per-event value checks (five reductions and host syncs) replaced,
+        for float32/float64 CPU inputs, by one pass of the compiled op; only if that pass finds a bad value
+        does the shared validation run in full, to raise its usual error naming the first one."""
+        shape = validate_cm_inputs(xy, z, bin, p, batch, flows, base, check_values=False)
+        if shape.num_events == 0:
+            return shape
+        if flows.device.type != "cpu" or flows.dtype not in (torch.float32, torch.float64):
+            return validate_cm_inputs(xy, z, bin, p, batch, flows, base)
+        events = [t.detach().contiguous() for t in (xy, z, bin, p, batch)]
+        if not loader.cpu_extension().events_valid(*events, shape.batch_size, shape.num_bins, self.grain):
+            validate_cm_inputs(xy, z, bin, p, batch, flows, base)
+        return shape
 
     def _warp_splat(self, xy, z, bin, p, batch, flows, base: int, shape: CMShape):
         """The compiled op (float32 or float64 flows)."""

@@ -1,24 +1,43 @@
 // C++ CPU driver of the CM warp-and-splat op; the per-event arithmetic is in cm_event.h.
 //
-// Work is split so that every output element is accumulated by exactly one task, in event order:
-//   forward  1. warp    — parallel over event ranges; a range is stepped map by map (all its events through
-//                         map j before map j + 1, so the map stays in cache), writing the saved positions
-//                         pos[r][n] (contiguous rows: streamed) and the mask; then the list of unmasked
-//                         ("live") events is built;
-//            2. splat   — parallel over references r; each task zeroes its iwe/iwt planes and splats every
-//                         contributing live event into them, in event order;
-//   backward 1. adjoint — parallel over live events; a range is reversed reference by reference, writing
-//                         each event's flow gradient per warp step, G[j][k] (2 scalars);
-//            2. scatter — parallel over flow maps j; each task zeroes its gradient planes and spreads G[j][k]
-//                         of every live event over the four cells, in event order.
+// Every call first sorts the events that start inside the image by (bin, band of image rows), a stable
+// counting sort in O(N); the backward recomputes the same order from the same inputs. In that order the events
+// taking part in a warp step, a reference or a flow map form one contiguous range per bin, so every loop below
+// is branch-free over a range, reads compact per-event arrays (x, y, z, plane = batch * 2 + polarity: 16 bytes
+// an event) and is vectorised by the compiler (gathers for the flow and gradient samples; cm_event.h clamps
+// the bilinear cell so that masked events read valid memory, and their results are discarded).
+//
+// Saved positions: the (T+1, N, 2) `positions` output holds, for every reference r, a row of the x and then a
+// row of the y of the sorted events (element r * 2N + m and r * 2N + N + m for sorted event m; zero for masked
+// events and the unused slots m >= M). It is the op's own state for its backward, not a table by event.
+//
+// Work is split so that every output element is accumulated by exactly one task, in sorted event order:
+//   forward  1. warp    — parallel over sorted event ranges; a range is stepped map by map (all its events
+//                         through map j before map j + 1, so the map stays in cache), writing the position
+//                         rows and the mask;
+//            2. splat   — parallel over references r; each task splats every contributing live event into
+//                         interleaved [y][x][iwe, iwt] planes (a cell row is one vector read-modify-write),
+//                         then copies them to the public layout;
+//   backward 1. adjoint — parallel over sorted event ranges; a range is reversed reference by reference,
+//                         writing each event's flow gradient per warp step, G[j][m] (2 scalars);
+//            2. scatter — parallel over flow maps j; each task spreads G[j][m] of every live event over the
+//                         four cells of an interleaved [y][x][u, v] map, then copies it to the public layout.
 // No per-thread images and no reduction are needed, and the results are bit-identical across runs and
-// thread counts by construction (the thread count only decides which task runs where).
+// thread counts by construction: the thread count only decides which task runs where, and every per-event
+// loop computes each event alone (the build disables floating-point contraction, so a vectorised loop body
+// and its scalar remainder round identically wherever the range boundaries fall). Scratch memory comes from
+// a pool kept across calls (no page faults on every call).
 #include <torch/extension.h>
 
 #include <ATen/Parallel.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
 #include <memory>
+#include <mutex>
+#include <utility>
 #include <vector>
 
 #include "cm_event.h"
@@ -27,13 +46,83 @@ namespace {
 
 using evdepth::Dims;
 
-
-struct PlainAdd {
-  template <typename S>
-  void operator()(S* ptr, S value) const {
-    *ptr += value;
+// Scratch memory reused across calls. A fresh multi-megabyte allocation is returned to the system when freed
+// and page-faulted again on first touch at the next call, which measured as much as the warp phase itself;
+// freed blocks are therefore kept here (at most kMaxBlocks, the largest) and handed out again. Thread-safe.
+class ScratchPool {
+ public:
+  static ScratchPool& instance() {
+    static ScratchPool pool;
+    return pool;
   }
+
+  // A block of at least `bytes` bytes; its capacity is returned in `capacity`.
+  unsigned char* take(size_t bytes, size_t& capacity) {
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      size_t best = blocks_.size();
+      for (size_t k = 0; k < blocks_.size(); ++k) {
+        if (blocks_[k].second >= bytes && (best == blocks_.size() || blocks_[k].second < blocks_[best].second)) best = k;
+      }
+      if (best < blocks_.size()) {
+        unsigned char* block = blocks_[best].first.release();
+        capacity = blocks_[best].second;
+        blocks_.erase(blocks_.begin() + static_cast<std::ptrdiff_t>(best));
+        return block;
+      }
+    }
+    capacity = bytes;
+    return new unsigned char[bytes];
+  }
+
+  void give(unsigned char* block, size_t capacity) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    blocks_.emplace_back(std::unique_ptr<unsigned char[]>(block), capacity);
+    if (blocks_.size() > kMaxBlocks) {
+      auto smallest = std::min_element(blocks_.begin(), blocks_.end(),
+                                       [](const auto& a, const auto& b) { return a.second < b.second; });
+      blocks_.erase(smallest);
+    }
+  }
+
+ private:
+  static constexpr size_t kMaxBlocks = 16;
+  std::mutex mutex_;
+  std::vector<std::pair<std::unique_ptr<unsigned char[]>, size_t>> blocks_;
 };
+
+// An uninitialised array of n elements from the scratch pool (the phases below write every element they
+// later read); returned to the pool when destroyed.
+template <typename T>
+class Buffer {
+ public:
+  Buffer() = default;
+  explicit Buffer(int64_t n) {
+    raw_ = ScratchPool::instance().take(sizeof(T) * static_cast<size_t>(std::max<int64_t>(n, 1)), capacity_);
+  }
+  Buffer(Buffer&& other) noexcept : raw_(other.raw_), capacity_(other.capacity_) { other.raw_ = nullptr; }
+  Buffer& operator=(Buffer&& other) noexcept {
+    std::swap(raw_, other.raw_);
+    std::swap(capacity_, other.capacity_);
+    return *this;
+  }
+  Buffer(const Buffer&) = delete;
+  Buffer& operator=(const Buffer&) = delete;
+  ~Buffer() {
+    if (raw_ != nullptr) ScratchPool::instance().give(raw_, capacity_);
+  }
+  T* get() const { return reinterpret_cast<T*>(raw_); }
+  T& operator[](int64_t k) const { return get()[k]; }
+
+ private:
+  unsigned char* raw_ = nullptr;
+  size_t capacity_ = 0;
+};
+
+template <typename T>
+Buffer<T> buffer(int64_t n) {
+  return Buffer<T>(n);
+}
 
 void check_inputs(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& bin, const at::Tensor& p,
                   const at::Tensor& batch, const at::Tensor& flows, int64_t base) {
@@ -56,217 +145,480 @@ void check_inputs(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& b
     TORCH_CHECK(t->device().is_cpu() && t->is_contiguous(),
                 "evdepth::warp_splat (CPU): inputs must be contiguous CPU tensors");
   }
+  // The loops index flows and images with 32-bit offsets (vector gathers).
+  const int64_t image = flows.size(0) * 2 * (flows.size(1) + 1) * flows.size(3) * flows.size(4);
+  TORCH_CHECK(flows.numel() < std::numeric_limits<int32_t>::max() && image < std::numeric_limits<int32_t>::max() &&
+                  n < std::numeric_limits<int32_t>::max(),
+              "evdepth::warp_splat (CPU): flows, images and N must each have fewer than 2^31 elements");
 }
 
-// Flat views of the per-event inputs.
+// The selected events of one call sorted by bin (stable: original order within a bin), as compact arrays.
 template <typename S>
-struct Events {
-  const S* xy;
-  const S* z;
-  const S* p;
-  const int64_t* bin;
-  const int64_t* batch;
-  int64_t n;
+struct SortedEvents {
+  int64_t count = 0;           // M, the selected events
+  int64_t pos_stride = 0;      // distance between the position rows of consecutive references
+  std::vector<int64_t> begin;  // T + 1 offsets: bin i holds the sorted events begin[i] .. begin[i + 1] - 1
+  Buffer<int32_t> order;  // N: original index of sorted event m; from M on, the unselected ones
+  Buffer<S> x, y, z;      // M
+  Buffer<int32_t> plane;  // M: batch * 2 + c (c = 0 for p < 0, 1 for p > 0)
+
+  int64_t first_of_bins(int64_t lo) const { return begin[static_cast<size_t>(lo)]; }
+  int64_t end_of_bins(int64_t hi) const { return begin[static_cast<size_t>(hi + 1)]; }
 };
 
+// The selection of the sort: events that start inside the image (the others contribute nothing).
 template <typename S>
-Events<S> events_of(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p, const at::Tensor& bin,
-                    const at::Tensor& batch) {
-  return {xy.data_ptr<S>(), z.data_ptr<S>(), p.data_ptr<S>(), bin.data_ptr<int64_t>(), batch.data_ptr<int64_t>(),
-          xy.size(0)};
+auto started_inside(const at::Tensor& xy, const Dims& d) {
+  const S* xy_p = xy.data_ptr<S>();
+  return [xy_p, d](int64_t e) { return evdepth::inside(xy_p[2 * e], xy_p[2 * e + 1], d); };
 }
 
-// Memory safety of the raw indexing below (the Python layer gives the user-facing messages).
-void check_indices(const at::Tensor& bin, const at::Tensor& batch, int64_t num_bins, int64_t num_batch) {
-  if (bin.numel() == 0) return;
-  const auto [bmin, bmax] = at::aminmax(bin);
-  const auto [wmin, wmax] = at::aminmax(batch);
-  TORCH_CHECK(bmin.item<int64_t>() >= 0 && bmax.item<int64_t>() < num_bins,
-              "evdepth::warp_splat: bin index outside [0, ", num_bins, ")");
-  TORCH_CHECK(wmin.item<int64_t>() >= 0 && wmax.item<int64_t>() < num_batch,
-              "evdepth::warp_splat: batch index outside [0, ", num_batch, ")");
-}
+// Rows per band of the secondary sort key: within a bin, events are ordered by the band of image rows they
+// start in (then in their input order), so that consecutive events sample nearby flow and gradient pixels
+// (flows move events by a few pixels per bin, so the bands stay roughly coherent at every reference).
+// Measured: warp 2.8 -> 2.3 ms, adjoint 5.9 -> 4.5 ms against time order (NOTES.md).
+constexpr int64_t kSortBandRows = 4;
 
-// Warps the events [e0, e1), all of them through map j before map j + 1 (the map stays in cache). Writes
-// pos[r][e] and valid[e]; the positions of masked events are zeroed.
-template <typename S>
-void warp_range(const Events<S>& ev, const S* flow, const Dims& d, bool linear, int64_t e0, int64_t e1, S* pos,
-                bool* valid) {
-  const int64_t me = evdepth::map_elems(d), ps = 2 * ev.n;
-  if (linear) {
-    for (int64_t e = e0; e < e1; ++e) {
-      valid[e] = evdepth::warp_event_linear(flow + ev.batch[e] * d.T * me, d, ev.xy[2 * e], ev.xy[2 * e + 1],
-                                            ev.z[e], ev.bin[e], pos + 2 * e, ps);
-    }
-  } else {
-    for (int64_t e = e0; e < e1; ++e) valid[e] = evdepth::inside(ev.xy[2 * e], ev.xy[2 * e + 1], d);
-    for (int64_t j = 0; j < d.T; ++j) {  // forward chain: step j takes reference j (or the event) to j + 1
-      S* out = pos + (j + 1) * ps;
-      const S* prev = pos + j * ps;
-      for (int64_t e = e0; e < e1; ++e) {
-        const int64_t i = ev.bin[e];
-        if (!valid[e] || i > j) continue;
-        S x = i == j ? ev.xy[2 * e] : prev[2 * e];
-        S y = i == j ? ev.xy[2 * e + 1] : prev[2 * e + 1];
-        valid[e] = evdepth::warp_step(flow + (ev.batch[e] * d.T + j) * me, d,
-                                      evdepth::forward_step_length(j, ev.z[e], i), x, y);
-        out[2 * e] = x;
-        out[2 * e + 1] = y;
-      }
-    }
-    for (int64_t j = d.T - 1; j >= 0; --j) {  // backward chain: step j takes reference j + 1 (or the event) to j
-      S* out = pos + j * ps;
-      const S* prev = pos + (j + 1) * ps;
-      for (int64_t e = e0; e < e1; ++e) {
-        const int64_t i = ev.bin[e];
-        if (!valid[e] || i < j) continue;
-        S x = i == j ? ev.xy[2 * e] : prev[2 * e];
-        S y = i == j ? ev.xy[2 * e + 1] : prev[2 * e + 1];
-        valid[e] = evdepth::warp_step(flow + (ev.batch[e] * d.T + j) * me, d,
-                                      evdepth::backward_step_length(j, ev.z[e], i), x, y);
-        out[2 * e] = x;
-        out[2 * e + 1] = y;
-      }
-    }
-  }
-  for (int64_t e = e0; e < e1; ++e) {
-    if (valid[e]) continue;
-    for (int64_t r = 0; r <= d.T; ++r) {
-      pos[r * ps + 2 * e] = S(0);
-      pos[r * ps + 2 * e + 1] = S(0);
-    }
-  }
-}
+// Most chunks of the parallel counting sort (each has a histogram of T * bands counters).
+constexpr int64_t kMaxSortChunks = 64;
 
-// Indices of the unmasked events, in increasing order.
-std::vector<int64_t> live_events(const bool* valid, int64_t n) {
-  std::vector<int64_t> live;
-  live.reserve(static_cast<size_t>(n));
-  for (int64_t e = 0; e < n; ++e) {
-    if (valid[e]) live.push_back(e);
-  }
-  return live;
-}
-
-// Splats every live event that contributes to reference r into the (zeroed here) iwe and iwt planes
-// (b, c, r) of every batch element b and polarity c.
-template <typename S>
-void splat_reference(const Events<S>& ev, const Dims& d, int64_t num_batch, int64_t r, const S* pos,
-                     const std::vector<int64_t>& live, S* iwe, S* iwt) {
-  const PlainAdd add;
-  const int64_t pe = evdepth::plane_elems(d), R = d.T + 1;
-  for (int64_t b = 0; b < num_batch; ++b) {
-    for (int64_t c = 0; c < 2; ++c) {
-      std::fill_n(iwe + ((b * 2 + c) * R + r) * pe, pe, S(0));
-      std::fill_n(iwt + ((b * 2 + c) * R + r) * pe, pe, S(0));
-    }
-  }
-  const S inv_base = S(1) / S(d.base);
-  const S* at = pos + r * 2 * ev.n;
-  for (const int64_t e : live) {
-    const int64_t i = ev.bin[e];
-    if (r < i - d.base + 1 || r > i + d.base) continue;
-    const int64_t o = ((ev.batch[e] * 2 + (ev.p[e] > S(0) ? 1 : 0)) * R + r) * pe;
-    evdepth::splat(iwe + o, iwt + o, d, at[2 * e], at[2 * e + 1], evdepth::time_weight(r, ev.z[e], inv_base), add);
-  }
-}
-
-// Flow gradient G[j][k] of every active warp step j of the live events k in [k0, k1) (event e = live[k]).
-// The chains are reversed one reference at a time over the whole range (the gradient planes of one
-// reference and one flow map stay in cache), each event carrying its adjoint a (scratch of 2 (k1 - k0));
-// this is the loop order of evdepth::event_flow_grads with events innermost.
-template <typename S>
-void adjoint_range(const Events<S>& ev, const S* flow, const S* giwe, const S* giwt, const Dims& d, bool linear,
-                   const int64_t* live, int64_t num_live, int64_t k0, int64_t k1, const S* pos, S* G, S* a) {
-  const int64_t me = evdepth::map_elems(d), pe = evdepth::plane_elems(d), R = d.T + 1, ps = 2 * ev.n;
-  const int64_t gs = 2 * num_live;  // stride of j in G
-  const S inv_base = S(1) / S(d.base);
-  std::fill(a, a + 2 * (k1 - k0), S(0));
-  a -= 2 * k0;  // a[2k], a[2k + 1]: d loss / d (x, y) of live event k at the current reference
-  auto grad_planes = [&](int64_t e, int64_t r) {
-    return ((ev.batch[e] * 2 + (ev.p[e] > S(0) ? 1 : 0)) * R + r) * pe;
+// Sorts the events e with selected(e) (which must start inside the image) by (bin, row band), stably. Also the
+// memory-safety check of the raw indexing below (the Python layer gives the user-facing messages); it rides
+// on the counting pass.
+template <typename S, typename Selected>
+SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p, const at::Tensor& bin,
+                            const at::Tensor& batch, const Dims& d, int64_t B, int64_t grain,
+                            const Selected& selected) {
+  const int64_t n = xy.size(0), T = d.T;
+  const S* xy_p = xy.data_ptr<S>();
+  const S* z_p = z.data_ptr<S>();
+  const S* p_p = p.data_ptr<S>();
+  const int64_t* bin_p = bin.data_ptr<int64_t>();
+  const int64_t* batch_p = batch.data_ptr<int64_t>();
+  const int64_t bands = (d.H - 2) / kSortBandRows + 1, buckets = T * bands;  // bucket `buckets`: unselected
+  auto bucket_of = [&](int64_t e) {
+    if (!selected(e)) return buckets;
+    const evdepth::Cell<S> c = evdepth::cell_of(xy_p[2 * e], xy_p[2 * e + 1], d);
+    return bin_p[e] * bands + c.y0 / kSortBandRows;
   };
-  if (linear) {
-    for (int64_t r = 0; r <= d.T; ++r) {
-      const S* at = pos + r * ps;
-      for (int64_t k = k0; k < k1; ++k) {
-        const int64_t e = live[k], i = ev.bin[e];
-        if (r < i - d.base + 1 || r > i + d.base) continue;
-        S gx = S(0), gy = S(0);
-        const int64_t o = grad_planes(e, r);
-        evdepth::splat_position_grad(giwe + o, giwt + o, d, at[2 * e], at[2 * e + 1],
-                                     evdepth::time_weight(r, ev.z[e], inv_base), gx, gy);
-        a[2 * k] += (S(r) - ev.z[e]) * gx;
-        a[2 * k + 1] += (S(r) - ev.z[e]) * gy;
+  // A parallel stable counting sort over chunks of at least `grain` events, at most kMaxSortChunks of them (the
+  // result does not depend on the chunking): 1. keys and per-chunk histograms, 2. each (bucket, chunk) pair's
+  // first slot, 3. placement.
+  grain = std::max(grain, (n + kMaxSortChunks - 1) / kMaxSortChunks);
+  const int64_t chunks = std::max<int64_t>(1, (n + grain - 1) / grain), K = buckets + 1;
+  auto key = buffer<int32_t>(n);
+  std::vector<int64_t> slot(static_cast<size_t>(chunks * K), 0);  // [chunk][bucket]
+  std::vector<uint8_t> chunk_ok(static_cast<size_t>(2 * chunks), 1);
+  at::parallel_for(0, chunks, 1, [&](int64_t c0, int64_t c1) {
+    for (int64_t c = c0; c < c1; ++c) {
+      int64_t* hist = slot.data() + c * K;
+      bool bins_ok = true, batches_ok = true;
+      for (int64_t e = c * grain; e < std::min(n, (c + 1) * grain); ++e) {
+        const int64_t i = bin_p[e], b = batch_p[e];
+        const bool ok = i >= 0 && i < T;
+        bins_ok &= ok;
+        batches_ok &= b >= 0 && b < B;
+        key[e] = static_cast<int32_t>(ok ? bucket_of(e) : buckets);
+        hist[key[e]] += 1;
       }
+      chunk_ok[static_cast<size_t>(2 * c)] = bins_ok;
+      chunk_ok[static_cast<size_t>(2 * c + 1)] = batches_ok;
     }
-    for (int64_t k = k0; k < k1; ++k) {
-      G[ev.bin[live[k]] * gs + 2 * k] = a[2 * k];
-      G[ev.bin[live[k]] * gs + 2 * k + 1] = a[2 * k + 1];
+  });
+  for (int64_t c = 0; c < chunks; ++c) {
+    TORCH_CHECK(chunk_ok[static_cast<size_t>(2 * c)], "evdepth::warp_splat: bin index outside [0, ", T, ")");
+  }
+  for (int64_t c = 0; c < chunks; ++c) {
+    TORCH_CHECK(chunk_ok[static_cast<size_t>(2 * c + 1)], "evdepth::warp_splat: batch index outside [0, ", B, ")");
+  }
+  SortedEvents<S> s;
+  s.begin.resize(static_cast<size_t>(T + 1));
+  int64_t running = 0;
+  for (int64_t k = 0; k < K; ++k) {
+    if (k % bands == 0 && k / bands <= T) s.begin[static_cast<size_t>(k / bands)] = running;
+    for (int64_t c = 0; c < chunks; ++c) {
+      const int64_t count = slot[static_cast<size_t>(c * K + k)];
+      slot[static_cast<size_t>(c * K + k)] = running;
+      running += count;
     }
+  }
+  s.count = s.begin[static_cast<size_t>(T)];
+  s.order = buffer<int32_t>(n);
+  s.x = buffer<S>(s.count);
+  s.y = buffer<S>(s.count);
+  s.z = buffer<S>(s.count);
+  s.plane = buffer<int32_t>(s.count);
+  int32_t* order = s.order.get();
+  at::parallel_for(0, chunks, 1, [&](int64_t c0, int64_t c1) {
+    for (int64_t c = c0; c < c1; ++c) {
+      int64_t* next = slot.data() + c * K;
+      for (int64_t e = c * grain; e < std::min(n, (c + 1) * grain); ++e) order[next[key[e]]++] = static_cast<int32_t>(e);
+    }
+  });
+  // The compact per-event arrays, written in sorted order (sequential writes; gathered reads).
+  at::parallel_for(0, s.count, grain, [&](int64_t m0, int64_t m1) {
+    S* __restrict x = s.x.get();
+    S* __restrict y = s.y.get();
+    S* __restrict zs = s.z.get();
+    int32_t* __restrict plane = s.plane.get();
+    for (int64_t m = m0; m < m1; ++m) {
+      const int64_t e = order[m];
+      x[m] = xy_p[2 * e];
+      y[m] = xy_p[2 * e + 1];
+      zs[m] = z_p[e];
+      plane[m] = static_cast<int32_t>(batch_p[e] * 2 + (p_p[e] > S(0) ? 1 : 0));
+    }
+  });
+  return s;
+}
+
+// Calls f(i, a, b) for every bin i in [lo, hi] (clipped to [0, T - 1]) with its sorted events [a, b) that lie
+// in [m0, m1), skipping empty ones.
+template <typename S, typename F>
+void for_bins(const SortedEvents<S>& ev, int64_t T, int64_t lo, int64_t hi, int64_t m0, int64_t m1, const F& f) {
+  lo = std::max<int64_t>(lo, 0);
+  hi = std::min<int64_t>(hi, T - 1);
+  for (int64_t i = lo; i <= hi; ++i) {
+    const int64_t a = std::max(m0, ev.first_of_bins(i)), b = std::min(m1, ev.end_of_bins(i));
+    if (a < b) f(i, a, b);
+  }
+}
+
+// 32-bit offsets of the four corners of a bilinear cell in a plane of row length W with `width` scalars per
+// pixel, relative to the plane's start.
+template <typename S>
+inline int32_t corner_offset(const evdepth::Cell<S>& c, int32_t W, int32_t width) {
+  return (c.y0 * W + c.x0) * width;
+}
+
+// Warp steps of the sorted events [a, b) through one flow map: p <- p + s F(p) from the source rows (sx, sy)
+// to the output rows (ox, oy), with step length s = len - z[m] if START (the event's first, fractional
+// step; the source rows are then the events themselves), else s = len; alive[m] is cleared when an event
+// leaves the image. flow points at map j of batch element 0; an event's own map is plane[m] / 2 * batch_stride
+// further. Dims is taken by value: a local the loop's stores cannot alias, so the loop vectorises.
+template <bool START, typename S>
+void warp_steps(const S* __restrict flow, int32_t batch_stride, const int32_t* __restrict plane, const Dims d,
+                const S* __restrict sx, const S* __restrict sy, const S* __restrict z, S len, S* __restrict ox,
+                S* __restrict oy, uint8_t* __restrict alive, int64_t a, int64_t b) {
+  const int32_t W = static_cast<int32_t>(d.W), rs = 2 * W;
+#pragma omp simd
+  for (int64_t m = a; m < b; ++m) {
+    const S x = sx[m], y = sy[m];
+    const evdepth::Cell<S> c = evdepth::cell_of(x, y, d);
+    const int32_t o = (plane[m] >> 1) * batch_stride + corner_offset(c, W, 2);
+    const S u = evdepth::bilinear(c, flow[o], flow[o + 2], flow[o + rs], flow[o + rs + 2]);
+    const S v = evdepth::bilinear(c, flow[o + 1], flow[o + 3], flow[o + rs + 1], flow[o + rs + 3]);
+    const S s = START ? len - z[m] : len;
+    const S nx = x + s * u, ny = y + s * v;
+    ox[m] = nx;
+    oy[m] = ny;
+    alive[m] = static_cast<uint8_t>(alive[m] & static_cast<uint8_t>(evdepth::inside(nx, ny, d)));
+  }
+}
+
+// Positions of the sorted events [m0, m1) at every reference, rows px[r * M + m], py[r * M + m]; alive[m].
+template <typename S>
+void warp_range(const SortedEvents<S>& ev, const S* flow, const Dims& d, bool linear, int64_t m0, int64_t m1,
+                S* px, S* py, uint8_t* alive) {
+  const int64_t T = d.T, me = evdepth::map_elems(d), PS = ev.pos_stride;
+  const int32_t bs = static_cast<int32_t>(T * me);
+  const S* z = ev.z.get();
+  std::fill(alive + m0, alive + m1, uint8_t(1));  // sorted events start inside
+  if (linear) {
+    // p_r = p + (r - z) F_i(p): the sample is a "step" of length 0 from the event; then one row per reference.
+    for_bins(ev, T, 0, T - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+      std::vector<S> fu(static_cast<size_t>(b - a)), fv(static_cast<size_t>(b - a));
+      S* fu_p = fu.data() - a;
+      S* fv_p = fv.data() - a;
+      const S* map = flow + i * me;
+      const int32_t W = static_cast<int32_t>(d.W), rs = 2 * W;
+      const int32_t* plane = ev.plane.get();
+      const S* x = ev.x.get();
+      const S* y = ev.y.get();
+#pragma omp simd
+      for (int64_t m = a; m < b; ++m) {
+        const evdepth::Cell<S> c = evdepth::cell_of(x[m], y[m], d);
+        const int32_t o = (plane[m] >> 1) * bs + corner_offset(c, W, 2);
+        fu_p[m] = evdepth::bilinear(c, map[o], map[o + 2], map[o + rs], map[o + rs + 2]);
+        fv_p[m] = evdepth::bilinear(c, map[o + 1], map[o + 3], map[o + rs + 1], map[o + rs + 3]);
+      }
+      for (int64_t r = 0; r <= T; ++r) {
+        S* __restrict qx = px + r * PS;
+        S* __restrict qy = py + r * PS;
+#pragma omp simd
+        for (int64_t m = a; m < b; ++m) {
+          const S dz = S(r) - z[m];
+          const S nx = x[m] + dz * fu_p[m], ny = y[m] + dz * fv_p[m];
+          qx[m] = nx;
+          qy[m] = ny;
+          alive[m] = static_cast<uint8_t>(alive[m] & static_cast<uint8_t>(evdepth::inside(nx, ny, d)));
+        }
+      }
+    });
     return;
   }
-  // Forward chain, reversed: reference r receives its splat gradient, then step j = r - 1 is undone.
-  for (int64_t r = d.T; r >= 1; --r) {
-    const int64_t j = r - 1;
-    const S* at = pos + r * ps;
-    S* g = G + j * gs;
-    for (int64_t k = k0; k < k1; ++k) {
-      const int64_t e = live[k], i = ev.bin[e];
-      if (i >= r || r > i + d.base) continue;
-      const int64_t o = grad_planes(e, r);
-      evdepth::splat_position_grad(giwe + o, giwt + o, d, at[2 * e], at[2 * e + 1],
-                                   evdepth::time_weight(r, ev.z[e], inv_base), a[2 * k], a[2 * k + 1]);
-      S px, py, gu = S(0), gv = S(0);
-      evdepth::step_source(pos + 2 * e, ps, j, i, ev.xy[2 * e], ev.xy[2 * e + 1], px, py);
-      evdepth::step_adjoint(flow + (ev.batch[e] * d.T + j) * me, d, px, py, evdepth::forward_step_length(j, ev.z[e], i),
-                            j != i, a[2 * k], a[2 * k + 1], gu, gv);
-      g[2 * k] = gu;
-      g[2 * k + 1] = gv;
+  const S* x = ev.x.get();
+  const S* y = ev.y.get();
+  const int32_t* plane = ev.plane.get();
+  for (int64_t j = 0; j < T; ++j) {  // forward chain: step j takes reference j (or the event) to j + 1
+    const S* map = flow + j * me;
+    S* ox = px + (j + 1) * PS;
+    S* oy = py + (j + 1) * PS;
+    const int64_t a = std::max(m0, ev.first_of_bins(j)), b = std::min(m1, ev.end_of_bins(j));
+    if (a < b) {  // events of bin j start: fractional step from the event
+      warp_steps<true>(map, bs, plane, d, x, y, z, S(j + 1), ox, oy, alive, a, b);
     }
+    const int64_t c = std::min(m1, ev.first_of_bins(j));  // events of earlier bins continue from reference j
+    if (m0 < c) warp_steps<false>(map, bs, plane, d, px + j * PS, py + j * PS, z, S(1), ox, oy, alive, m0, c);
   }
-  std::fill(a + 2 * k0, a + 2 * k1, S(0));
-  // Backward chain, reversed: reference r receives its splat gradient, then step r is undone.
-  for (int64_t r = 0; r < d.T; ++r) {
-    const S* at = pos + r * ps;
-    S* g = G + r * gs;
-    for (int64_t k = k0; k < k1; ++k) {
-      const int64_t e = live[k], i = ev.bin[e];
-      if (i < r || r < i - d.base + 1) continue;
-      const int64_t o = grad_planes(e, r);
-      evdepth::splat_position_grad(giwe + o, giwt + o, d, at[2 * e], at[2 * e + 1],
-                                   evdepth::time_weight(r, ev.z[e], inv_base), a[2 * k], a[2 * k + 1]);
-      S px, py, gu = S(0), gv = S(0);
-      evdepth::step_source(pos + 2 * e, ps, r, i, ev.xy[2 * e], ev.xy[2 * e + 1], px, py);
-      evdepth::step_adjoint(flow + (ev.batch[e] * d.T + r) * me, d, px, py,
-                            evdepth::backward_step_length(r, ev.z[e], i), r != i, a[2 * k], a[2 * k + 1], gu, gv);
-      if (r == i) {  // step i: the forward chain's share is already in G
-        g[2 * k] += gu;
-        g[2 * k + 1] += gv;
-      } else {
-        g[2 * k] = gu;
-        g[2 * k + 1] = gv;
-      }
+  for (int64_t j = T - 1; j >= 0; --j) {  // backward chain: step j takes reference j + 1 (or the event) to j
+    const S* map = flow + j * me;
+    S* ox = px + j * PS;
+    S* oy = py + j * PS;
+    const int64_t a = std::max(m0, ev.first_of_bins(j)), b = std::min(m1, ev.end_of_bins(j));
+    if (a < b) warp_steps<true>(map, bs, plane, d, x, y, z, S(j), ox, oy, alive, a, b);
+    const int64_t c = std::max(m0, ev.end_of_bins(j));  // events of later bins continue from reference j + 1
+    if (c < m1) {
+      warp_steps<false>(map, bs, plane, d, px + (j + 1) * PS, py + (j + 1) * PS, z, S(-1), ox, oy, alive, c, m1);
     }
   }
 }
 
-// Spreads G[j][k] of every live event with an active step j over the four cells of the (zeroed here) flow
-// gradient planes (b, j, u) and (b, j, v) of every batch element b, in event order.
+// Splats every live sorted event that contributes to reference r into the iwe and iwt planes (b, c, r) of
+// every batch element b and polarity c. The splat accumulates into `scratch`, 2B interleaved planes
+// [b * 2 + c][y][x][iwe, iwt] (zeroed here): the two corners of a cell row are then four adjacent scalars,
+// one vector read-modify-write instead of four scalar ones in two planes. The planes are then copied out
+// to the public layout.
 template <typename S>
-void scatter_map(const Events<S>& ev, const Dims& d, int64_t num_batch, bool linear, int64_t j, const S* pos,
-                 const std::vector<int64_t>& live, const S* G, S* grad) {
-  const PlainAdd add;
-  const int64_t pe = evdepth::plane_elems(d), ps = 2 * ev.n, num_live = static_cast<int64_t>(live.size());
-  for (int64_t b = 0; b < num_batch; ++b) std::fill_n(grad + (b * d.T + j) * 2 * pe, 2 * pe, S(0));
-  const S* g = G + j * 2 * num_live;
-  for (int64_t k = 0; k < num_live; ++k) {
-    const int64_t e = live[k], i = ev.bin[e];
-    if (linear ? j != i : (j < i - d.base + 1 || j >= i + d.base)) continue;
-    S px, py;
-    evdepth::step_source(pos + 2 * e, ps, j, i, ev.xy[2 * e], ev.xy[2 * e + 1], px, py);
-    S* gu = grad + (ev.batch[e] * d.T + j) * 2 * pe;
-    evdepth::scatter_flow_grad(gu, gu + pe, d, px, py, g[2 * k], g[2 * k + 1], add);
+void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, int64_t r, const S* px,
+                     const S* py, const uint8_t* alive, S* scratch, S* iwe, S* iwt) {
+  const int64_t pe = evdepth::plane_elems(d), R = d.T + 1, PS = ev.pos_stride;
+  std::fill_n(scratch, 2 * num_batch * 2 * pe, S(0));
+  const S inv_base = S(1) / S(d.base);
+  const S* qx = px + r * PS;
+  const S* qy = py + r * PS;
+  const S* z = ev.z.get();
+  const int32_t* plane = ev.plane.get();
+  const int32_t W = static_cast<int32_t>(d.W), ps = static_cast<int32_t>(2 * pe), rs = 2 * W;
+  // Bins i with i - base + 1 <= r <= i + base.
+  const int64_t a = ev.first_of_bins(std::max<int64_t>(0, r - d.base));
+  const int64_t b = ev.end_of_bins(std::min<int64_t>(d.T - 1, r + d.base - 1));
+  // Branch-free over masked events: their positions are zero (finite weights), their weights are multiplied
+  // by 0 and x + 0 == x for the non-negative sums here; live events are multiplied by exactly 1.
+  for (int64_t m = a; m < b; ++m) {
+    const evdepth::Cell<S> c = evdepth::cell_of(qx[m], qy[m], d);
+    const S keep = alive[m] ? S(1) : S(0);
+    const S tw = evdepth::time_weight(r, z[m], inv_base);
+    const S w00 = c.w00 * keep, w10 = c.w10 * keep, w01 = c.w01 * keep, w11 = c.w11 * keep;
+    S* __restrict q = scratch + plane[m] * ps + corner_offset(c, W, 2);
+    q[0] += w00;
+    q[1] += w00 * tw;
+    q[2] += w10;
+    q[3] += w10 * tw;
+    q[rs] += w01;
+    q[rs + 1] += w01 * tw;
+    q[rs + 2] += w11;
+    q[rs + 3] += w11 * tw;
+  }
+  for (int64_t bc = 0; bc < 2 * num_batch; ++bc) {
+    const S* __restrict q = scratch + bc * ps;
+    S* __restrict e = iwe + (bc * R + r) * pe;
+    S* __restrict t = iwt + (bc * R + r) * pe;
+    for (int64_t k = 0; k < pe; ++k) {
+      e[k] = q[2 * k];
+      t[k] = q[2 * k + 1];
+    }
+  }
+}
+
+// The read-only state of the adjoint loops.
+template <typename S>
+struct AdjointInputs {
+  const SortedEvents<S>& ev;
+  const S* flow;   // [b][j][y][x][2]
+  const S* giwe;   // d loss / d iwe, public layout
+  const S* giwt;   // d loss / d iwt
+  const S* px;     // positions rows [r][m]
+  const S* py;
+  Dims d;
+};
+
+// One reversed reference of the adjoint for the sorted events [a, b) (ax, ay indexed by m): the splat
+// gradient at reference r is added to the adjoint, then warp step j is undone, whose flow gradient is stored
+// in (gu, gv) (added to it if accumulate). START: step j is the event's first (its sample is at the event, its
+// length len(m), the chain ends: no propagation); otherwise the sample is at the source rows (sx, sy).
+template <bool START, bool ACCUMULATE, typename S, typename Len>
+void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __restrict sx, const S* __restrict sy,
+                   const Len& len, S* __restrict ax, S* __restrict ay, S* __restrict gu, S* __restrict gv, int64_t a,
+                   int64_t b) {
+  const Dims& d = in.d;
+  const int64_t PS = in.ev.pos_stride, pe = evdepth::plane_elems(d), R = d.T + 1;
+  const S inv_base = S(1) / S(d.base);
+  const int32_t W = static_cast<int32_t>(d.W), rs = 2 * W, ps = static_cast<int32_t>(R * pe);
+  const int32_t ro = static_cast<int32_t>(r * pe), bs = static_cast<int32_t>(d.T * evdepth::map_elems(d));
+  const S* __restrict qx = in.px + r * PS;
+  const S* __restrict qy = in.py + r * PS;
+  const S* __restrict giwe = in.giwe;
+  const S* __restrict giwt = in.giwt;
+  const S* __restrict map = in.flow + j * evdepth::map_elems(d);
+  const S* __restrict z = in.ev.z.get();
+  const int32_t* __restrict plane = in.ev.plane.get();
+#pragma omp simd
+  for (int64_t m = a; m < b; ++m) {
+    const evdepth::Cell<S> c = evdepth::cell_of(qx[m], qy[m], d);
+    const int32_t o = plane[m] * ps + ro + corner_offset(c, W, 1);
+    const S tw = evdepth::time_weight(r, z[m], inv_base);
+    S dx, dy;
+    evdepth::bilinear_gradient(c, giwe[o] + tw * giwt[o], giwe[o + 1] + tw * giwt[o + 1],
+                               giwe[o + W] + tw * giwt[o + W], giwe[o + W + 1] + tw * giwt[o + W + 1], dx, dy);
+    S x = ax[m] + dx, y = ay[m] + dy;
+    const S s = len(m);
+    const S u = s * x, v = s * y;
+    if (ACCUMULATE) {
+      gu[m] += u;
+      gv[m] += v;
+    } else {
+      gu[m] = u;
+      gv[m] = v;
+    }
+    if (!START) {
+      const evdepth::Cell<S> f = evdepth::cell_of(sx[m], sy[m], d);
+      const int32_t q = (plane[m] >> 1) * bs + corner_offset(f, W, 2);
+      S dudx, dudy, dvdx, dvdy;
+      evdepth::bilinear_gradient(f, map[q], map[q + 2], map[q + rs], map[q + rs + 2], dudx, dudy);
+      evdepth::bilinear_gradient(f, map[q + 1], map[q + 3], map[q + rs + 1], map[q + rs + 3], dvdx, dvdy);
+      evdepth::propagate_adjoint(s, dudx, dudy, dvdx, dvdy, x, y);
+    }
+    ax[m] = x;
+    ay[m] = y;
+  }
+}
+
+// Linear model: adds (r - z) times the splat gradient at reference r to (ax, ay) for the sorted events [a, b).
+template <typename S>
+void linear_adjoint(const AdjointInputs<S>& in, int64_t r, S* __restrict ax, S* __restrict ay, int64_t a, int64_t b) {
+  const Dims& d = in.d;
+  const int64_t PS = in.ev.pos_stride, pe = evdepth::plane_elems(d), R = d.T + 1;
+  const S inv_base = S(1) / S(d.base);
+  const int32_t W = static_cast<int32_t>(d.W), ps = static_cast<int32_t>(R * pe), ro = static_cast<int32_t>(r * pe);
+  const S* __restrict qx = in.px + r * PS;
+  const S* __restrict qy = in.py + r * PS;
+  const S* __restrict giwe = in.giwe;
+  const S* __restrict giwt = in.giwt;
+  const S* __restrict z = in.ev.z.get();
+  const int32_t* __restrict plane = in.ev.plane.get();
+#pragma omp simd
+  for (int64_t m = a; m < b; ++m) {
+    const evdepth::Cell<S> c = evdepth::cell_of(qx[m], qy[m], d);
+    const int32_t o = plane[m] * ps + ro + corner_offset(c, W, 1);
+    const S tw = evdepth::time_weight(r, z[m], inv_base);
+    S dx, dy;
+    evdepth::bilinear_gradient(c, giwe[o] + tw * giwt[o], giwe[o + 1] + tw * giwt[o + 1],
+                               giwe[o + W] + tw * giwt[o + W], giwe[o + W + 1] + tw * giwt[o + W + 1], dx, dy);
+    const S dz = S(r) - z[m];
+    ax[m] += dz * dx;
+    ay[m] += dz * dy;
+  }
+}
+
+// Flow gradients G (rows gu[j * M + m], gv[j * M + m]) of every active warp step of the sorted live events
+// [m0, m1); this is the loop order of evdepth::event_flow_grads with events innermost.
+template <typename S>
+void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t m1, S* gu, S* gv) {
+  const Dims& d = in.d;
+  const SortedEvents<S>& ev = in.ev;
+  const int64_t M = ev.count, T = d.T, PS = ev.pos_stride;
+  std::vector<S> adjoint(static_cast<size_t>(2 * (m1 - m0)), S(0));
+  S* ax = adjoint.data() - m0;  // d loss / d (x, y) of sorted event m at the current reference
+  S* ay = adjoint.data() + (m1 - m0) - m0;
+  const S* z = ev.z.get();
+  if (linear) {
+    for (int64_t r = 0; r <= T; ++r) {
+      for_bins(ev, T, r - d.base, r + d.base - 1, m0, m1,
+               [&](int64_t, int64_t a, int64_t b) { linear_adjoint(in, r, ax, ay, a, b); });
+    }
+    for_bins(ev, T, 0, T - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+      std::copy(ax + a, ax + b, gu + i * M + a);
+      std::copy(ay + a, ay + b, gv + i * M + a);
+    });
+    return;
+  }
+  // Forward chain, reversed: reference r (bins i with i < r <= i + base) receives its splat gradient, then
+  // step j = r - 1 is undone.
+  for (int64_t r = T; r >= 1; --r) {
+    const int64_t j = r - 1;
+    S* g_u = gu + j * M;
+    S* g_v = gv + j * M;
+    for_bins(ev, T, r - d.base, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+      if (i == j) {
+        adjoint_steps<true, false>(in, r, j, ev.x.get(), ev.y.get(), [&](int64_t m) { return S(j + 1) - z[m]; }, ax,
+                                   ay, g_u, g_v, a, b);
+      } else {
+        adjoint_steps<false, false>(in, r, j, in.px + j * PS, in.py + j * PS, [](int64_t) { return S(1); }, ax, ay,
+                                    g_u, g_v, a, b);
+      }
+    });
+  }
+  std::fill(adjoint.begin(), adjoint.end(), S(0));
+  // Backward chain, reversed: reference r (bins i with r <= i < r + base) receives its splat gradient, then
+  // step r is undone; step i adds to the forward chain's share in G.
+  for (int64_t r = 0; r < T; ++r) {
+    S* g_u = gu + r * M;
+    S* g_v = gv + r * M;
+    for_bins(ev, T, r, r + d.base - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+      if (i == r) {
+        adjoint_steps<true, true>(in, r, r, ev.x.get(), ev.y.get(), [&](int64_t m) { return S(r) - z[m]; }, ax, ay,
+                                  g_u, g_v, a, b);
+      } else {
+        adjoint_steps<false, false>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS,
+                                    [](int64_t) { return S(-1); }, ax, ay, g_u, g_v, a, b);
+      }
+    });
+  }
+}
+
+// Spreads G[j][m] of every sorted live event with an active step j over the four cells of the flow gradient
+// planes (b, j, u) and (b, j, v) of every batch element b. Accumulates into `scratch`, B interleaved maps
+// [b][y][x][u, v] (zeroed here; the layout of the flows, so a cell row is one vector read-modify-write), then
+// copies them out to the public layout.
+template <typename S>
+void scatter_map(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, bool linear, int64_t j, const S* px,
+                 const S* py, const uint8_t* alive, const S* gu, const S* gv, S* scratch, S* grad) {
+  const int64_t pe = evdepth::plane_elems(d), M = ev.count, T = d.T, PS = ev.pos_stride;
+  std::fill_n(scratch, num_batch * 2 * pe, S(0));
+  const int32_t W = static_cast<int32_t>(d.W), ms = static_cast<int32_t>(2 * pe), rs = 2 * W;
+  const S* g_u = gu + j * M;
+  const S* g_v = gv + j * M;
+  const int32_t* plane = ev.plane.get();
+  // Active steps: j == i under the linear model; i - base + 1 <= j <= i + base - 1 under the iterative one.
+  const int64_t lo = linear ? j : j - d.base + 1, hi = linear ? j : j + d.base - 1;
+  for_bins(ev, T, lo, hi, 0, M, [&](int64_t i, int64_t a, int64_t b) {
+    // The step's sample point: the event (j == i), reference j (forward chain) or j + 1 (backward chain).
+    const S* sx = i == j ? ev.x.get() : px + (j > i ? j : j + 1) * PS;
+    const S* sy = i == j ? ev.y.get() : py + (j > i ? j : j + 1) * PS;
+    for (int64_t m = a; m < b; ++m) {
+      if (!alive[m]) continue;
+      const evdepth::Cell<S> c = evdepth::cell_of(sx[m], sy[m], d);
+      S* __restrict q = scratch + (plane[m] >> 1) * ms + corner_offset(c, W, 2);
+      const S fu = g_u[m], fv = g_v[m];
+      q[0] += c.w00 * fu;
+      q[1] += c.w00 * fv;
+      q[2] += c.w10 * fu;
+      q[3] += c.w10 * fv;
+      q[rs] += c.w01 * fu;
+      q[rs + 1] += c.w01 * fv;
+      q[rs + 2] += c.w11 * fu;
+      q[rs + 3] += c.w11 * fv;
+    }
+  });
+  for (int64_t b = 0; b < num_batch; ++b) {
+    const S* __restrict q = scratch + b * ms;
+    S* __restrict u = grad + (b * T + j) * 2 * pe;
+    S* __restrict v = u + pe;
+    for (int64_t k = 0; k < pe; ++k) {
+      u[k] = q[2 * k];
+      v[k] = q[2 * k + 1];
+    }
   }
 }
 
@@ -279,7 +631,6 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
   TORCH_CHECK(grain >= 1, "evdepth::warp_splat: grain must be >= 1");
   const int64_t B = flows.size(0), T = flows.size(1), H = flows.size(3), W = flows.size(4), R = T + 1;
   const int64_t n = xy.size(0);
-  check_indices(bin, batch, T, B);
   const Dims d{T, H, W, base};
   auto positions = at::empty({R, n, 2}, flows.options());
   auto valid = at::empty({n}, flows.options().dtype(at::kBool));
@@ -288,19 +639,37 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
   const auto flow_l = flows.permute({0, 1, 3, 4, 2}).contiguous();  // [b][j][y][x][2]
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_forward_cpu", [&] {
     using S = scalar_t;
-    const Events<S> ev = events_of<S>(xy, z, p, bin, batch);
+    SortedEvents<S> ev = sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, started_inside<S>(xy, d));
+    const int64_t M = ev.count;
+    ev.pos_stride = 2 * n;
+    S* px = positions.data_ptr<S>();  // position rows (file comment)
+    S* py = px + n;
+    auto alive = buffer<uint8_t>(M);
     const S* flow_p = flow_l.data_ptr<S>();
-    S* pos_p = positions.data_ptr<S>();
     bool* valid_p = valid.data_ptr<bool>();
-    at::parallel_for(0, n, grain, [&](int64_t e0, int64_t e1) {
-      warp_range(ev, flow_p, d, linear, e0, e1, pos_p, valid_p);
+    at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) {
+      warp_range(ev, flow_p, d, linear, m0, m1, px, py, alive.get());
     });
-    const std::vector<int64_t> live = live_events(valid_p, n);
+    // The mask in the public event order; zero positions for masked events and the unused slots m >= M.
+    at::parallel_for(0, n, grain, [&](int64_t m0, int64_t m1) {
+      for (int64_t m = m0; m < m1; ++m) {
+        const bool live = m < M && alive[m];
+        valid_p[ev.order[m]] = live;
+        if (live) continue;
+        for (int64_t r = 0; r < R; ++r) {
+          px[r * 2 * n + m] = S(0);
+          py[r * 2 * n + m] = S(0);
+        }
+      }
+    });
     S* iwe_p = iwe.data_ptr<S>();
     S* iwt_p = iwt.data_ptr<S>();
     // Small calls stay on the calling thread: waking the pool would cost more than the work.
     at::parallel_for(0, R, n >= grain ? 1 : R, [&](int64_t r0, int64_t r1) {
-      for (int64_t r = r0; r < r1; ++r) splat_reference(ev, d, B, r, pos_p, live, iwe_p, iwt_p);
+      auto scratch = buffer<S>(2 * B * 2 * H * W);
+      for (int64_t r = r0; r < r1; ++r) {
+        splat_reference(ev, d, B, r, px, py, alive.get(), scratch.get(), iwe_p, iwt_p);
+      }
     });
   });
   return {iwe, iwt, positions, valid};
@@ -315,7 +684,6 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
   TORCH_CHECK(grain >= 1, "evdepth::warp_splat_backward: grain must be >= 1");
   const int64_t B = flows.size(0), T = flows.size(1), H = flows.size(3), W = flows.size(4), R = T + 1;
   const int64_t n = xy.size(0);
-  check_indices(bin, batch, T, B);
   for (const at::Tensor* g : {&grad_iwe, &grad_iwt}) {
     TORCH_CHECK(g->sizes() == at::IntArrayRef({B, 2, R, H, W}) && g->scalar_type() == flows.scalar_type() &&
                     g->is_contiguous() && g->device().is_cpu(),
@@ -330,25 +698,75 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
   const auto flow_l = flows.permute({0, 1, 3, 4, 2}).contiguous();  // [b][j][y][x][2]
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_backward_cpu", [&] {
     using S = scalar_t;
-    const Events<S> ev = events_of<S>(xy, z, p, bin, batch);
-    const S* flow_p = flow_l.data_ptr<S>();
-    const S* pos_p = positions.data_ptr<S>();
-    const std::vector<int64_t> live = live_events(valid.data_ptr<bool>(), n);
-    const int64_t num_live = static_cast<int64_t>(live.size());
-    // Per-step flow gradients G[j][k][2] of live event k; only the active steps are written and read.
-    std::unique_ptr<S[]> G(new S[static_cast<size_t>(std::max<int64_t>(1, T * num_live * 2))]);
-    const S* giwe_p = grad_iwe.data_ptr<S>();
-    const S* giwt_p = grad_iwt.data_ptr<S>();
-    at::parallel_for(0, num_live, grain, [&](int64_t k0, int64_t k1) {
-      std::vector<S> adjoint(static_cast<size_t>(2 * (k1 - k0)));
-      adjoint_range(ev, flow_p, giwe_p, giwt_p, d, linear, live.data(), num_live, k0, k1, pos_p, G.get(), adjoint.data());
-    });
+    // The forward's order (the same selection and sort), its position rows and its mask.
+    SortedEvents<S> ev = sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, started_inside<S>(xy, d));
+    const int64_t M = ev.count;
+    ev.pos_stride = 2 * n;
+    const S* px = positions.data_ptr<S>();
+    const S* py = px + n;
+    const bool* valid_p = valid.data_ptr<bool>();
+    auto alive = buffer<uint8_t>(M);
+    for (int64_t m = 0; m < M; ++m) alive[m] = static_cast<uint8_t>(valid_p[ev.order[m]]);
+    // Per-step flow gradients G[j][m] of sorted live event m; only the active steps are written and read.
+    auto gu = buffer<S>(T * M);
+    auto gv = buffer<S>(T * M);
+    const AdjointInputs<S> in{ev, flow_l.data_ptr<S>(), grad_iwe.data_ptr<S>(), grad_iwt.data_ptr<S>(), px, py, d};
+    at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) { adjoint_range(in, linear, m0, m1, gu.get(), gv.get()); });
     S* g_p = grad_flows.data_ptr<S>();
-    at::parallel_for(0, T, num_live >= grain ? 1 : T, [&](int64_t j0, int64_t j1) {
-      for (int64_t j = j0; j < j1; ++j) scatter_map(ev, d, B, linear, j, pos_p, live, G.get(), g_p);
+    at::parallel_for(0, T, M >= grain ? 1 : T, [&](int64_t j0, int64_t j1) {
+      auto scratch = buffer<S>(B * 2 * H * W);
+      for (int64_t j = j0; j < j1; ++j) {
+        scatter_map(ev, d, B, linear, j, px, py, alive.get(), gu.get(), gv.get(), scratch.get(), g_p);
+      }
     });
   });
   return grad_flows;
+}
+
+// Whether the events [e0, e1) pass the conditions of evdepth.backends.inputs.validate_cm_inputs: batch in
+// [0, B), bin in [0, T), bin <= z <= bin + 1, xy finite, p finite and nonzero.
+template <typename S>
+bool events_range_valid(const S* xy, const S* z, const S* p, const int64_t* bin, const int64_t* batch,
+                        int64_t num_batch, int64_t num_bins, int64_t e0, int64_t e1) {
+  int good = 1;
+#pragma omp simd reduction(& : good)
+  for (int64_t e = e0; e < e1; ++e) {
+    const int64_t i = bin[e], b = batch[e];
+    const S x = xy[2 * e], y = xy[2 * e + 1], t = z[e], q = p[e];
+    good &= static_cast<int>((b >= 0) & (b < num_batch) & (i >= 0) & (i < num_bins) & (t >= S(i)) &
+                             (t <= S(i + 1)) & std::isfinite(x) & std::isfinite(y) & std::isfinite(q) & (q != S(0)));
+  }
+  return good != 0;
+}
+
+// One pass over the per-event values (parallel over blocks of `grain` events): true if every event passes
+// events_range_valid (the caller reruns the shared validation, which names the first bad value, only if not).
+bool events_valid(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& bin, const at::Tensor& p,
+                  const at::Tensor& batch, int64_t num_batch, int64_t num_bins, int64_t grain) {
+  const int64_t n = xy.size(0);
+  TORCH_CHECK(grain >= 1, "evdepth::events_valid: grain must be >= 1");
+  TORCH_CHECK(xy.dim() == 2 && xy.size(1) == 2 && z.dim() == 1 && z.size(0) == n && p.dim() == 1 &&
+                  p.size(0) == n && bin.dim() == 1 && bin.size(0) == n && batch.dim() == 1 && batch.size(0) == n,
+              "evdepth::events_valid: xy (N, 2), z, p, bin, batch (N,) expected");
+  TORCH_CHECK(z.scalar_type() == xy.scalar_type() && p.scalar_type() == xy.scalar_type() &&
+                  bin.scalar_type() == at::kLong && batch.scalar_type() == at::kLong,
+              "evdepth::events_valid: xy, z, p of one floating dtype and int64 bin, batch expected");
+  for (const at::Tensor* t : {&xy, &z, &bin, &p, &batch}) {
+    TORCH_CHECK(t->device().is_cpu() && t->is_contiguous(), "evdepth::events_valid: contiguous CPU tensors expected");
+  }
+  const int64_t chunks = std::max<int64_t>(1, (n + grain - 1) / grain);
+  std::vector<uint8_t> chunk_ok(static_cast<size_t>(chunks), 1);
+  AT_DISPATCH_FLOATING_TYPES(xy.scalar_type(), "evdepth_events_valid_cpu", [&] {
+    using S = scalar_t;
+    at::parallel_for(0, chunks, 1, [&](int64_t c0, int64_t c1) {
+      for (int64_t c = c0; c < c1; ++c) {
+        chunk_ok[static_cast<size_t>(c)] = static_cast<uint8_t>(
+            events_range_valid(xy.data_ptr<S>(), z.data_ptr<S>(), p.data_ptr<S>(), bin.data_ptr<int64_t>(),
+                               batch.data_ptr<int64_t>(), num_batch, num_bins, c * grain, std::min(n, (c + 1) * grain)));
+      }
+    });
+  });
+  return std::all_of(chunk_ok.begin(), chunk_ok.end(), [](uint8_t g) { return g != 0; });
 }
 
 }  // namespace
@@ -357,4 +775,5 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.doc() = "evdepth CM warp-and-splat, C++ CPU op (DESIGN.md §3)";
   m.def("forward", &warp_splat_forward, "warp and splat: (iwe, iwt, positions, valid)");
   m.def("backward", &warp_splat_backward, "d loss / d flows");
+  m.def("events_valid", &events_valid, "whether every event's values pass the checks of validate_cm_inputs");
 }

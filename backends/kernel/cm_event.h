@@ -8,8 +8,11 @@
 //                              interleaved so that one bilinear sample reads two cache lines, not four
 //   iwe, iwt [b][c][r][y][x]   the public output layout; a "plane" below is one [y][x] image
 //   gflow    [b][j][k][y][x]   the public gradient layout (k = 0: u, k = 1: v)
-//   pos      [r][n][2]         event n's (x, y) at reference r = 0..T, saved for the backward; rows of
-//                              consecutive events are contiguous (streamed by the CPU, coalesced on the GPU)
+//   pos      [r][n][2]         (CUDA) event n's (x, y) at reference r = 0..T, saved for the backward; the
+//                              threads of a warp touch consecutive addresses. The CPU op keeps separate x and
+//                              y rows per reference in its own event order instead (cm_cpu.cpp) and calls the
+//                              value routines below (cell_of, bilinear, bilinear_gradient, propagate_adjoint,
+//                              inside, time_weight) from its vectorised loops.
 // See NOTES.md for the measurements behind these choices.
 #pragma once
 
@@ -34,18 +37,22 @@ struct Dims {
 EVDEPTH_HD int64_t plane_elems(const Dims& d) { return d.H * d.W; }
 EVDEPTH_HD int64_t map_elems(const Dims& d) { return d.H * d.W * 2; }  // one interleaved flow map
 
-// Strict inside test: all four bilinear corners exist. NaN compares false, so it is outside.
+// Strict inside test: all four bilinear corners exist. NaN compares false, so it is outside. Bitwise `&`
+// (no short-circuit): no branch, so that the CPU loops that call it vectorise.
 template <typename S>
 EVDEPTH_HD bool inside(S x, S y, const Dims& d) {
-  return x >= S(0) && x < S(d.W - 1) && y >= S(0) && y < S(d.H - 1);
+  return (x >= S(0)) & (x < S(d.W - 1)) & (y >= S(0)) & (y < S(d.H - 1));
 }
 
-// Bilinear cell of an inside position: top-left corner (x0, y0), fractional offsets and the corner
-// weights, in the order (x0, y0), (x0+1, y0), (x0, y0+1), (x0+1, y0+1).
+// Bilinear cell of a position: top-left corner (x0, y0), fractional offsets and the corner weights, in the
+// order (x0, y0), (x0+1, y0), (x0, y0+1), (x0+1, y0+1). The corner is clamped into [0, W-2] x [0, H-2]
+// (NaN goes to 0), so that any position, even a masked one, reads valid memory: the CPU op runs its loops
+// branch-free over masked events too (they are discarded afterwards). For an inside position the clamp
+// changes nothing: the cell is exactly that of DESIGN §3.
 template <typename S>
 struct Cell {
-  int64_t x0;
-  int64_t y0;
+  int32_t x0;
+  int32_t y0;
   S fx;
   S fy;
   S w00;
@@ -55,11 +62,15 @@ struct Cell {
 };
 
 template <typename S>
-EVDEPTH_HD Cell<S> cell_of(S x, S y) {
+EVDEPTH_HD Cell<S> cell_of(S x, S y, const Dims& d) {
   Cell<S> c;
-  // Truncation equals floor because inside() guarantees x, y >= 0.
-  c.x0 = static_cast<int64_t>(x);
-  c.y0 = static_cast<int64_t>(y);
+  S cx = x > S(0) ? x : S(0);  // NaN > 0 is false
+  S cy = y > S(0) ? y : S(0);
+  cx = cx < S(d.W - 2) ? cx : S(d.W - 2);
+  cy = cy < S(d.H - 2) ? cy : S(d.H - 2);
+  // Truncation equals floor on the clamped, non-negative values.
+  c.x0 = static_cast<int32_t>(cx);
+  c.y0 = static_cast<int32_t>(cy);
   c.fx = x - S(c.x0);
   c.fy = y - S(c.y0);
   const S gx = S(1) - c.fx, gy = S(1) - c.fy;
@@ -68,6 +79,29 @@ EVDEPTH_HD Cell<S> cell_of(S x, S y) {
   c.w01 = gx * c.fy;
   c.w11 = c.fx * c.fy;
   return c;
+}
+
+// Bilinear interpolation of the corner values a00, a10, a01, a11 (order of Cell).
+template <typename S>
+EVDEPTH_HD S bilinear(const Cell<S>& c, S a00, S a10, S a01, S a11) {
+  return c.w00 * a00 + c.w10 * a10 + c.w01 * a01 + c.w11 * a11;
+}
+
+// Gradient (d/dx, d/dy) of the bilinear interpolant of the corner values inside the cell: d/dx mixes the
+// x-neighbours, d/dy the y-neighbours.
+template <typename S>
+EVDEPTH_HD void bilinear_gradient(const Cell<S>& c, S a00, S a10, S a01, S a11, S& ddx, S& ddy) {
+  ddx = (S(1) - c.fy) * (a10 - a00) + c.fy * (a11 - a01);
+  ddy = (S(1) - c.fx) * (a01 - a00) + c.fx * (a11 - a10);
+}
+
+// Adjoint of a warp step's position update, a <- (I + sdz * J)^T a, with J = [[dudx, dudy], [dvdx, dvdy]].
+template <typename S>
+EVDEPTH_HD void propagate_adjoint(S sdz, S dudx, S dudy, S dvdx, S dvdy, S& ax, S& ay) {
+  const S nx = ax + sdz * (ax * dudx + ay * dvdx);
+  const S ny = ay + sdz * (ax * dudy + ay * dvdy);
+  ax = nx;
+  ay = ny;
 }
 
 // References an event of bin i contributes to: first_reference .. last_reference (inclusive, in [0, T]).
@@ -100,20 +134,20 @@ EVDEPTH_HD S backward_step_length(int64_t j, S z, int64_t i) { return j == i ? S
 // ---------------------------------------------------------------------------------------------------
 // Single steps. `map` points at one interleaved flow map [y][x][2]; planes are [y][x].
 
-// Bilinear flow sample (u, v) of one map at an inside position.
+// Bilinear flow sample (u, v) of one map at the position of cell c.
 template <typename S>
 EVDEPTH_HD void sample_flow(const S* map, const Dims& d, const Cell<S>& c, S& u, S& v) {
   const int64_t sy = 2 * d.W;
   const S* f = map + c.y0 * sy + c.x0 * 2;
-  u = c.w00 * f[0] + c.w10 * f[2] + c.w01 * f[sy] + c.w11 * f[sy + 2];
-  v = c.w00 * f[1] + c.w10 * f[3] + c.w01 * f[sy + 1] + c.w11 * f[sy + 3];
+  u = bilinear(c, f[0], f[2], f[sy], f[sy + 2]);
+  v = bilinear(c, f[1], f[3], f[sy + 1], f[sy + 3]);
 }
 
 // One warp step p <- p + sdz * F(p) (sdz > 0 forward, < 0 backward). Returns whether p is still inside.
 template <typename S>
 EVDEPTH_HD bool warp_step(const S* map, const Dims& d, S sdz, S& x, S& y) {
   S u, v;
-  sample_flow(map, d, cell_of(x, y), u, v);
+  sample_flow(map, d, cell_of(x, y, d), u, v);
   x += sdz * u;
   y += sdz * v;
   return inside(x, y, d);
@@ -123,7 +157,7 @@ EVDEPTH_HD bool warp_step(const S* map, const Dims& d, S sdz, S& x, S& y) {
 // reference; tw is the timestamp weight; add(ptr, value) performs one addition.
 template <typename S, typename Add>
 EVDEPTH_HD void splat(S* iwe, S* iwt, const Dims& d, S x, S y, S tw, const Add& add) {
-  const Cell<S> cl = cell_of(x, y);
+  const Cell<S> cl = cell_of(x, y, d);
   const int64_t o = cl.y0 * d.W + cl.x0, W = d.W;
   add(iwe + o, cl.w00);
   add(iwe + o + 1, cl.w10);
@@ -138,12 +172,13 @@ EVDEPTH_HD void splat(S* iwe, S* iwt, const Dims& d, S x, S y, S tw, const Add& 
 // d loss / d position of one splat, from the planes of d loss / d iwe and d loss / d iwt; adds to (gx, gy).
 template <typename S>
 EVDEPTH_HD void splat_position_grad(const S* giwe, const S* giwt, const Dims& d, S x, S y, S tw, S& gx, S& gy) {
-  const Cell<S> cl = cell_of(x, y);
+  const Cell<S> cl = cell_of(x, y, d);
   const int64_t o = cl.y0 * d.W + cl.x0, W = d.W;
-  const S g00 = giwe[o] + tw * giwt[o], g10 = giwe[o + 1] + tw * giwt[o + 1];
-  const S g01 = giwe[o + W] + tw * giwt[o + W], g11 = giwe[o + W + 1] + tw * giwt[o + W + 1];
-  gx += (S(1) - cl.fy) * (g10 - g00) + cl.fy * (g11 - g01);
-  gy += (S(1) - cl.fx) * (g01 - g00) + cl.fx * (g11 - g10);
+  S dx, dy;
+  bilinear_gradient(cl, giwe[o] + tw * giwt[o], giwe[o + 1] + tw * giwt[o + 1], giwe[o + W] + tw * giwt[o + W],
+                    giwe[o + W + 1] + tw * giwt[o + W + 1], dx, dy);
+  gx += dx;
+  gy += dy;
 }
 
 // Adjoint of one warp step p_out = p_in + sdz * F(p_in), a = d loss / d p_out: adds the step's flow
@@ -155,25 +190,20 @@ EVDEPTH_HD void step_adjoint(const S* map, const Dims& d, S px, S py, S sdz, boo
   gu += sdz * ax;
   gv += sdz * ay;
   if (!propagate) return;
-  const Cell<S> cl = cell_of(px, py);
+  const Cell<S> cl = cell_of(px, py, d);
   const int64_t sy = 2 * d.W;
   const S* f = map + cl.y0 * sy + cl.x0 * 2;
-  // Bilinear Jacobian inside the cell: d/dx mixes the x-neighbours, d/dy the y-neighbours.
-  const S dudx = (S(1) - cl.fy) * (f[2] - f[0]) + cl.fy * (f[sy + 2] - f[sy]);
-  const S dvdx = (S(1) - cl.fy) * (f[3] - f[1]) + cl.fy * (f[sy + 3] - f[sy + 1]);
-  const S dudy = (S(1) - cl.fx) * (f[sy] - f[0]) + cl.fx * (f[sy + 2] - f[2]);
-  const S dvdy = (S(1) - cl.fx) * (f[sy + 1] - f[1]) + cl.fx * (f[sy + 3] - f[3]);
-  const S nx = ax + sdz * (ax * dudx + ay * dvdx);
-  const S ny = ay + sdz * (ax * dudy + ay * dvdy);
-  ax = nx;
-  ay = ny;
+  S dudx, dudy, dvdx, dvdy;
+  bilinear_gradient(cl, f[0], f[2], f[sy], f[sy + 2], dudx, dudy);
+  bilinear_gradient(cl, f[1], f[3], f[sy + 1], f[sy + 3], dvdx, dvdy);
+  propagate_adjoint(sdz, dudx, dudy, dvdx, dvdy, ax, ay);
 }
 
 // Spreads one step's flow gradient (gu, gv), sampled at p, over the four corners of the u and v planes
 // of the flow gradient.
 template <typename S, typename Add>
 EVDEPTH_HD void scatter_flow_grad(S* gu_plane, S* gv_plane, const Dims& d, S px, S py, S gu, S gv, const Add& add) {
-  const Cell<S> cl = cell_of(px, py);
+  const Cell<S> cl = cell_of(px, py, d);
   const int64_t o = cl.y0 * d.W + cl.x0, W = d.W;
   add(gu_plane + o, cl.w00 * gu);
   add(gu_plane + o + 1, cl.w10 * gu);
@@ -235,7 +265,7 @@ EVDEPTH_HD bool warp_event_linear(const S* flow_b, const Dims& d, S x, S y, S z,
                                   int64_t pos_stride) {
   if (!inside(x, y, d)) return false;
   S u, v;
-  sample_flow(flow_b + i * map_elems(d), d, cell_of(x, y), u, v);
+  sample_flow(flow_b + i * map_elems(d), d, cell_of(x, y, d), u, v);
   bool ok = true;
   for (int64_t r = 0; r <= d.T; ++r) {
     const S dz = S(r) - z;

@@ -7,14 +7,19 @@ The sources next to this file (``cm_event.h``, ``cm_cpu.cpp``, ``cm_cuda.cu``) a
   package lives in a source checkout (a ``pyproject.toml`` two folders up), else
   ``$XDG_CACHE_HOME/evdepth/kernels`` (default ``~/.cache``) for a regular install;
 - one build folder per extension, torch version and Python version, e.g.
-  ``evdepth_cm_cpu/torch2.13.0_cpu-py312``, so different environments never share binaries.
-  torch itself rebuilds when the sources or flags change.
+  ``evdepth_cm_cpu/torch2.13.0_cpu-py312-<hash>``, so different environments never share binaries. For the
+  CPU op ``<hash>`` is a digest of the effective compiler flags and, where they target the build machine
+  (``-march=native``), of this CPU's identity (model and ISA feature flags from ``/proc/cpuinfo``): a cache
+  folder shared between machines (network home, container image) never hands one CPU a binary built for
+  another. torch itself rebuilds when the sources or flags change.
 
-Flags: ``-O3 -fopenmp`` (the CPU op parallelises with ``at::parallel_for``, which torch backs with
-OpenMP). ``-march=native`` is deliberately not used: a cache folder can be shared between machines
-(network home, container image) and a binary built for the newest ISA would crash elsewhere. Extra
-flags for a local build can be passed with env ``EVDEPTH_KERNEL_CFLAGS`` (space separated, e.g.
-``-mavx2``); they change torch's build hash, so a stale binary is never reused.
+Flags of the CPU op: ``-O3 -fopenmp -ffp-contract=off`` always (the op parallelises with
+``at::parallel_for``, which torch backs with OpenMP; no floating-point contraction, so that a vectorised
+loop and its scalar remainder round alike and the results stay bit-identical for every thread count and
+grain), then the ISA flags: ``-march=native`` by default (the op's loops are written to be vectorised: about
+2x faster than a baseline x86-64 build), or env ``EVDEPTH_KERNEL_CFLAGS`` if set (space separated; it
+replaces ``-march=native``, e.g. ``-mavx2`` for a build that also runs on older CPUs, or an empty string for
+the compiler's default target).
 
 Stale locks: torch serialises builds with a ``lock`` file in the build folder and waits for it to
 disappear. A build killed half-way leaves that file and every later build would wait forever. Before
@@ -26,6 +31,7 @@ far longer than a build), is removed.
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 import platform
 import re
@@ -49,7 +55,8 @@ SOURCE_DIR = Path(__file__).resolve().parent
 CPU_SOURCES = ("cm_cpu.cpp",)
 CUDA_SOURCES = ("cm_cuda.cu",)
 HEADERS = ("cm_event.h",)
-BASE_CFLAGS = ("-O3", "-fopenmp")
+BASE_CFLAGS = ("-O3", "-fopenmp", "-ffp-contract=off")
+DEFAULT_ISA_CFLAGS = ("-march=native",)
 BASE_LDFLAGS = ("-fopenmp",)
 CUDA_FLAGS = ("-O3", "--expt-relaxed-constexpr")
 
@@ -75,9 +82,51 @@ def kernel_cache_dir() -> Path:
     return Path(xdg) / "evdepth" / "kernels"
 
 
+def isa_cflags() -> list[str]:
+    """ISA flags of the CPU op: env ``EVDEPTH_KERNEL_CFLAGS`` (space separated) if set, else
+    ``-march=native``."""
+    env = os.environ.get(CFLAGS_ENV)
+    return env.split() if env is not None else list(DEFAULT_ISA_CFLAGS)
+
+
+def cpu_cflags() -> list[str]:
+    """Every compiler flag of the CPU op: the fixed ones, then :func:`isa_cflags`."""
+    return [*BASE_CFLAGS, *isa_cflags()]
+
+
+def cpu_identity() -> str:
+    """This CPU's model and ISA feature flags (Linux: the first processor of ``/proc/cpuinfo``), or the
+    platform's machine and processor names elsewhere."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        lines = []
+    fields = {}
+    for line in lines:
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if key in ("vendor_id", "model name", "flags", "Features", "CPU part") and key not in fields:
+            fields[key] = " ".join(sorted(value.split())) if key in ("flags", "Features") else value.strip()
+    if fields:
+        return "; ".join(f"{k}: {v}" for k, v in sorted(fields.items()))
+    return f"{platform.machine()} {platform.processor()}"
+
+
+def build_fingerprint(cflags: list[str]) -> str:
+    """Digest (12 hex digits) of the compiler flags, plus :func:`cpu_identity` if any flag targets the build
+    machine (``native``)."""
+    parts = [" ".join(cflags)]
+    if any("native" in flag for flag in cflags):
+        parts.append(cpu_identity())
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:12]
+
+
 def build_directory(name: str) -> Path:
-    """Build folder of extension ``name`` for the running torch and Python versions."""
+    """Build folder of extension ``name`` for the running torch and Python versions (and, for the CPU op, its
+    flags and this CPU: see the module docstring)."""
     tag = f"torch{torch.__version__}-py{sys.version_info.major}{sys.version_info.minor}"
+    if name == CPU_NAME:
+        tag += f"-{build_fingerprint(cpu_cflags())}"
     return kernel_cache_dir() / name / re.sub(r"[^A-Za-z0-9_.-]", "_", tag)
 
 
@@ -136,10 +185,6 @@ def _check_compiler() -> None:
         raise KernelToolchainMissing("the 'ninja' build tool is missing: pip install ninja")
 
 
-def _extra_cflags() -> list[str]:
-    return os.environ.get(CFLAGS_ENV, "").split()
-
-
 def _build(name: str, sources: tuple[str, ...], **kwargs: object) -> types.ModuleType:
     from torch.utils.cpp_extension import load
 
@@ -173,7 +218,7 @@ def cpu_extension() -> types.ModuleType:
     return _build(
         CPU_NAME,
         CPU_SOURCES,
-        extra_cflags=[*BASE_CFLAGS, *_extra_cflags()],
+        extra_cflags=cpu_cflags(),
         extra_ldflags=list(BASE_LDFLAGS),
     )
 

@@ -6,9 +6,12 @@
   ``flows`` (B, T, 2, H, W) float32/float64 in px/bin), ``base`` >= 1, ``grain`` the fewest events per CPU
   task (it does not change the results, which are bit-identical for any grain and thread count), ``linear``
   the motion model (False: iterative, True: linear);
-- outputs ``iwe``, ``iwt`` (B, 2, T+1, H, W), differentiable w.r.t. ``flows``; ``positions`` (T+1, N, 2),
-  the event's (x, y) at every reference (zero for masked events) and ``valid`` (N,) bool (False: masked
-  or starting outside) are saved for the analytic backward and are not differentiable.
+- outputs ``iwe``, ``iwt`` (B, 2, T+1, H, W), differentiable w.r.t. ``flows``; ``positions`` ((T+1) * N * 2
+  values, shape (T+1, N, 2)) and ``valid`` (N,) bool (False: masked or starting outside) are saved for the
+  analytic backward and are not differentiable. ``positions`` is each device op's own state for its backward:
+  the CUDA op stores event n's (x, y) at reference r in ``positions[r, n]``; the CPU op stores, per reference,
+  a row of x and a row of y of its events in its processing order (sorted by bin and row band, see
+  ``cm_cpu.cpp``). Zero for masked events in both.
 
 The implementation runs the C++ op for CPU tensors and the CUDA op for CUDA tensors; each is compiled on
 first use (see :mod:`evdepth.backends.kernel.loader`). Fake kernels give the output shapes, so the ops

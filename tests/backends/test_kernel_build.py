@@ -79,7 +79,26 @@ def test_cpu_build_uses_openmp():
     cflags = next(line for line in ninja.splitlines() if line.startswith("cflags"))
     ldflags = next(line for line in ninja.splitlines() if line.startswith("ldflags"))
     assert "-fopenmp" in cflags and "-O3" in cflags and "-fopenmp" in ldflags
-    assert "-march=native" not in cflags
+    # No contraction (determinism of vectorised loops), then the ISA flags: -march=native unless overridden.
+    assert "-ffp-contract=off" in cflags
+    for flag in loader.isa_cflags():
+        assert flag in cflags
+
+
+def test_build_folder_names_the_flags_and_the_cpu(monkeypatch):
+    """A shared cache never hands one CPU a binary built for another, nor one set of flags another's build."""
+    monkeypatch.delenv(loader.CFLAGS_ENV, raising=False)
+    assert loader.isa_cflags() == ["-march=native"]
+    native = loader.build_directory(loader.CPU_NAME)
+    monkeypatch.setattr(loader, "cpu_identity", lambda: "another CPU")
+    assert loader.build_directory(loader.CPU_NAME) != native  # -march=native: the CPU is part of the name
+    monkeypatch.setenv(loader.CFLAGS_ENV, "-mavx2 -mfma")
+    assert loader.cpu_cflags()[-2:] == ["-mavx2", "-mfma"] and "-march=native" not in loader.cpu_cflags()
+    portable = loader.build_directory(loader.CPU_NAME)
+    monkeypatch.setattr(loader, "cpu_identity", lambda: "a third CPU")
+    assert loader.build_directory(loader.CPU_NAME) == portable != native  # explicit ISA: the CPU is not
+    monkeypatch.setenv(loader.CFLAGS_ENV, "")
+    assert loader.isa_cflags() == [] and loader.build_directory(loader.CPU_NAME) != portable
 
 
 def _nvcc() -> str | None:

@@ -141,20 +141,38 @@ def test_opcheck(kernel):
 
 
 def test_saved_positions_and_mask(kernel):
-    """Zero flow: every inside event sits at its own position at every reference; outside ones are masked
-    with zeroed positions."""
-    xy = torch.tensor([[2.25, 3.5], [7.9, 1.0], [8.0, 2.0], [-0.1, 2.0]], dtype=torch.float64)
-    z = torch.tensor([0.5, 1.25, 1.5, 0.0], dtype=torch.float64)
-    bin = torch.tensor([0, 1, 1, 0])
-    p = torch.tensor([1.0, -1.0, 1.0, 1.0], dtype=torch.float64)
-    batch = torch.tensor([0, 0, 0, 0])
+    """Zero flow: every inside event sits at its own position at every reference; outside ones are masked.
+    The CPU op saves, per reference, a row of x then a row of y of its events sorted by (bin, row band), with
+    zeros for masked events and unused slots (cm_cpu.cpp)."""
+    xy = torch.tensor([[2.25, 4.5], [7.9, 1.0], [8.0, 2.0], [-0.1, 2.0], [3.5, 0.5]], dtype=torch.float64)
+    z = torch.tensor([0.5, 1.25, 1.5, 0.0, 0.75], dtype=torch.float64)
+    bin = torch.tensor([0, 1, 1, 0, 0])
+    p = torch.tensor([1.0, -1.0, 1.0, 1.0, 1.0], dtype=torch.float64)
+    batch = torch.tensor([0, 0, 0, 0, 0])
     flows = torch.zeros(1, 2, 2, 6, 9, dtype=torch.float64)
     iwe, iwt, positions, valid = kernel_ops.warp_splat(xy, z, bin, p, batch, flows, 2, 16, False)
-    assert valid.tolist() == [True, True, False, False]  # x = W - 1 = 8 and x < 0 are outside
-    assert positions.shape == (3, 4, 2)
-    assert torch.equal(positions[:, :2], xy[:2].expand(3, 2, 2))
-    assert torch.equal(positions[:, 2:], torch.zeros(3, 2, 2, dtype=torch.float64))
-    assert float(iwe.sum()) == pytest.approx(2 * 3)  # two live events, three references each (T = 2, base 2)
+    assert valid.tolist() == [True, True, False, False, True]  # x = W - 1 = 8 and x < 0 are outside
+    assert positions.shape == (3, 5, 2)
+    rows = positions.reshape(3, 2, 5)  # [r][x row, y row][sorted slot]
+    # Sorted: bin 0 by row band of 4 rows (event 4 in rows 0-3, then event 0 in rows 4-7), then bin 1
+    # (event 1; events 2 and 3 start outside the image: no slot), then two unused slots.
+    expected_x = torch.tensor([3.5, 2.25, 7.9, 0.0, 0.0], dtype=torch.float64)
+    expected_y = torch.tensor([0.5, 4.5, 1.0, 0.0, 0.0], dtype=torch.float64)
+    assert torch.equal(rows[:, 0], expected_x.expand(3, 5))
+    assert torch.equal(rows[:, 1], expected_y.expand(3, 5))
+    assert float(iwe.sum()) == pytest.approx(3 * 3)  # three live events at three references (T = 2, base 2)
+
+
+def test_sort_by_row_band_keeps_results(kernel):
+    """The op's processing order (bin, then band of image rows) is internal: shuffling the input events only
+    changes the summation order, and reversing it gives the same images and gradient to rounding."""
+    case = dense_case(seed=4, per_bin=400)
+    order = torch.randperm(case[0].shape[0], generator=torch.Generator().manual_seed(0))
+    shuffled = [t[order].contiguous() for t in case[:5]] + [case[5]]
+    first = loss_and_grad(kernel, *case, 3)
+    second = loss_and_grad(kernel, *shuffled, 3)
+    for a, b in zip(first, second, strict=True):
+        assert relative_error(a, b) < 1e-12
 
 
 def test_bit_identical_across_runs_threads_and_grain(kernel):
@@ -192,6 +210,28 @@ def test_float32_agrees_with_float64_dense(kernel):
         assert relative_error(a, b) < 1e-4
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_one_pass_value_check_flags_each_bad_value(kernel, dtype):
+    """``events_valid`` (the kernel backend's replacement of the shared per-event checks) accepts valid events
+    and rejects each kind of bad value on its own, including NaN and infinities and z at the bin edges."""
+    xy, z, bin, p, batch, flows = (t.to(dtype) if t.is_floating_point() else t for t in interior_case(seed=2))
+    check = lambda *a: cpu_extension().events_valid(*a, flows.shape[0], flows.shape[1], 4)  # noqa: E731
+    assert check(xy, z, bin, p, batch)
+    edge = z.clone()
+    edge[0], edge[1] = float(bin[0]), float(bin[1] + 1)  # both ends of [bin, bin + 1] are valid
+    assert check(xy, edge, bin, p, batch)
+    bad = {"xy": (xy, 3, float("inf")), "z": (z, 4, float("nan")), "p": (p, 2, 0.0), "bin": (bin, 7, -1),
+           "batch": (batch, 9, flows.shape[0])}
+    for name, (tensor, index, value) in bad.items():
+        changed = tensor.clone()
+        changed.view(-1)[index] = value
+        args = {"xy": xy, "z": z, "bin": bin, "p": p, "batch": batch, name: changed}
+        assert not check(args["xy"], args["z"], args["bin"], args["p"], args["batch"]), name
+    late = z.clone()
+    late[6] = float(bin[6]) + 1.5
+    assert not check(xy, late, bin, p, batch)
+
+
 def test_no_events_gives_zero_images_and_gradient(kernel):
     flows = torch.randn(1, 3, 2, 5, 6, dtype=torch.float64, requires_grad=True)
     empty = torch.zeros(0, dtype=torch.float64)
@@ -217,6 +257,11 @@ def test_bad_inputs_raise_clear_errors(kernel):
         KernelBackend("quadratic")
     with pytest.raises(EvdepthInputError, match="grain"):
         KernelBackend(grain=0)
+    # The kernel's one-pass value check defers to the shared validation for the message.
+    bad_z = z.clone()
+    bad_z[5] = float("nan")
+    with pytest.raises(EvdepthInputError, match=r"z\[5\] = nan"):
+        kernel.warp_splat(xy, bad_z, bin, p, batch, flows, 2)
     # The op itself (called directly, without the backend's validation) still refuses out-of-range indices.
     with pytest.raises(RuntimeError, match="bin index outside"):
         torch.ops.evdepth.warp_splat(xy, z, bad_bin, p, batch, flows, 2, 64, False)

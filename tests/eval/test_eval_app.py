@@ -116,7 +116,7 @@ def test_mlflow_run_round_trip(tmp_path, data_dir, ckpt, monkeypatch):
 
     # A checkpoint file whose folder names its run (run.json of evdepth-train) is logged back too.
     run_dir = tmp_path / "train_run" / "checkpoints"
-    local = _lightning_checkpoint(DepthPoseNet(), run_dir / "step=000007.ckpt", step=7)
+    local = _lightning_checkpoint(DepthPoseNet(), run_dir / "step_000007.ckpt", step=7)
     write_run_record(run_dir, RunRecord(tracking_uri=uri, experiment_id=exp, run_id=run_id))
     run(_cfg([f"ckpt='{local}'", f"data_path={data_dir}", *FAST]), tmp_path / "by_file")
     assert [m.step for m in client.get_metric_history(run_id, "eval/rsat")] == [42, 7]

@@ -48,7 +48,7 @@ def test_online_run_learns_on_the_stream_and_records_the_curve(tiny, store, tmp_
     }
     assert {"plots/heldout_curve.png", "plots/heldout_curve.csv", "checkpoints/last.ckpt"} <= artifacts
     ckpt_dir = stage.checkpoint.parent
-    assert not _same(_weights(ckpt_dir / "window=000000.ckpt"), _weights(ckpt_dir / "window=000004.ckpt"))
+    assert not _same(_weights(ckpt_dir / "window_000000.ckpt"), _weights(ckpt_dir / "window_000004.ckpt"))
 
 
 def test_frozen_online_run_keeps_its_weights(tiny, tmp_path):
@@ -56,7 +56,7 @@ def test_frozen_online_run_keeps_its_weights(tiny, tmp_path):
         tiny("schedule=online", "schedule.learn=false", "logger=none", *TINY_STREAM), tmp_path / "run"
     )
     ckpt_dir = result.stages[0].checkpoint.parent
-    assert _same(_weights(ckpt_dir / "window=000000.ckpt"), _weights(ckpt_dir / "last.ckpt"))
+    assert _same(_weights(ckpt_dir / "window_000000.ckpt"), _weights(ckpt_dir / "last.ckpt"))
 
 
 @pytest.mark.slow
@@ -82,7 +82,7 @@ def test_pretrain_online_creates_a_parent_with_child_runs(tiny, store, tmp_path)
     pretrained = _weights(stages["pretrain"].checkpoint)
     assert _same(_weights(stages["PT"].checkpoint), pretrained)  # frozen
     assert not _same(_weights(stages["PT+OL"].checkpoint), pretrained)  # learned online from the checkpoint
-    tfs_start = _weights(stages["TFS"].checkpoint.parent / "window=000000.ckpt")
+    tfs_start = _weights(stages["TFS"].checkpoint.parent / "window_000000.ckpt")
     assert not _same(tfs_start, pretrained)  # from scratch
     for name in ("PT", "PT_OL", "TFS"):
         assert f"{name}/heldout_abs_rel" in parent.data.metrics
@@ -150,8 +150,8 @@ def test_killed_online_run_resumes_its_stream_into_the_same_run(tiny, store, tmp
     client = MlflowClient(store)
     assert client.get_run(record.run_id).info.status == "FAILED"
     assert _steps(client, record.run_id, "train/loss") == [1, 2, 3]
-    assert latest_checkpoint(ckpt_dir) == ckpt_dir / "window=000002.ckpt"
-    saved = torch.load(ckpt_dir / "window=000002.ckpt", map_location="cpu", weights_only=False)["online"]
+    assert latest_checkpoint(ckpt_dir) == ckpt_dir / "window_000002.ckpt"
+    saved = torch.load(ckpt_dir / "window_000002.ckpt", map_location="cpu", weights_only=False)["online"]
     assert saved["windows_seen"] == 2 and saved["hidden"] is not None
     assert saved["next"] == {"window": 2, "pass_index": 0, "sequence": 0, "index": 2}
     killed = recorder.windows[:]
@@ -159,7 +159,7 @@ def test_killed_online_run_resumes_its_stream_into_the_same_run(tiny, store, tmp
     # Resuming with another schedule or another stream is refused, naming the checkpoint.
     with pytest.raises(EvdepthInputError, match="OfflineSchedule"):
         train(tiny(f"resume={run_dir}"), tmp_path / "wrong_schedule")
-    with pytest.raises(EvdepthInputError, match="window=000002.ckpt"):
+    with pytest.raises(EvdepthInputError, match="window_000002.ckpt"):
         train(
             tiny("schedule=online", *TINY_STREAM, "schedule.stream.sequences=2", f"resume={run_dir}"),
             tmp_path / "wrong_stream",

@@ -1,7 +1,7 @@
 """Checkpoints: atomic writes, the MLflow run id stored next to them, and finding what to resume from.
 
-A run's checkpoint folder holds Lightning checkpoints (``step=000100.ckpt`` offline,
-``window=000050.ckpt`` online, ``last.ckpt``) and ``run.json`` — the MLflow tracking URI, experiment
+A run's checkpoint folder holds Lightning checkpoints (``step_000100.ckpt`` offline,
+``window_000050.ckpt`` online, ``last.ckpt``) and ``run.json`` — the MLflow tracking URI, experiment
 and run id of the run that wrote them — so that a killed run resumes into the same MLflow run. Every
 file is written to a temporary file in the same folder and moved into place with ``os.replace``: a
 reader never sees half a checkpoint.
@@ -71,11 +71,11 @@ def read_run_record(ckpt_dir: str | os.PathLike) -> RunRecord | None:
         raise input_error(str(path), "run record", "JSON with tracking_uri, experiment_id, run_id", e) from e
 
 
-_STEP_IN_NAME = re.compile(r"=(\d+)$")
+_STEP_IN_NAME = re.compile(r"_(\d+)$")
 
 
 def _progress(path: Path) -> tuple[int, float]:
-    """Sort key of a checkpoint: the step in its name (``step=000100`` / ``window=000050``), then mtime."""
+    """Sort key of a checkpoint: the step in its name (``step_000100`` / ``window_000050``), then mtime."""
     match = _STEP_IN_NAME.search(path.stem)
     return (int(match.group(1)) if match else -1, path.stat().st_mtime)
 

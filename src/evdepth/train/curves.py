@@ -86,7 +86,7 @@ class HeldOutCurve(L.Callback):
     Args:
         files: held-out sequence files.
         every: windows between evaluations (also the checkpoint interval K).
-        ckpt_dir: where the curve's checkpoints ``window=XXXXXX.ckpt`` go.
+        ckpt_dir: where the curve's checkpoints ``window_XXXXXX.ckpt`` go.
         max_bins: bins evaluated per held-out file (None: all).
         on_point: called with each new point (e.g. to log it to MLflow).
     """
@@ -116,7 +116,7 @@ class HeldOutCurve(L.Callback):
         step = module.windows_seen
         if self.points and self.points[-1].step == step:
             return
-        ckpt = self.ckpt_dir / f"window={step:06d}.ckpt"
+        ckpt = self.ckpt_dir / f"window_{step:06d}.ckpt"
         # Evaluate and log first, then checkpoint (its state holds this point): a run killed before the
         # checkpoint redoes the point from the previous one, and the duplicate log is dropped (no gap).
         result = evaluate_sequences(

@@ -300,7 +300,7 @@ def offline_stage(
     callbacks: list = [
         ModelCheckpoint(
             dirpath=ckpt_dir,
-            filename="step={step:06d}",
+            filename="step_{step:06d}",  # no "=": a path Hydra overrides take unquoted
             auto_insert_metric_name=False,
             every_n_train_steps=ck.every_n_train_steps,
             save_top_k=ck.save_top_k,
