@@ -152,7 +152,16 @@ def test_process_pool_matches_in_process_generation(tmp_path):
 
 def _generate_in_a_loky_job(root: str) -> int:
     cfg = config(splits={"train": 2, "val": 0, "test": 0})
-    return ensure_dataset(cfg, root, num_workers=2, generator=toy_generator, progress=False).generated
+    generated = ensure_dataset(cfg, root, num_workers=2, generator=toy_generator, progress=False).generated
+    # The datamodule's loaders ask for the same kind of context (DataLoader workers under loky used to fail
+    # with a pickling error).
+    from torch.utils.data import DataLoader
+
+    from evdepth.data.processes import worker_context
+
+    loader = DataLoader(list(range(4)), batch_size=2, num_workers=1, multiprocessing_context=worker_context())
+    assert [b.tolist() for b in loader] == [[0, 1], [2, 3]]
+    return generated
 
 
 @pytest.mark.slow

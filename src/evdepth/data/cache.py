@@ -44,6 +44,7 @@ from tqdm import tqdm
 import evdepth
 from evdepth.atomic import atomic_path, remove_temp_files
 from evdepth.data.format import FORMAT_VERSION, SequenceFile, write_sequence
+from evdepth.data.processes import worker_context
 from evdepth.data.sequence import Sequence
 from evdepth.errors import EvdepthInputError, input_error
 
@@ -333,12 +334,7 @@ def _generate_task(args: tuple) -> tuple[str, int, dict]:
 def _run_pool(generator: Generator, cfg: dict, key: str, todo: list, num_workers: int, root: Path,
               record: Callable[[tuple[str, int, dict]], None]) -> None:
     # spawn: the parent may hold threads (tqdm, torch), which fork would copy in an undefined state.
-    ctx = multiprocessing.get_context("spawn")
-    known = (None, *multiprocessing.get_all_start_methods())
-    if multiprocessing.get_start_method(allow_none=True) not in known:
-        # Inside a joblib (loky) job of a Hydra multirun the process-wide start method is "loky", which a
-        # spawned child adopts before it can import loky: it fails, and the pool would re-spawn it forever.
-        multiprocessing.set_start_method("spawn", force=True)
+    ctx = worker_context("spawn")
     pool = ctx.Pool(processes=min(num_workers, len(todo)), initializer=_worker_init)
     try:
         tasks = [(generator, cfg, s, i, seed, str(p), key) for s, i, seed, p in todo]

@@ -28,6 +28,7 @@ from torch.utils.data import DataLoader, Dataset, get_worker_info
 
 from evdepth.data.cache import default_cache_root, ensure_dataset, plain_config, validate_dataset_config
 from evdepth.data.format import SequenceFile
+from evdepth.data.processes import worker_context
 from evdepth.errors import input_error
 from evdepth.events.augment import AugmentConfig, augment
 from evdepth.events.batch import EventBatch, collate_events
@@ -346,6 +347,7 @@ class EventDataModule(L.LightningDataModule):
         return DataLoader(
             ds, batch_size=batch, shuffle=train, drop_last=train, num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
+            multiprocessing_context=worker_context() if self.num_workers > 0 else None,
             collate_fn=functools.partial(collate_clips, window=self.window, min_events=self.min_events),
         )
 
