@@ -443,6 +443,20 @@ struct AdjointInputs {
   Dims d;
 };
 
+// d loss / d (position at reference r) of one sorted event at (qx, qy) with time z in plane `plane`: the
+// bilinear-splat gradient of d/d iwe + w_r(z) d/d iwt over its cell (DESIGN §3.5). Shared by both adjoint
+// loops; inlined there, so they still vectorise. ps: elements per (b, c) plane stack, ro: offset of reference r.
+template <typename S>
+inline void splat_position_gradient(const S* __restrict giwe, const S* __restrict giwt, const Dims& d, S qx, S qy,
+                                    S z, int32_t plane, int64_t r, int32_t ps, int32_t ro, S inv_base, S& dx, S& dy) {
+  const int32_t W = static_cast<int32_t>(d.W);
+  const evdepth::Cell<S> c = evdepth::cell_of(qx, qy, d);
+  const int32_t o = plane * ps + ro + corner_offset(c, W, 1);
+  const S tw = evdepth::time_weight(r, z, inv_base);
+  evdepth::bilinear_gradient(c, giwe[o] + tw * giwt[o], giwe[o + 1] + tw * giwt[o + 1],
+                             giwe[o + W] + tw * giwt[o + W], giwe[o + W + 1] + tw * giwt[o + W + 1], dx, dy);
+}
+
 // One reversed reference of the adjoint for the sorted events [a, b) (ax, ay indexed by m): the splat
 // gradient at reference r is added to the adjoint, then warp step j is undone, whose flow gradient is stored
 // in (gu, gv) (added to it if accumulate). START: step j is the event's first (its sample is at the event, its
@@ -465,12 +479,8 @@ void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __
   const int32_t* __restrict plane = in.ev.plane.get();
 #pragma omp simd
   for (int64_t m = a; m < b; ++m) {
-    const evdepth::Cell<S> c = evdepth::cell_of(qx[m], qy[m], d);
-    const int32_t o = plane[m] * ps + ro + corner_offset(c, W, 1);
-    const S tw = evdepth::time_weight(r, z[m], inv_base);
     S dx, dy;
-    evdepth::bilinear_gradient(c, giwe[o] + tw * giwt[o], giwe[o + 1] + tw * giwt[o + 1],
-                               giwe[o + W] + tw * giwt[o + W], giwe[o + W + 1] + tw * giwt[o + W + 1], dx, dy);
+    splat_position_gradient(giwe, giwt, d, qx[m], qy[m], z[m], plane[m], r, ps, ro, inv_base, dx, dy);
     S x = ax[m] + dx, y = ay[m] + dy;
     const S s = len(m);
     const S u = s * x, v = s * y;
@@ -500,7 +510,7 @@ void linear_adjoint(const AdjointInputs<S>& in, int64_t r, S* __restrict ax, S* 
   const Dims& d = in.d;
   const int64_t PS = in.ev.pos_stride, pe = evdepth::plane_elems(d), R = d.T + 1;
   const S inv_base = S(1) / S(d.base);
-  const int32_t W = static_cast<int32_t>(d.W), ps = static_cast<int32_t>(R * pe), ro = static_cast<int32_t>(r * pe);
+  const int32_t ps = static_cast<int32_t>(R * pe), ro = static_cast<int32_t>(r * pe);
   const S* __restrict qx = in.px + r * PS;
   const S* __restrict qy = in.py + r * PS;
   const S* __restrict giwe = in.giwe;
@@ -509,12 +519,8 @@ void linear_adjoint(const AdjointInputs<S>& in, int64_t r, S* __restrict ax, S* 
   const int32_t* __restrict plane = in.ev.plane.get();
 #pragma omp simd
   for (int64_t m = a; m < b; ++m) {
-    const evdepth::Cell<S> c = evdepth::cell_of(qx[m], qy[m], d);
-    const int32_t o = plane[m] * ps + ro + corner_offset(c, W, 1);
-    const S tw = evdepth::time_weight(r, z[m], inv_base);
     S dx, dy;
-    evdepth::bilinear_gradient(c, giwe[o] + tw * giwt[o], giwe[o + 1] + tw * giwt[o + 1],
-                               giwe[o + W] + tw * giwt[o + W], giwe[o + W + 1] + tw * giwt[o + W + 1], dx, dy);
+    splat_position_gradient(giwe, giwt, d, qx[m], qy[m], z[m], plane[m], r, ps, ro, inv_base, dx, dy);
     const S dz = S(r) - z[m];
     ax[m] += dz * dx;
     ay[m] += dz * dy;
