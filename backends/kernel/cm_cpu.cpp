@@ -37,9 +37,11 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
+#include "cm_cpu_simd.h"
 #include "cm_event.h"
 
 namespace {
@@ -405,7 +407,11 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
   const int64_t b = ev.end_of_bins(std::min<int64_t>(d.T - 1, r + d.base - 1));
   // Branch-free over masked events: their positions are zero (finite weights), their weights are multiplied
   // by 0 and x + 0 == x for the non-negative sums here; live events are multiplied by exactly 1.
-  for (int64_t m = a; m < b; ++m) {
+  int64_t m = a;
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<S, float>) m = evdepth::simd::splat_events(scratch, qx, qy, z, plane, alive, d, r, inv_base, ps, m, b);
+#endif
+  for (; m < b; ++m) {
     const evdepth::Cell<S> c = evdepth::cell_of(qx[m], qy[m], d);
     const S keep = alive[m] ? S(1) : S(0);
     const S tw = evdepth::time_weight(r, z[m], inv_base);
@@ -602,7 +608,11 @@ void scatter_map(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, bo
     // The step's sample point: the event (j == i), reference j (forward chain) or j + 1 (backward chain).
     const S* sx = i == j ? ev.x.get() : px + (j > i ? j : j + 1) * PS;
     const S* sy = i == j ? ev.y.get() : py + (j > i ? j : j + 1) * PS;
-    for (int64_t m = a; m < b; ++m) {
+    int64_t m = a;
+#if defined(__AVX512F__)
+    if constexpr (std::is_same_v<S, float>) m = evdepth::simd::scatter_events(scratch, sx, sy, g_u, g_v, plane, alive, d, ms, m, b);
+#endif
+    for (; m < b; ++m) {
       if (!alive[m]) continue;
       const evdepth::Cell<S> c = evdepth::cell_of(sx[m], sy[m], d);
       S* __restrict q = scratch + (plane[m] >> 1) * ms + corner_offset(c, W, 2);

@@ -1,6 +1,6 @@
 """Just-in-time build and loading of the C++ CPU and CUDA CM ops.
 
-The sources next to this file (``cm_event.h``, ``cm_cpu.cpp``, ``cm_cuda.cu``) are compiled with
+The sources next to this file (``cm_event.h``, ``cm_cpu_simd.h``, ``cm_cpu.cpp``, ``cm_cuda.cu``) are compiled with
 ``torch.utils.cpp_extension.load`` on first use and cached:
 
 - cache root: env ``EVDEPTH_KERNEL_CACHE`` if set, else ``<repo root>/.cache/evdepth/kernels`` when this
@@ -54,7 +54,7 @@ CUDA_NAME = "evdepth_cm_cuda"
 SOURCE_DIR = Path(__file__).resolve().parent
 CPU_SOURCES = ("cm_cpu.cpp",)
 CUDA_SOURCES = ("cm_cuda.cu",)
-HEADERS = ("cm_event.h",)
+HEADERS = ("cm_event.h", "cm_cpu_simd.h")
 BASE_CFLAGS = ("-O3", "-fopenmp", "-ffp-contract=off")
 DEFAULT_ISA_CFLAGS = ("-march=native",)
 BASE_LDFLAGS = ("-fopenmp",)

@@ -100,6 +100,9 @@ def _setup_context(ctx, inputs, output) -> None:
     ctx.save_for_backward(xy, z, bin, p, batch, flows, positions, valid)
     ctx.base, ctx.grain, ctx.linear = base, grain, linear
     ctx.mark_non_differentiable(positions, valid)
+    # No zero-filled gradients for the non-differentiable outputs: positions alone is (T+1) * N * 2 values,
+    # and filling them measured 1.5 ms of a 15 ms step at 10k events per bin.
+    ctx.set_materialize_grads(False)
 
 
 def _backward(ctx, grad_iwe, grad_iwt, grad_positions, grad_valid):

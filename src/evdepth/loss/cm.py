@@ -24,16 +24,39 @@ def _check_images(iwe: torch.Tensor, iwt: torch.Tensor) -> None:
         raise input_error("cm_loss", "iwt", f"shape {tuple(iwe.shape)} like iwe", tuple(iwt.shape))
 
 
+class _SquaredAverageTimestamps(torch.autograd.Function):
+    """``L[b, r]`` with a hand-written backward: four passes over the images instead of autograd's ten
+    (``pow``, ``div`` and their backward nodes), which measured a tenth of the kernel backend's whole
+    forward + loss + backward at 10k events per bin. Gradients (``n`` is a constant):
+    ``dL/d iwt = 2 avg / (iwe + eps) / (n + eps)``, ``dL/d iwe = -avg * dL/d iwt``."""
+
+    @staticmethod
+    def forward(ctx, iwe: torch.Tensor, iwt: torch.Tensor, eps: float) -> torch.Tensor:
+        denominator = iwe + eps
+        average = iwt / denominator
+        active = (iwe.sum(dim=1) > 0).sum(dim=(-2, -1)).to(iwe.dtype)  # (B, T+1)
+        count = active + eps
+        ctx.save_for_backward(average, denominator, count)
+        return (average * average).sum(dim=(1, 3, 4)) / count
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None, None]:
+        average, denominator, count = ctx.saved_tensors
+        scale = (2 * grad / count)[:, None, :, None, None]  # (B, 1, T+1, 1, 1)
+        grad_iwt = torch.div(average, denominator).mul_(scale)
+        grad_iwe = torch.mul(grad_iwt, average).neg_() if ctx.needs_input_grad[0] else None
+        return grad_iwe, grad_iwt if ctx.needs_input_grad[1] else None, None
+
+
 def cm_loss_per_reference(iwe: torch.Tensor, iwt: torch.Tensor, eps: float = DEFAULT_EPS) -> torch.Tensor:
     """``L[b, r]`` of DESIGN §4, shape (B, T+1), from ``iwe``, ``iwt`` (B, 2, T+1, H, W).
 
     ``avg_c = iwt_c / (iwe_c + eps)``; ``n`` = number of pixels with ``iwe_0 + iwe_1 > 0`` (a constant for
-    autograd); ``L = (Σ avg_0² + Σ avg_1²) / (n + eps)``.
+    autograd); ``L = (Σ avg_0² + Σ avg_1²) / (n + eps)``. Differentiable w.r.t. ``iwe`` and ``iwt`` (first
+    order).
     """
     _check_images(iwe, iwt)
-    average = iwt / (iwe + eps)
-    active = (iwe.detach().sum(dim=1) > 0).sum(dim=(-2, -1)).to(iwe.dtype)  # (B, T+1)
-    return (average**2).sum(dim=(1, 3, 4)) / (active + eps)
+    return _SquaredAverageTimestamps.apply(iwe, iwt, eps)
 
 
 def cm_loss(iwe: torch.Tensor, iwt: torch.Tensor, eps: float = DEFAULT_EPS) -> torch.Tensor:
