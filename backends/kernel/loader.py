@@ -1,7 +1,7 @@
 """Just-in-time build and loading of the C++ CPU and CUDA CM ops.
 
-The sources next to this file (``cm_event.h``, ``cm_cpu_simd.h``, ``cm_cpu.cpp``, ``cm_cuda.cu``) are compiled with
-``torch.utils.cpp_extension.load`` on first use and cached:
+The sources next to this file (``cm_event.h``, ``cm_cpu_simd.h``, ``cm_cpu.cpp``, ``cm_cuda.cu``) are
+compiled with ``torch.utils.cpp_extension.load`` on first use and cached:
 
 - cache root: env ``EVDEPTH_KERNEL_CACHE`` if set, else ``<repo root>/.cache/evdepth/kernels`` when this
   package lives in a source checkout (a ``pyproject.toml`` two folders up), else
