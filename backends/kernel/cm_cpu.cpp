@@ -409,7 +409,9 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
   // by 0 and x + 0 == x for the non-negative sums here; live events are multiplied by exactly 1.
   int64_t m = a;
 #if defined(__AVX512F__)
-  if constexpr (std::is_same_v<S, float>) m = evdepth::simd::splat_events(scratch, qx, qy, z, plane, alive, d, r, inv_base, ps, m, b);
+  if constexpr (std::is_same_v<S, float>) {
+    m = evdepth::simd::splat_events(scratch, qx, qy, z, plane, alive, d, r, inv_base, ps, m, b);
+  }
 #endif
   for (; m < b; ++m) {
     const evdepth::Cell<S> c = evdepth::cell_of(qx[m], qy[m], d);
@@ -466,10 +468,11 @@ inline void splat_position_gradient(const S* __restrict giwe, const S* __restric
 // One reversed reference of the adjoint for the sorted events [a, b) (ax, ay indexed by m): the splat
 // gradient at reference r is added to the adjoint, then warp step j is undone, whose flow gradient is stored
 // in (gu, gv) (added to it if accumulate). START: step j is the event's first (its sample is at the event, its
-// length len(m), the chain ends: no propagation); otherwise the sample is at the source rows (sx, sy).
-template <bool START, bool ACCUMULATE, typename S, typename Len>
+// length len - z[m], the chain ends: no propagation); otherwise the step has length len and its sample is at
+// the source rows (sx, sy).
+template <bool START, bool ACCUMULATE, typename S>
 void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __restrict sx, const S* __restrict sy,
-                   const Len& len, S* __restrict ax, S* __restrict ay, S* __restrict gu, S* __restrict gv, int64_t a,
+                   S len, S* __restrict ax, S* __restrict ay, S* __restrict gu, S* __restrict gv, int64_t a,
                    int64_t b) {
   const Dims& d = in.d;
   const int64_t PS = in.ev.pos_stride, pe = evdepth::plane_elems(d), R = d.T + 1;
@@ -488,7 +491,7 @@ void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __
     S dx, dy;
     splat_position_gradient(giwe, giwt, d, qx[m], qy[m], z[m], plane[m], r, ps, ro, inv_base, dx, dy);
     S x = ax[m] + dx, y = ay[m] + dy;
-    const S s = len(m);
+    const S s = START ? len - z[m] : len;
     const S u = s * x, v = s * y;
     if (ACCUMULATE) {
       gu[m] += u;
@@ -563,11 +566,9 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
     S* g_v = gv + j * M;
     for_bins(ev, T, r - d.base, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
       if (i == j) {
-        adjoint_steps<true, false>(in, r, j, ev.x.get(), ev.y.get(), [&](int64_t m) { return S(j + 1) - z[m]; }, ax,
-                                   ay, g_u, g_v, a, b);
+        adjoint_steps<true, false>(in, r, j, ev.x.get(), ev.y.get(), S(j + 1), ax, ay, g_u, g_v, a, b);
       } else {
-        adjoint_steps<false, false>(in, r, j, in.px + j * PS, in.py + j * PS, [](int64_t) { return S(1); }, ax, ay,
-                                    g_u, g_v, a, b);
+        adjoint_steps<false, false>(in, r, j, in.px + j * PS, in.py + j * PS, S(1), ax, ay, g_u, g_v, a, b);
       }
     });
   }
@@ -579,11 +580,10 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
     S* g_v = gv + r * M;
     for_bins(ev, T, r, r + d.base - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
       if (i == r) {
-        adjoint_steps<true, true>(in, r, r, ev.x.get(), ev.y.get(), [&](int64_t m) { return S(r) - z[m]; }, ax, ay,
-                                  g_u, g_v, a, b);
+        adjoint_steps<true, true>(in, r, r, ev.x.get(), ev.y.get(), S(r), ax, ay, g_u, g_v, a, b);
       } else {
-        adjoint_steps<false, false>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS,
-                                    [](int64_t) { return S(-1); }, ax, ay, g_u, g_v, a, b);
+        adjoint_steps<false, false>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS, S(-1), ax, ay, g_u, g_v, a,
+                                    b);
       }
     });
   }
@@ -610,7 +610,9 @@ void scatter_map(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, bo
     const S* sy = i == j ? ev.y.get() : py + (j > i ? j : j + 1) * PS;
     int64_t m = a;
 #if defined(__AVX512F__)
-    if constexpr (std::is_same_v<S, float>) m = evdepth::simd::scatter_events(scratch, sx, sy, g_u, g_v, plane, alive, d, ms, m, b);
+    if constexpr (std::is_same_v<S, float>) {
+      m = evdepth::simd::scatter_events(scratch, sx, sy, g_u, g_v, plane, alive, d, ms, m, b);
+    }
 #endif
     for (; m < b; ++m) {
       if (!alive[m]) continue;
@@ -722,7 +724,9 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
     const S* py = px + n;
     const bool* valid_p = valid.data_ptr<bool>();
     auto alive = buffer<uint8_t>(M);
-    for (int64_t m = 0; m < M; ++m) alive[m] = static_cast<uint8_t>(valid_p[ev.order[m]]);
+    at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) {
+      for (int64_t m = m0; m < m1; ++m) alive[m] = static_cast<uint8_t>(valid_p[ev.order[m]]);
+    });
     // Per-step flow gradients G[j][m] of sorted live event m; only the active steps are written and read.
     auto gu = buffer<S>(T * M);
     auto gv = buffer<S>(T * M);

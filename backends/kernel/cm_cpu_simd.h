@@ -22,6 +22,9 @@
 
 #include "cm_event.h"
 
+// Forced inlining: a call would pass the sixteen vector arguments through memory.
+#define EVDEPTH_SIMD_INLINE __attribute__((always_inline)) inline
+
 namespace evdepth {
 namespace simd {
 
@@ -64,7 +67,7 @@ struct Rows16 {
 };
 
 // 4 x 4 transposes inside each 128-bit chunk: rows[j] chunk q holds (a, b, c, e) of lane 4q + j.
-inline Rows16 transpose(__m512 a, __m512 b, __m512 c, __m512 e) {
+EVDEPTH_SIMD_INLINE Rows16 transpose(__m512 a, __m512 b, __m512 c, __m512 e) {
   const __m512d ab_lo = _mm512_castps_pd(_mm512_unpacklo_ps(a, b)), ab_hi = _mm512_castps_pd(_mm512_unpackhi_ps(a, b));
   const __m512d ce_lo = _mm512_castps_pd(_mm512_unpacklo_ps(c, e)), ce_hi = _mm512_castps_pd(_mm512_unpackhi_ps(c, e));
   Rows16 t;
@@ -76,8 +79,8 @@ inline Rows16 transpose(__m512 a, __m512 b, __m512 c, __m512 e) {
 }
 
 template <int K>
-inline void add_lane(float* __restrict base, const int32_t* offsets, int32_t row_stride, const Rows16& top,
-                     const Rows16& bottom) {
+EVDEPTH_SIMD_INLINE void add_lane(float* __restrict base, const int32_t* offsets, int32_t row_stride,
+                                  const Rows16& top, const Rows16& bottom) {
   float* q = base + offsets[K];
   const __m128 t = _mm512_extractf32x4_ps(top.rows[K % 4], K / 4);
   const __m128 b = _mm512_extractf32x4_ps(bottom.rows[K % 4], K / 4);
@@ -86,16 +89,16 @@ inline void add_lane(float* __restrict base, const int32_t* offsets, int32_t row
 }
 
 template <int... K>
-inline void add_lanes(float* __restrict base, const int32_t* offsets, int32_t row_stride, const Rows16& top,
-                      const Rows16& bottom, std::integer_sequence<int, K...>) {
+EVDEPTH_SIMD_INLINE void add_lanes(float* __restrict base, const int32_t* offsets, int32_t row_stride,
+                                   const Rows16& top, const Rows16& bottom, std::integer_sequence<int, K...>) {
   (add_lane<K>(base, offsets, row_stride, top, bottom), ...);  // lanes in order 0 .. 15
 }
 
 // For each lane k in order: adds (t0, t1, t2, t3)[k] to the four scalars at base + offset[k] and
 // (b0, b1, b2, b3)[k] to those one row (row_stride scalars) below: one bilinear cell of two interleaved
 // values per pixel.
-inline void add_cell_rows(float* __restrict base, __m512i offset, int32_t row_stride, __m512 t0, __m512 t1, __m512 t2,
-                          __m512 t3, __m512 b0, __m512 b1, __m512 b2, __m512 b3) {
+EVDEPTH_SIMD_INLINE void add_cell_rows(float* __restrict base, __m512i offset, int32_t row_stride, __m512 t0,
+                                       __m512 t1, __m512 t2, __m512 t3, __m512 b0, __m512 b1, __m512 b2, __m512 b3) {
   alignas(64) int32_t offsets[kLanes];
   _mm512_store_si512(offsets, offset);
   add_lanes(base, offsets, row_stride, transpose(t0, t1, t2, t3), transpose(b0, b1, b2, b3),
