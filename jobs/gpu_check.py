@@ -92,7 +92,7 @@ def correctness_checks() -> list[tuple[str, float, float]]:
     bin_ = bin_.cuda()
     for linear in (False, True):
         def images(f: torch.Tensor, linear: bool = linear):
-            iwe, iwt, _, _ = kernel_ops.warp_splat(xy, z, bin_, p, batch, f, 2, 64, linear)
+            iwe, iwt, *_ = kernel_ops.warp_splat(xy, z, bin_, p, batch, f, 2, 64, linear)
             return iwe, iwt
 
         try:

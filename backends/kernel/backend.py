@@ -52,5 +52,5 @@ class KernelBackend(CMBackend):
 
             raise input_error("warp_splat", "flows", "dtype float32 or float64 (kernel backend)", flows.dtype)
         linear = self.motion == "linear"
-        iwe, iwt, _, _ = ops.warp_splat(xy, z, bin, p, batch, flows, base, self.grain, linear)
+        iwe, iwt, *_ = ops.warp_splat(xy, z, bin, p, batch, flows, base, self.grain, linear)
         return iwe, iwt

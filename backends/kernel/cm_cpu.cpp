@@ -1,15 +1,18 @@
 // C++ CPU driver of the CM warp-and-splat op; the per-event arithmetic is in cm_event.h.
 //
-// Every call first sorts the events that start inside the image by (bin, band of image rows), a stable
-// counting sort in O(N); the backward recomputes the same order from the same inputs. In that order the events
+// The forward first sorts the events that start inside the image by (bin, band of image rows), a stable
+// counting sort in O(N), and returns that order (the `order` output: N sorted event indices, then the T + 1
+// bin offsets) for the backward, which only gathers the per-event arrays again. In that order the events
 // taking part in a warp step, a reference or a flow map form one contiguous range per bin, so every loop below
 // is branch-free over a range, reads compact per-event arrays (x, y, z, plane = batch * 2 + polarity: 16 bytes
 // an event) and is vectorised by the compiler (gathers for the flow and gradient samples; cm_event.h clamps
 // the bilinear cell so that masked events read valid memory, and their results are discarded).
 //
 // Saved positions: the (T+1, N, 2) `positions` output holds, for every reference r, a row of the x and then a
-// row of the y of the sorted events (element r * 2N + m and r * 2N + N + m for sorted event m; zero for masked
-// events and the unused slots m >= M). It is the op's own state for its backward, not a table by event.
+// row of the y of the sorted events (element r * 2N + m and r * 2N + N + m for sorted event m; zero for the
+// unused slots m >= M). A masked event keeps whatever its warp computed (its results are discarded: every
+// consumer selects by the mask instead of multiplying, so even a non-finite position contributes nothing).
+// It is the op's own state for its backward, not a table by event.
 //
 // Work is split so that every output element is accumulated by exactly one task, in sorted event order:
 //   forward  1. warp    — parallel over sorted event ranges; a range is stepped map by map (all its events
@@ -32,6 +35,7 @@
 #include <ATen/Parallel.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -160,9 +164,9 @@ struct SortedEvents {
   int64_t count = 0;           // M, the selected events
   int64_t pos_stride = 0;      // distance between the position rows of consecutive references
   std::vector<int64_t> begin;  // T + 1 offsets: bin i holds the sorted events begin[i] .. begin[i + 1] - 1
-  Buffer<int32_t> order;  // N: original index of sorted event m; from M on, the unselected ones
-  Buffer<S> x, y, z;      // M
-  Buffer<int32_t> plane;  // M: batch * 2 + c (c = 0 for p < 0, 1 for p > 0)
+  const int32_t* order = nullptr;  // N: original index of sorted event m; from M on, the unselected ones
+  Buffer<S> x, y, z;               // M
+  Buffer<int32_t> plane;           // M: batch * 2 + c (c = 0 for p < 0, 1 for p > 0)
 
   int64_t first_of_bins(int64_t lo) const { return begin[static_cast<size_t>(lo)]; }
   int64_t end_of_bins(int64_t hi) const { return begin[static_cast<size_t>(hi + 1)]; }
@@ -184,17 +188,52 @@ constexpr int64_t kSortBandRows = 4;
 // Most chunks of the parallel counting sort (each has a histogram of T * bands counters).
 constexpr int64_t kMaxSortChunks = 64;
 
-// Sorts the events e with selected(e) (which must start inside the image) by (bin, row band), stably. Also the
-// memory-safety check of the raw indexing below (the Python layer gives the user-facing messages); it rides
-// on the counting pass.
-template <typename S, typename Selected>
-SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p, const at::Tensor& bin,
-                            const at::Tensor& batch, const Dims& d, int64_t B, int64_t grain,
-                            const Selected& selected) {
-  const int64_t n = xy.size(0), T = d.T;
+// The compact per-event arrays of s (whose order and offsets are set), written in sorted order (sequential
+// writes; gathered reads). CHECKED: also the memory-safety check of an order that did not come from this
+// call's sort (each index in [0, N), each batch in [0, B)).
+template <bool CHECKED, typename S>
+void gather_events(SortedEvents<S>& s, const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p,
+                   const at::Tensor& batch, int64_t B, int64_t grain) {
+  const int64_t n = xy.size(0);
   const S* xy_p = xy.data_ptr<S>();
   const S* z_p = z.data_ptr<S>();
   const S* p_p = p.data_ptr<S>();
+  const int64_t* batch_p = batch.data_ptr<int64_t>();
+  s.x = buffer<S>(s.count);
+  s.y = buffer<S>(s.count);
+  s.z = buffer<S>(s.count);
+  s.plane = buffer<int32_t>(s.count);
+  std::atomic<bool> ok{true};
+  at::parallel_for(0, s.count, grain, [&](int64_t m0, int64_t m1) {
+    S* __restrict x = s.x.get();
+    S* __restrict y = s.y.get();
+    S* __restrict zs = s.z.get();
+    int32_t* __restrict plane = s.plane.get();
+    for (int64_t m = m0; m < m1; ++m) {
+      const int64_t e = s.order[m];
+      if (CHECKED && !(e >= 0 && e < n && batch_p[e] >= 0 && batch_p[e] < B)) {
+        ok = false;
+        return;
+      }
+      x[m] = xy_p[2 * e];
+      y[m] = xy_p[2 * e + 1];
+      zs[m] = z_p[e];
+      plane[m] = static_cast<int32_t>(batch_p[e] * 2 + (p_p[e] > S(0) ? 1 : 0));
+    }
+  });
+  TORCH_CHECK(ok, "evdepth::warp_splat_backward: `order` is not the forward's order of these events");
+}
+
+// Sorts the events e with selected(e) (which must start inside the image) by (bin, row band), stably, into
+// `order` (N + T + 1 int32: the sorted indices, then the bin offsets begin[0..T]). Also the memory-safety
+// check of the raw indexing below (the Python layer gives the user-facing messages); it rides on the counting
+// pass.
+template <typename S, typename Selected>
+SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p, const at::Tensor& bin,
+                            const at::Tensor& batch, const Dims& d, int64_t B, int64_t grain,
+                            const Selected& selected, int32_t* order) {
+  const int64_t n = xy.size(0), T = d.T;
+  const S* xy_p = xy.data_ptr<S>();
   const int64_t* bin_p = bin.data_ptr<int64_t>();
   const int64_t* batch_p = batch.data_ptr<int64_t>();
   const int64_t bands = (d.H - 2) / kSortBandRows + 1, buckets = T * bands;  // bucket `buckets`: unselected
@@ -245,32 +284,38 @@ SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at:
     }
   }
   s.count = s.begin[static_cast<size_t>(T)];
-  s.order = buffer<int32_t>(n);
-  s.x = buffer<S>(s.count);
-  s.y = buffer<S>(s.count);
-  s.z = buffer<S>(s.count);
-  s.plane = buffer<int32_t>(s.count);
-  int32_t* order = s.order.get();
+  for (int64_t i = 0; i <= T; ++i) order[n + i] = static_cast<int32_t>(s.begin[static_cast<size_t>(i)]);
+  s.order = order;
   at::parallel_for(0, chunks, 1, [&](int64_t c0, int64_t c1) {
     for (int64_t c = c0; c < c1; ++c) {
       int64_t* next = slot.data() + c * K;
       for (int64_t e = c * grain; e < std::min(n, (c + 1) * grain); ++e) order[next[key[e]]++] = static_cast<int32_t>(e);
     }
   });
-  // The compact per-event arrays, written in sorted order (sequential writes; gathered reads).
-  at::parallel_for(0, s.count, grain, [&](int64_t m0, int64_t m1) {
-    S* __restrict x = s.x.get();
-    S* __restrict y = s.y.get();
-    S* __restrict zs = s.z.get();
-    int32_t* __restrict plane = s.plane.get();
-    for (int64_t m = m0; m < m1; ++m) {
-      const int64_t e = order[m];
-      x[m] = xy_p[2 * e];
-      y[m] = xy_p[2 * e + 1];
-      zs[m] = z_p[e];
-      plane[m] = static_cast<int32_t>(batch_p[e] * 2 + (p_p[e] > S(0) ? 1 : 0));
-    }
-  });
+  gather_events<false>(s, xy, z, p, batch, B, grain);
+  return s;
+}
+
+// The forward's sorted events from its `order` output (N + T + 1 int32, see sort_by_bin); the offsets are
+// checked, the indices while gathering.
+template <typename S>
+SortedEvents<S> saved_order(const at::Tensor& order, const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p,
+                            const at::Tensor& batch, const Dims& d, int64_t B, int64_t grain) {
+  const int64_t n = xy.size(0), T = d.T;
+  TORCH_CHECK(order.dim() == 1 && order.size(0) == n + T + 1 && order.scalar_type() == at::kInt &&
+                  order.is_contiguous() && order.device().is_cpu(),
+              "evdepth::warp_splat_backward: order must be the forward's contiguous int32 (N + T + 1,) output");
+  SortedEvents<S> s;
+  s.order = order.data_ptr<int32_t>();
+  s.begin.resize(static_cast<size_t>(T + 1));
+  for (int64_t i = 0; i <= T; ++i) {
+    const int64_t b = s.order[n + i];
+    TORCH_CHECK(b >= (i == 0 ? 0 : s.begin[static_cast<size_t>(i - 1)]) && b <= n && (i > 0 || b == 0),
+                "evdepth::warp_splat_backward: order's bin offsets are not the forward's");
+    s.begin[static_cast<size_t>(i)] = b;
+  }
+  s.count = s.begin[static_cast<size_t>(T)];
+  gather_events<true>(s, xy, z, p, batch, B, grain);
   return s;
 }
 
@@ -405,8 +450,9 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
   // Bins i with i - base + 1 <= r <= i + base.
   const int64_t a = ev.first_of_bins(std::max<int64_t>(0, r - d.base));
   const int64_t b = ev.end_of_bins(std::min<int64_t>(d.T - 1, r + d.base - 1));
-  // Branch-free over masked events: their positions are zero (finite weights), their weights are multiplied
-  // by 0 and x + 0 == x for the non-negative sums here; live events are multiplied by exactly 1.
+  // Branch-free over masked events: their (clamped) cells are read and +0 is added (x + 0 == x for these sums,
+  // which start at +0); their weights are selected away, so any position of theirs, even a non-finite one,
+  // contributes nothing.
   int64_t m = a;
 #if defined(__AVX512F__)
   if constexpr (std::is_same_v<S, float>) {
@@ -415,9 +461,9 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
 #endif
   for (; m < b; ++m) {
     const evdepth::Cell<S> c = evdepth::cell_of(qx[m], qy[m], d);
-    const S keep = alive[m] ? S(1) : S(0);
+    const bool keep = alive[m] != 0;
     const S tw = evdepth::time_weight(r, z[m], inv_base);
-    const S w00 = c.w00 * keep, w10 = c.w10 * keep, w01 = c.w01 * keep, w11 = c.w11 * keep;
+    const S w00 = keep ? c.w00 : S(0), w10 = keep ? c.w10 : S(0), w01 = keep ? c.w01 : S(0), w11 = keep ? c.w11 : S(0);
     S* __restrict q = scratch + plane[m] * ps + corner_offset(c, W, 2);
     q[0] += w00;
     q[1] += w00 * tw;
@@ -640,8 +686,9 @@ void scatter_map(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, bo
   }
 }
 
-// Forward: returns (iwe, iwt, positions, valid) — iwe, iwt (B, 2, T+1, H, W); positions (T+1, N, 2), zero
-// for masked events; valid (N,) bool (false: masked, or outside at the start).
+// Forward: returns (iwe, iwt, positions, valid, order) — iwe, iwt (B, 2, T+1, H, W); positions (T+1, N, 2),
+// the rows of the file comment; valid (N,) bool (false: masked, or outside at the start); order (N + T + 1,)
+// int32, the sort (sort_by_bin).
 std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& bin,
                                            const at::Tensor& p, const at::Tensor& batch, const at::Tensor& flows,
                                            int64_t base, int64_t grain, bool linear) {
@@ -652,12 +699,14 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
   const Dims d{T, H, W, base};
   auto positions = at::empty({R, n, 2}, flows.options());
   auto valid = at::empty({n}, flows.options().dtype(at::kBool));
+  auto order = at::empty({n + T + 1}, flows.options().dtype(at::kInt));
   auto iwe = at::empty({B, 2, R, H, W}, flows.options());
   auto iwt = at::empty({B, 2, R, H, W}, flows.options());
   const auto flow_l = flows.permute({0, 1, 3, 4, 2}).contiguous();  // [b][j][y][x][2]
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_forward_cpu", [&] {
     using S = scalar_t;
-    SortedEvents<S> ev = sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, started_inside<S>(xy, d));
+    SortedEvents<S> ev =
+        sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, started_inside<S>(xy, d), order.data_ptr<int32_t>());
     const int64_t M = ev.count;
     ev.pos_stride = 2 * n;
     S* px = positions.data_ptr<S>();  // position rows (file comment)
@@ -668,18 +717,14 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
     at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) {
       warp_range(ev, flow_p, d, linear, m0, m1, px, py, alive.get());
     });
-    // The mask in the public event order; zero positions for masked events and the unused slots m >= M.
+    // The mask in the public event order, and zeros in the unused slots m >= M (a deterministic output).
     at::parallel_for(0, n, grain, [&](int64_t m0, int64_t m1) {
-      for (int64_t m = m0; m < m1; ++m) {
-        const bool live = m < M && alive[m];
-        valid_p[ev.order[m]] = live;
-        if (live) continue;
-        for (int64_t r = 0; r < R; ++r) {
-          px[r * 2 * n + m] = S(0);
-          py[r * 2 * n + m] = S(0);
-        }
-      }
+      for (int64_t m = m0; m < m1; ++m) valid_p[ev.order[m]] = m < M && alive[m];
     });
+    for (int64_t r = 0; r < R; ++r) {
+      std::fill(px + r * 2 * n + M, px + r * 2 * n + n, S(0));
+      std::fill(py + r * 2 * n + M, py + r * 2 * n + n, S(0));
+    }
     S* iwe_p = iwe.data_ptr<S>();
     S* iwt_p = iwt.data_ptr<S>();
     // Small calls stay on the calling thread: waking the pool would cost more than the work.
@@ -690,14 +735,15 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
       }
     });
   });
-  return {iwe, iwt, positions, valid};
+  return {iwe, iwt, positions, valid, order};
 }
 
 // Backward: d loss / d flows (B, T, 2, H, W) from d loss / d iwe and d loss / d iwt (B, 2, T+1, H, W).
 at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, const at::Tensor& xy,
                                const at::Tensor& z, const at::Tensor& bin, const at::Tensor& p,
                                const at::Tensor& batch, const at::Tensor& flows, const at::Tensor& positions,
-                               const at::Tensor& valid, int64_t base, int64_t grain, bool linear) {
+                               const at::Tensor& valid, const at::Tensor& order, int64_t base, int64_t grain,
+                               bool linear) {
   check_inputs(xy, z, bin, p, batch, flows, base);
   TORCH_CHECK(grain >= 1, "evdepth::warp_splat_backward: grain must be >= 1");
   const int64_t B = flows.size(0), T = flows.size(1), H = flows.size(3), W = flows.size(4), R = T + 1;
@@ -716,8 +762,8 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
   const auto flow_l = flows.permute({0, 1, 3, 4, 2}).contiguous();  // [b][j][y][x][2]
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_backward_cpu", [&] {
     using S = scalar_t;
-    // The forward's order (the same selection and sort), its position rows and its mask.
-    SortedEvents<S> ev = sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, started_inside<S>(xy, d));
+    // The forward's order, its position rows and its mask.
+    SortedEvents<S> ev = saved_order<S>(order, xy, z, p, batch, d, B, grain);
     const int64_t M = ev.count;
     ev.pos_stride = 2 * n;
     const S* px = positions.data_ptr<S>();
@@ -793,7 +839,7 @@ bool events_valid(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& b
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.doc() = "evdepth CM warp-and-splat, C++ CPU op (DESIGN.md §3)";
-  m.def("forward", &warp_splat_forward, "warp and splat: (iwe, iwt, positions, valid)");
+  m.def("forward", &warp_splat_forward, "warp and splat: (iwe, iwt, positions, valid, order)");
   m.def("backward", &warp_splat_backward, "d loss / d flows");
   m.def("events_valid", &events_valid, "whether every event's values pass the checks of validate_cm_inputs");
 }

@@ -122,11 +122,11 @@ inline int64_t splat_events(float* __restrict scratch, const float* qx, const fl
   const int32_t rs = static_cast<int32_t>(2 * d.W);
   for (; m + kLanes <= end; m += kLanes) {
     const Cells16 c = cells_of(_mm512_loadu_ps(qx + m), _mm512_loadu_ps(qy + m), d);
-    const __m512 keep = _mm512_maskz_mov_ps(nonzero_bytes(alive + m), one);
+    const __mmask16 keep = nonzero_bytes(alive + m);
     // time_weight: 1 - |r - z| / base (|.| of -0 is +0: the same 1 - 0).
     const __m512 tw = _mm512_sub_ps(one, _mm512_mul_ps(_mm512_abs_ps(_mm512_sub_ps(ref, _mm512_loadu_ps(z + m))), ib));
-    const __m512 w00 = _mm512_mul_ps(c.w00, keep), w10 = _mm512_mul_ps(c.w10, keep);
-    const __m512 w01 = _mm512_mul_ps(c.w01, keep), w11 = _mm512_mul_ps(c.w11, keep);
+    const __m512 w00 = _mm512_maskz_mov_ps(keep, c.w00), w10 = _mm512_maskz_mov_ps(keep, c.w10);
+    const __m512 w01 = _mm512_maskz_mov_ps(keep, c.w01), w11 = _mm512_maskz_mov_ps(keep, c.w11);
     const __m512i po = _mm512_mullo_epi32(_mm512_loadu_si512(plane + m), ps);
     add_cell_rows(scratch, corner_offsets(c, po, d), rs, w00, _mm512_mul_ps(w00, tw), w10, _mm512_mul_ps(w10, tw), w01,
                   _mm512_mul_ps(w01, tw), w11, _mm512_mul_ps(w11, tw));
@@ -135,8 +135,9 @@ inline int64_t splat_events(float* __restrict scratch, const float* qx, const fl
 }
 
 // The flow-gradient scatter of the sorted events [m, end) of one step (see scatter_map in cm_cpu.cpp), 16 at
-// a time: sample points (sx, sy), gradients (gu, gv); masked events add exact zeros (the scalar loop skips
-// them; adding +0 to a sum that started at +0 changes no bit). Returns the first event not done.
+// a time: sample points (sx, sy), gradients (gu, gv); masked events add exact zeros, their weights and
+// gradients both selected away (the scalar loop skips them; adding +0 to a sum that started at +0 changes no
+// bit). Returns the first event not done.
 inline int64_t scatter_events(float* __restrict scratch, const float* sx, const float* sy, const float* gu,
                               const float* gv, const int32_t* plane, const uint8_t* alive, const Dims& d,
                               int32_t map_stride, int64_t m, int64_t end) {
@@ -147,10 +148,12 @@ inline int64_t scatter_events(float* __restrict scratch, const float* sx, const 
     const __mmask16 live = nonzero_bytes(alive + m);
     const __m512 fu = _mm512_maskz_mov_ps(live, _mm512_loadu_ps(gu + m));
     const __m512 fv = _mm512_maskz_mov_ps(live, _mm512_loadu_ps(gv + m));
+    const __m512 w00 = _mm512_maskz_mov_ps(live, c.w00), w10 = _mm512_maskz_mov_ps(live, c.w10);
+    const __m512 w01 = _mm512_maskz_mov_ps(live, c.w01), w11 = _mm512_maskz_mov_ps(live, c.w11);
     const __m512i mo = _mm512_mullo_epi32(_mm512_srai_epi32(_mm512_loadu_si512(plane + m), 1), ms);
-    add_cell_rows(scratch, corner_offsets(c, mo, d), rs, _mm512_mul_ps(c.w00, fu), _mm512_mul_ps(c.w00, fv),
-                  _mm512_mul_ps(c.w10, fu), _mm512_mul_ps(c.w10, fv), _mm512_mul_ps(c.w01, fu),
-                  _mm512_mul_ps(c.w01, fv), _mm512_mul_ps(c.w11, fu), _mm512_mul_ps(c.w11, fv));
+    add_cell_rows(scratch, corner_offsets(c, mo, d), rs, _mm512_mul_ps(w00, fu), _mm512_mul_ps(w00, fv),
+                  _mm512_mul_ps(w10, fu), _mm512_mul_ps(w10, fv), _mm512_mul_ps(w01, fu), _mm512_mul_ps(w01, fv),
+                  _mm512_mul_ps(w11, fu), _mm512_mul_ps(w11, fv));
   }
   return m;
 }

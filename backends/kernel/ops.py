@@ -1,17 +1,19 @@
 """torch custom ops ``evdepth::warp_splat`` and ``evdepth::warp_splat_backward`` (DESIGN.md §3).
 
-``warp_splat(xy, z, bin, p, batch, flows, base, grain, linear) -> (iwe, iwt, positions, valid)``:
+``warp_splat(xy, z, bin, p, batch, flows, base, grain, linear) -> (iwe, iwt, positions, valid, order)``:
 
 - inputs as in DESIGN §3 (``xy`` (N, 2), ``z``/``p`` (N,) of flows' dtype, ``bin``/``batch`` (N,) int64,
   ``flows`` (B, T, 2, H, W) float32/float64 in px/bin), ``base`` >= 1, ``grain`` the fewest events per CPU
   task (it does not change the results, which are bit-identical for any grain and thread count), ``linear``
   the motion model (False: iterative, True: linear);
 - outputs ``iwe``, ``iwt`` (B, 2, T+1, H, W), differentiable w.r.t. ``flows``; ``positions`` ((T+1) * N * 2
-  values, shape (T+1, N, 2)) and ``valid`` (N,) bool (False: masked or starting outside) are saved for the
-  analytic backward and are not differentiable. ``positions`` is each device op's own state for its backward:
-  the CUDA op stores event n's (x, y) at reference r in ``positions[r, n]``; the CPU op stores, per reference,
-  a row of x and a row of y of its events in its processing order (sorted by bin and row band, see
-  ``cm_cpu.cpp``). Zero for masked events in both.
+  values, shape (T+1, N, 2)), ``valid`` (N,) bool (False: masked or starting outside) and ``order`` (int32)
+  are saved for the analytic backward and are not differentiable. ``positions`` and ``order`` are each device
+  op's own state for its backward: the CUDA op stores event n's (x, y) at reference r in ``positions[r, n]``
+  (zero for masked events) and needs no order (``order`` is empty); the CPU op stores, per reference, a row of
+  x and a row of y of its events in its processing order, and in ``order`` (N + T + 1 values) that order, the
+  events sorted by bin and row band, then the bin offsets, so that its backward does not sort again (see
+  ``cm_cpu.cpp``).
 
 The implementation runs the C++ op for CPU tensors and the CUDA op for CUDA tensors; each is compiled on
 first use (see :mod:`evdepth.backends.kernel.loader`). Fake kernels give the output shapes, so the ops
@@ -47,11 +49,19 @@ def warp_splat(
     base: int,
     grain: int,
     linear: bool,
-) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
     ext = _extension(flows)
     args = [t.contiguous() for t in (xy, z, bin, p, batch, flows)]
-    iwe, iwt, positions, valid = ext.forward(*args, base, grain, linear)
-    return iwe, iwt, positions, valid
+    if flows.device.type == "cuda":
+        iwe, iwt, positions, valid = ext.forward(*args, base, grain, linear)
+        return iwe, iwt, positions, valid, _no_order(flows)
+    iwe, iwt, positions, valid, order = ext.forward(*args, base, grain, linear)
+    return iwe, iwt, positions, valid, order
+
+
+def _no_order(flows: Tensor) -> Tensor:
+    """The CUDA op's ``order`` output: empty (its backward works event by event)."""
+    return flows.new_empty((0,), dtype=torch.int32)
 
 
 @warp_splat.register_fake
@@ -59,11 +69,13 @@ def _warp_splat_fake(xy, z, bin, p, batch, flows, base, grain, linear):
     num_windows, num_bins, _, height, width = flows.shape
     image = (num_windows, 2, num_bins + 1, height, width)
     n = xy.shape[0]
+    cpu_order = (n + num_bins + 1,)  # the sorted events, then the bin offsets (module docstring)
     return (
         flows.new_empty(image),
         flows.new_empty(image),
         flows.new_empty((num_bins + 1, n, 2)),
         flows.new_empty((n,), dtype=torch.bool),
+        _no_order(flows) if flows.device.type == "cuda" else flows.new_empty(cpu_order, dtype=torch.int32),
     )
 
 
@@ -79,34 +91,37 @@ def warp_splat_backward(
     flows: Tensor,
     positions: Tensor,
     valid: Tensor,
+    order: Tensor,
     base: int,
     grain: int,
     linear: bool,
 ) -> Tensor:
     ext = _extension(flows)
     args = [t.contiguous() for t in (grad_iwe, grad_iwt, xy, z, bin, p, batch, flows, positions, valid)]
-    return ext.backward(*args, base, grain, linear)
+    if flows.device.type == "cuda":
+        return ext.backward(*args, base, grain, linear)
+    return ext.backward(*args, order.contiguous(), base, grain, linear)
 
 
 @warp_splat_backward.register_fake
-def _warp_splat_backward_fake(grad_iwe, grad_iwt, xy, z, bin, p, batch, flows, positions, valid, base, grain,
-                              linear):
+def _warp_splat_backward_fake(grad_iwe, grad_iwt, xy, z, bin, p, batch, flows, positions, valid, order, base,
+                              grain, linear):
     return flows.new_empty(flows.shape)
 
 
 def _setup_context(ctx, inputs, output) -> None:
     xy, z, bin, p, batch, flows, base, grain, linear = inputs
-    _, _, positions, valid = output
-    ctx.save_for_backward(xy, z, bin, p, batch, flows, positions, valid)
+    _, _, positions, valid, order = output
+    ctx.save_for_backward(xy, z, bin, p, batch, flows, positions, valid, order)
     ctx.base, ctx.grain, ctx.linear = base, grain, linear
-    ctx.mark_non_differentiable(positions, valid)
+    ctx.mark_non_differentiable(positions, valid, order)
     # No zero-filled gradients for the non-differentiable outputs: positions alone is (T+1) * N * 2 values,
     # and filling them measured 1.5 ms of a 15 ms step at 10k events per bin.
     ctx.set_materialize_grads(False)
 
 
-def _backward(ctx, grad_iwe, grad_iwt, grad_positions, grad_valid):
-    xy, z, bin, p, batch, flows, positions, valid = ctx.saved_tensors
+def _backward(ctx, grad_iwe, grad_iwt, grad_positions, grad_valid, grad_order):
+    xy, z, bin, p, batch, flows, positions, valid, order = ctx.saved_tensors
     grad_flows = None
     if ctx.needs_input_grad[5]:
         image = (flows.shape[0], 2, flows.shape[1] + 1, flows.shape[3], flows.shape[4])
@@ -115,7 +130,8 @@ def _backward(ctx, grad_iwe, grad_iwt, grad_positions, grad_valid):
         if grad_iwt is None:
             grad_iwt = flows.new_zeros(image)
         grad_flows = warp_splat_backward(
-            grad_iwe, grad_iwt, xy, z, bin, p, batch, flows, positions, valid, ctx.base, ctx.grain, ctx.linear
+            grad_iwe, grad_iwt, xy, z, bin, p, batch, flows, positions, valid, order, ctx.base, ctx.grain,
+            ctx.linear,
         )
     return None, None, None, None, None, grad_flows, None, None, None
 

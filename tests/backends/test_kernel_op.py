@@ -107,7 +107,7 @@ def test_gradcheck_float64(kernel, motion, base):
     linear = motion == "linear"
 
     def images(f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        iwe, iwt, _, _ = kernel_ops.warp_splat(xy, z, bin, p, batch, f, base, 64, linear)
+        iwe, iwt, *_ = kernel_ops.warp_splat(xy, z, bin, p, batch, f, base, 64, linear)
         return iwe, iwt
 
     assert torch.autograd.gradcheck(images, (flows.requires_grad_(True),), eps=1e-6, atol=1e-7, rtol=1e-5)
@@ -133,11 +133,11 @@ def test_opcheck(kernel):
     for linear in (False, True):
         args = (xy, z, bin, p, batch, flows, 2, 64, linear)
         torch.library.opcheck(torch.ops.evdepth.warp_splat.default, args)
-        iwe, iwt, positions, valid = torch.ops.evdepth.warp_splat(xy, z, bin, p, batch, flows.detach(), 2, 64,
-                                                                  linear)
+        iwe, iwt, positions, valid, order = torch.ops.evdepth.warp_splat(xy, z, bin, p, batch, flows.detach(), 2,
+                                                                         64, linear)
         grads = (torch.randn_like(iwe), torch.randn_like(iwt))
         torch.library.opcheck(torch.ops.evdepth.warp_splat_backward.default,
-                              (*grads, xy, z, bin, p, batch, flows.detach(), positions, valid, 2, 64, linear))
+                              (*grads, xy, z, bin, p, batch, flows.detach(), positions, valid, order, 2, 64, linear))
 
 
 def test_saved_positions_and_mask(kernel):
@@ -150,8 +150,11 @@ def test_saved_positions_and_mask(kernel):
     p = torch.tensor([1.0, -1.0, 1.0, 1.0, 1.0], dtype=torch.float64)
     batch = torch.tensor([0, 0, 0, 0, 0])
     flows = torch.zeros(1, 2, 2, 6, 9, dtype=torch.float64)
-    iwe, iwt, positions, valid = kernel_ops.warp_splat(xy, z, bin, p, batch, flows, 2, 16, False)
+    iwe, iwt, positions, valid, order = kernel_ops.warp_splat(xy, z, bin, p, batch, flows, 2, 16, False)
     assert valid.tolist() == [True, True, False, False, True]  # x = W - 1 = 8 and x < 0 are outside
+    # The sort the backward reuses: sorted events (unselected ones last, in input order), then the offsets of
+    # bins 0, 1 and the end of the selected events.
+    assert order.dtype == torch.int32 and order.tolist() == [4, 0, 1, 2, 3, 0, 2, 3]
     assert positions.shape == (3, 5, 2)
     rows = positions.reshape(3, 2, 5)  # [r][x row, y row][sorted slot]
     # Sorted: bin 0 by row band of 4 rows (event 4 in rows 0-3, then event 0 in rows 4-7), then bin 1
@@ -269,3 +272,28 @@ def test_bad_inputs_raise_clear_errors(kernel):
     bad_batch[-1] = -1
     with pytest.raises(RuntimeError, match="batch index outside"):
         torch.ops.evdepth.warp_splat(xy, z, bin, p, bad_batch, flows, 2, 64, False)
+
+
+def test_backward_refuses_an_order_that_is_not_the_forwards(kernel):
+    """The backward reuses the forward's sort (`order`); an order from elsewhere is refused before any indexing
+    (event index or bin offsets out of range), not read out of bounds."""
+    xy, z, bin, p, batch, flows = interior_case(seed=5, dtype=torch.float32)
+    iwe, iwt, positions, valid, order = kernel_ops.warp_splat(xy, z, bin, p, batch, flows, 2, 64, False)
+    grads = (torch.ones_like(iwe), torch.ones_like(iwt))
+    n = xy.shape[0]
+
+    def backward(o):
+        return torch.ops.evdepth.warp_splat_backward(*grads, xy, z, bin, p, batch, flows, positions, valid, o, 2,
+                                                     64, False)
+
+    assert torch.isfinite(backward(order)).all()
+    bad_index = order.clone()
+    bad_index[0] = n + 7
+    with pytest.raises(RuntimeError, match="not the forward's order"):
+        backward(bad_index)
+    bad_offsets = order.clone()
+    bad_offsets[n + 1] = n + 1
+    with pytest.raises(RuntimeError, match="bin offsets are not the forward's"):
+        backward(bad_offsets)
+    with pytest.raises(RuntimeError, match=r"int32 \(N \+ T \+ 1,\)"):
+        backward(order[:-1])
