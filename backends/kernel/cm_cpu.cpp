@@ -347,14 +347,15 @@ template <bool START, typename S>
 void warp_steps(const S* __restrict flow, int32_t batch_stride, const int32_t* __restrict plane, const Dims d,
                 const S* __restrict sx, const S* __restrict sy, const S* __restrict z, S len, S* __restrict ox,
                 S* __restrict oy, uint8_t* __restrict alive, int64_t a, int64_t b) {
-  const int32_t W = static_cast<int32_t>(d.W), rs = 2 * W;
+  const int32_t W = static_cast<int32_t>(d.W);
+  const S* __restrict flow_v = flow + evdepth::plane_elems(d);
 #pragma omp simd
   for (int64_t m = a; m < b; ++m) {
     const S x = sx[m], y = sy[m];
     const evdepth::Cell<S> c = evdepth::cell_of(x, y, d);
-    const int32_t o = (plane[m] >> 1) * batch_stride + corner_offset(c, W, 2);
-    const S u = evdepth::bilinear(c, flow[o], flow[o + 2], flow[o + rs], flow[o + rs + 2]);
-    const S v = evdepth::bilinear(c, flow[o + 1], flow[o + 3], flow[o + rs + 1], flow[o + rs + 3]);
+    const int32_t o = (plane[m] >> 1) * batch_stride + corner_offset(c, W, 1);
+    const S u = evdepth::bilinear(c, flow[o], flow[o + 1], flow[o + W], flow[o + W + 1]);
+    const S v = evdepth::bilinear(c, flow_v[o], flow_v[o + 1], flow_v[o + W], flow_v[o + W + 1]);
     const S s = START ? len - z[m] : len;
     const S nx = x + s * u, ny = y + s * v;
     ox[m] = nx;
@@ -378,16 +379,17 @@ void warp_range(const SortedEvents<S>& ev, const S* flow, const Dims& d, bool li
       S* fu_p = fu.data() - a;
       S* fv_p = fv.data() - a;
       const S* map = flow + i * me;
-      const int32_t W = static_cast<int32_t>(d.W), rs = 2 * W;
+      const S* map_v = map + evdepth::plane_elems(d);
+      const int32_t W = static_cast<int32_t>(d.W);
       const int32_t* plane = ev.plane.get();
       const S* x = ev.x.get();
       const S* y = ev.y.get();
 #pragma omp simd
       for (int64_t m = a; m < b; ++m) {
         const evdepth::Cell<S> c = evdepth::cell_of(x[m], y[m], d);
-        const int32_t o = (plane[m] >> 1) * bs + corner_offset(c, W, 2);
-        fu_p[m] = evdepth::bilinear(c, map[o], map[o + 2], map[o + rs], map[o + rs + 2]);
-        fv_p[m] = evdepth::bilinear(c, map[o + 1], map[o + 3], map[o + rs + 1], map[o + rs + 3]);
+        const int32_t o = (plane[m] >> 1) * bs + corner_offset(c, W, 1);
+        fu_p[m] = evdepth::bilinear(c, map[o], map[o + 1], map[o + W], map[o + W + 1]);
+        fv_p[m] = evdepth::bilinear(c, map_v[o], map_v[o + 1], map_v[o + W], map_v[o + W + 1]);
       }
       for (int64_t r = 0; r <= T; ++r) {
         S* __restrict qx = px + r * PS;
@@ -489,7 +491,7 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
 template <typename S>
 struct AdjointInputs {
   const SortedEvents<S>& ev;
-  const S* flow;   // [b][j][y][x][2]
+  const S* flow;   // [b][j][k][y][x], the public layout (k = 0: u, 1: v)
   const S* giwe;   // d loss / d iwe, public layout
   const S* giwt;   // d loss / d iwt
   const S* px;     // positions rows [r][m]
@@ -523,13 +525,14 @@ void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __
   const Dims& d = in.d;
   const int64_t PS = in.ev.pos_stride, pe = evdepth::plane_elems(d), R = d.T + 1;
   const S inv_base = S(1) / S(d.base);
-  const int32_t W = static_cast<int32_t>(d.W), rs = 2 * W, ps = static_cast<int32_t>(R * pe);
+  const int32_t W = static_cast<int32_t>(d.W), ps = static_cast<int32_t>(R * pe);
   const int32_t ro = static_cast<int32_t>(r * pe), bs = static_cast<int32_t>(d.T * evdepth::map_elems(d));
   const S* __restrict qx = in.px + r * PS;
   const S* __restrict qy = in.py + r * PS;
   const S* __restrict giwe = in.giwe;
   const S* __restrict giwt = in.giwt;
   const S* __restrict map = in.flow + j * evdepth::map_elems(d);
+  const S* __restrict map_v = map + pe;
   const S* __restrict z = in.ev.z.get();
   const int32_t* __restrict plane = in.ev.plane.get();
 #pragma omp simd
@@ -548,10 +551,10 @@ void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __
     }
     if (!START) {
       const evdepth::Cell<S> f = evdepth::cell_of(sx[m], sy[m], d);
-      const int32_t q = (plane[m] >> 1) * bs + corner_offset(f, W, 2);
+      const int32_t q = (plane[m] >> 1) * bs + corner_offset(f, W, 1);
       S dudx, dudy, dvdx, dvdy;
-      evdepth::bilinear_gradient(f, map[q], map[q + 2], map[q + rs], map[q + rs + 2], dudx, dudy);
-      evdepth::bilinear_gradient(f, map[q + 1], map[q + 3], map[q + rs + 1], map[q + rs + 3], dvdx, dvdy);
+      evdepth::bilinear_gradient(f, map[q], map[q + 1], map[q + W], map[q + W + 1], dudx, dudy);
+      evdepth::bilinear_gradient(f, map_v[q], map_v[q + 1], map_v[q + W], map_v[q + W + 1], dvdx, dvdy);
       evdepth::propagate_adjoint(s, dudx, dudy, dvdx, dvdy, x, y);
     }
     ax[m] = x;
@@ -702,7 +705,6 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
   auto order = at::empty({n + T + 1}, flows.options().dtype(at::kInt));
   auto iwe = at::empty({B, 2, R, H, W}, flows.options());
   auto iwt = at::empty({B, 2, R, H, W}, flows.options());
-  const auto flow_l = flows.permute({0, 1, 3, 4, 2}).contiguous();  // [b][j][y][x][2]
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_forward_cpu", [&] {
     using S = scalar_t;
     SortedEvents<S> ev =
@@ -712,7 +714,7 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
     S* px = positions.data_ptr<S>();  // position rows (file comment)
     S* py = px + n;
     auto alive = buffer<uint8_t>(M);
-    const S* flow_p = flow_l.data_ptr<S>();
+    const S* flow_p = flows.data_ptr<S>();
     bool* valid_p = valid.data_ptr<bool>();
     at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) {
       warp_range(ev, flow_p, d, linear, m0, m1, px, py, alive.get());
@@ -759,7 +761,6 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
               "evdepth::warp_splat_backward: positions (T+1, N, 2) of flows' dtype and valid (N,) bool expected");
   const Dims d{T, H, W, base};
   auto grad_flows = at::empty({B, T, 2, H, W}, flows.options());
-  const auto flow_l = flows.permute({0, 1, 3, 4, 2}).contiguous();  // [b][j][y][x][2]
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_backward_cpu", [&] {
     using S = scalar_t;
     // The forward's order, its position rows and its mask.
@@ -776,7 +777,7 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
     // Per-step flow gradients G[j][m] of sorted live event m; only the active steps are written and read.
     auto gu = buffer<S>(T * M);
     auto gv = buffer<S>(T * M);
-    const AdjointInputs<S> in{ev, flow_l.data_ptr<S>(), grad_iwe.data_ptr<S>(), grad_iwt.data_ptr<S>(), px, py, d};
+    const AdjointInputs<S> in{ev, flows.data_ptr<S>(), grad_iwe.data_ptr<S>(), grad_iwt.data_ptr<S>(), px, py, d};
     at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) { adjoint_range(in, linear, m0, m1, gu.get(), gv.get()); });
     S* g_p = grad_flows.data_ptr<S>();
     at::parallel_for(0, T, M >= grain ? 1 : T, [&](int64_t j0, int64_t j1) {
