@@ -133,11 +133,11 @@ def test_opcheck(kernel):
     for linear in (False, True):
         args = (xy, z, bin, p, batch, flows, 2, 64, linear)
         torch.library.opcheck(torch.ops.evdepth.warp_splat.default, args)
-        iwe, iwt, positions, valid, order = torch.ops.evdepth.warp_splat(xy, z, bin, p, batch, flows.detach(), 2,
-                                                                         64, linear)
+        fixed = flows.detach()
+        iwe, iwt, *state = torch.ops.evdepth.warp_splat(xy, z, bin, p, batch, fixed, 2, 64, linear)
         grads = (torch.randn_like(iwe), torch.randn_like(iwt))
         torch.library.opcheck(torch.ops.evdepth.warp_splat_backward.default,
-                              (*grads, xy, z, bin, p, batch, flows.detach(), positions, valid, order, 2, 64, linear))
+                              (*grads, xy, z, bin, p, batch, fixed, *state, 2, 64, linear))
 
 
 def test_saved_positions_and_mask(kernel):
@@ -275,16 +275,16 @@ def test_bad_inputs_raise_clear_errors(kernel):
 
 
 def test_backward_refuses_an_order_that_is_not_the_forwards(kernel):
-    """The backward reuses the forward's sort (`order`); an order from elsewhere is refused before any indexing
-    (event index or bin offsets out of range), not read out of bounds."""
+    """The backward reuses the forward's sort (`order`); an order from elsewhere is refused before any
+    indexing (event index or bin offsets out of range), not read out of bounds."""
     xy, z, bin, p, batch, flows = interior_case(seed=5, dtype=torch.float32)
     iwe, iwt, positions, valid, order = kernel_ops.warp_splat(xy, z, bin, p, batch, flows, 2, 64, False)
     grads = (torch.ones_like(iwe), torch.ones_like(iwt))
     n = xy.shape[0]
 
     def backward(o):
-        return torch.ops.evdepth.warp_splat_backward(*grads, xy, z, bin, p, batch, flows, positions, valid, o, 2,
-                                                     64, False)
+        op = torch.ops.evdepth.warp_splat_backward
+        return op(*grads, xy, z, bin, p, batch, flows, positions, valid, o, 2, 64, False)
 
     assert torch.isfinite(backward(order)).all()
     bad_index = order.clone()
