@@ -5,8 +5,10 @@
 // bin offsets) for the backward, which only gathers the per-event arrays again. In that order the events
 // taking part in a warp step, a reference or a flow map form one contiguous range per bin, so every loop below
 // is branch-free over a range, reads compact per-event arrays (x, y, z, plane = batch * 2 + polarity: 16 bytes
-// an event) and is vectorised by the compiler (gathers for the flow and gradient samples; cm_event.h clamps
-// the bilinear cell so that masked events read valid memory, and their results are discarded).
+// an event) and is vectorised: the warp and adjoint loops by the compiler (gathers for the flow and gradient
+// samples), the splat and scatter by hand with AVX-512 where the build targets it (cm_cpu_simd.h; the
+// compiler leaves their read-modify-writes scalar). cm_event.h clamps the bilinear cell so that masked events
+// read valid memory; their results are discarded. The flows are read in their public layout.
 //
 // Saved positions: the (T+1, N, 2) `positions` output holds, for every reference r, a row of the x and then a
 // row of the y of the sorted events (element r * 2N + m and r * 2N + N + m for sorted event m; zero for the
@@ -19,7 +21,7 @@
 //                         through map j before map j + 1, so the map stays in cache), writing the position
 //                         rows and the mask;
 //            2. splat   — parallel over references r; each task splats every contributing live event into
-//                         interleaved [y][x][iwe, iwt] planes (a cell row is one vector read-modify-write),
+//                         interleaved [y][x][iwe, iwt] planes (a cell row is one 16-byte read-modify-write),
 //                         then copies them to the public layout;
 //   backward 1. adjoint — parallel over sorted event ranges; a range is reversed reference by reference,
 //                         writing each event's flow gradient per warp step, G[j][m] (2 scalars);

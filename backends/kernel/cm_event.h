@@ -4,8 +4,9 @@
 // are visited, and how additions are made (plain adds on the CPU, atomicAdd on the GPU).
 //
 // Layouts (row-major):
-//   flow     [b][j][y][x][2]   (u, v) of map j, pixels per bin — the op's one internal copy of the flows,
-//                              interleaved so that one bilinear sample reads two cache lines, not four
+//   flow     [b][j][y][x][2]   (u, v) of map j, pixels per bin — the CUDA op's one internal copy of the
+//                              flows, interleaved so that one bilinear sample reads two cache lines, not four
+//                              (the CPU op reads the public [b][j][k][y][x] layout: no copy per call)
 //   iwe, iwt [b][c][r][y][x]   the public output layout; a "plane" below is one [y][x] image
 //   gflow    [b][j][k][y][x]   the public gradient layout (k = 0: u, k = 1: v)
 //   pos      [r][n][2]         (CUDA) event n's (x, y) at reference r = 0..T, saved for the backward; the
