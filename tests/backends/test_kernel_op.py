@@ -297,3 +297,48 @@ def test_backward_refuses_an_order_that_is_not_the_forwards(kernel):
         backward(bad_offsets)
     with pytest.raises(RuntimeError, match=r"int32 \(N \+ T \+ 1,\)"):
         backward(order[:-1])
+
+
+# Forward and backward of the op on the speed-study inputs, with seeded gradients: run in this process (the
+# default build) and in a subprocess building without ISA flags (the scalar loops only).
+_SIMD_CASE = """
+import sys, torch
+from evdepth.backends.kernel import cpu_extension
+from evdepth.bench.inputs import synthetic_cm_inputs
+xy, z, b, p, w, flows = [t.detach() for t in synthetic_cm_inputs(777, batch_size=2, num_bins=6, height=40,
+                                                                    width=52).args()]
+ext = cpu_extension()
+iwe, iwt, positions, valid, order = ext.forward(xy, z, b, p, w, flows, 3, 64, False)
+g = torch.Generator().manual_seed(0)
+grads = [torch.randn(iwe.shape, generator=g) for _ in range(2)]
+grad = ext.backward(*grads, xy, z, b, p, w, flows, positions, valid, order, 3, 64, False)
+torch.save({"iwe": iwe, "iwt": iwt, "positions": positions, "valid": valid, "order": order, "grad": grad},
+           sys.argv[1])
+"""
+
+
+def test_avx512_loops_match_the_portable_build(kernel, tmp_path):
+    """The hand-written AVX-512 splat and scatter (cm_cpu_simd.h) compute bit for bit what the scalar loops
+    compute: a build without ISA flags (EVDEPTH_KERNEL_CFLAGS="", so scalar loops only) gives identical
+    images, saved state and gradient on a float32 case with two windows, masked events, padding and ranges
+    that are not multiples of 16 events."""
+    import os
+    import subprocess
+    import sys
+
+    from evdepth.backends.kernel import loader
+
+    cpuinfo = Path("/proc/cpuinfo")
+    if not cpuinfo.is_file() or " avx512f" not in cpuinfo.read_text():
+        pytest.skip("this CPU has no AVX-512: only the scalar loops are built")
+    if "-march=native" not in loader.isa_cflags():
+        pytest.skip(f"{loader.CFLAGS_ENV} is set: this process's build is not the AVX-512 one")
+    native, portable = tmp_path / "native.pt", tmp_path / "portable.pt"
+    env = dict(os.environ)
+    subprocess.run([sys.executable, "-c", _SIMD_CASE, str(native)], check=True, timeout=900, env=env)
+    env[loader.CFLAGS_ENV] = ""
+    subprocess.run([sys.executable, "-c", _SIMD_CASE, str(portable)], check=True, timeout=900, env=env)
+    a, b = torch.load(native), torch.load(portable)
+    assert bool(a["valid"].any()) and not bool(a["valid"].all())  # live and masked events both present
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
