@@ -49,6 +49,33 @@ def test_cm_loss_gradient_treats_the_pixel_count_as_constant():
     assert torch.isfinite(iwe.grad).all() and torch.isfinite(iwt.grad).all()
 
 
+def test_cm_loss_gradient_matches_autograd_of_the_formula_and_gradcheck():
+    """The hand-written backward against autograd through the plain formula of DESIGN §4 (an independent
+    reference) and a float64 gradcheck, on random images with empty pixels and per-reference weights; a
+    second derivative is refused rather than silently wrong."""
+    g = torch.Generator().manual_seed(3)
+    shape = (2, 2, 4, 5, 6)
+    iwe = torch.rand(shape, generator=g, dtype=torch.float64) * (torch.rand(shape, generator=g) > 0.3)
+    iwt = iwe * torch.rand(iwe.shape, generator=g, dtype=torch.float64)
+    weights = torch.rand(2, 4, generator=g, dtype=torch.float64)
+
+    def formula(e, t):
+        average = t / (e + EPS)
+        active = (e.detach().sum(dim=1) > 0).sum(dim=(-2, -1)).to(e.dtype)
+        return (average**2).sum(dim=(1, 3, 4)) / (active + EPS)
+
+    inputs = [iwe.clone().requires_grad_(True), iwt.clone().requires_grad_(True)]
+    got = torch.autograd.grad((cm_loss_per_reference(*inputs) * weights).sum(), inputs)
+    want = torch.autograd.grad((formula(*inputs) * weights).sum(), inputs)
+    for a, b in zip(got, want, strict=True):
+        assert torch.allclose(a, b, rtol=1e-12, atol=1e-15)
+    shifted = [(iwe + 0.5).requires_grad_(True), iwt.clone().requires_grad_(True)]  # away from the kinks
+    assert torch.autograd.gradcheck(lambda e, t: cm_loss_per_reference(e, t) * weights, shifted)
+    (first,) = torch.autograd.grad(cm_loss(*inputs), inputs[1], create_graph=True)
+    with pytest.raises(RuntimeError, match="differentiate twice|does not require grad"):
+        first.sum().backward()
+
+
 def test_cm_loss_rejects_bad_shapes():
     iwe, iwt = hand_images()
     with pytest.raises(EvdepthInputError, match="'iwe'"):

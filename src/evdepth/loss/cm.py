@@ -47,6 +47,7 @@ class _SquaredAverageTimestamps(torch.autograd.Function):
         return squares / count
 
     @staticmethod
+    @torch.autograd.function.once_differentiable  # a second derivative raises instead of being wrong
     def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None, None]:
         average, denominator, count = ctx.saved_tensors
         scale = (2 * grad / count)[:, None, :, None, None]  # (B, 1, T+1, 1, 1)
