@@ -597,7 +597,6 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
   std::vector<S> adjoint(static_cast<size_t>(2 * (m1 - m0)), S(0));
   S* ax = adjoint.data() - m0;  // d loss / d (x, y) of sorted event m at the current reference
   S* ay = adjoint.data() + (m1 - m0) - m0;
-  const S* z = ev.z.get();
   if (linear) {
     for (int64_t r = 0; r <= T; ++r) {
       for_bins(ev, T, r - d.base, r + d.base - 1, m0, m1,
