@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from evdepth.data.sequence import Sequence
+from evdepth.events.sequence import Sequence
 from evdepth.events.binning import bin_events
 from evdepth.events.types import Events
 

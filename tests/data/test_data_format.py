@@ -11,7 +11,7 @@ import pytest
 
 from evdepth.atomic import atomic_path, remove_temp_files
 from evdepth.data.format import FORMAT_VERSION, SequenceFile, write_sequence
-from evdepth.data.sequence import Sequence
+from evdepth.events.sequence import Sequence
 from evdepth.errors import EvdepthInputError
 from evdepth.events.types import BinIndex, Events
 

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from evdepth.data.format import write_sequence
-from evdepth.data.sequence import Sequence
+from evdepth.events.sequence import Sequence
 from evdepth.events.binning import bin_events
 from evdepth.events.types import Events
 from evdepth.geometry import flow_from_depth_pose

@@ -45,7 +45,7 @@ import evdepth
 from evdepth.atomic import atomic_path, remove_temp_files
 from evdepth.data.format import FORMAT_VERSION, SequenceFile, write_sequence
 from evdepth.data.processes import worker_context
-from evdepth.data.sequence import Sequence
+from evdepth.events.sequence import Sequence
 from evdepth.errors import EvdepthInputError, input_error
 
 SPLITS = ("train", "val", "test")

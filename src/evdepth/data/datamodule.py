@@ -29,14 +29,13 @@ from torch.utils.data import DataLoader, Dataset, get_worker_info
 from evdepth.data.cache import default_cache_root, ensure_dataset, plain_config, validate_dataset_config
 from evdepth.data.format import SequenceFile
 from evdepth.data.processes import worker_context
+from evdepth.checks import check_int
 from evdepth.errors import input_error
 from evdepth.events.augment import AugmentConfig, augment
 from evdepth.events.batch import EventBatch, collate_events
-from evdepth.events.clip import Clip, make_clip
-
-# GT a clip can carry (absolute camera poses are not part of a clip).
-CLIP_GT_FIELDS = ("depth", "rel_pose", "flow", "flow_bwd")
-
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
+from evdepth.events.clip import CLIP_EXTRA_FIELDS, Clip, make_clip
+from evdepth.events.sequence import CLIP_GT_FIELDS, ClipGroundTruth
 
 def check_gt_fields(source: str, fields: Sequence[str] | None, augment_cfg: AugmentConfig | None
                     ) -> tuple[str, ...]:
@@ -52,30 +51,25 @@ def check_gt_fields(source: str, fields: Sequence[str] | None, augment_cfg: Augm
     return fields
 
 
-def _check_int(source: str, name: str, value: object, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-        raise input_error(source, name, f"an integer >= {low}", repr(value))
-    return int(value)
-
-
 def check_slicing(slice_len: object, window: object, source: str = "data") -> tuple[int, int]:
     """Validate the slice length L and loss window T: positive integers with L a multiple of T."""
-    slice_len = _check_int(source, "slice_len", slice_len, 1)
-    window = _check_int(source, "window", window, 1)
+    slice_len = check_int(source, "slice_len", slice_len, low=1)
+    window = check_int(source, "window", window, low=1)
     if slice_len % window:
         raise input_error(source, "slice_len", f"a multiple of window={window} (bins)", slice_len)
     return slice_len, window
 
 
 @dataclass
-class ClipBatch:
+class ClipBatch(ClipGroundTruth):
     """B slices of L bins, stacked for lockstep training (B = batch, L = slice length, T = window).
 
     - ``frames`` (B, L, 2, H, W) float32: count frames (negative, positive);
     - ``K`` (B, 3, 3) float32: intrinsics (per slice: augmentation can mirror cx);
     - ``windows``: L / T :class:`EventBatch` values; ``windows[w]`` holds bins ``w T .. (w + 1) T - 1``
       of every slice (its ``bin`` index is relative to the window, ``batch`` is the slice index b);
-    - ``depth`` (B, L + 1, H, W) float32 [m, 0 = invalid], ``rel_pose`` (B, L, 6) float32,
+    - the GT fields of :class:`~evdepth.events.sequence.ClipGroundTruth` as tensors with a leading batch
+      axis, e.g. ``depth`` (B, L + 1, H, W) float32 [m, 0 = invalid], ``rel_pose`` (B, L, 6) float32,
       ``flow`` / ``flow_bwd`` (B, L, 2, H, W) float32 [px/bin]: GT when every slice has it, else None;
     - ``t_edges`` (B, L + 1) float64 [s]: bin edge times (None if the clips carry none).
     """
@@ -84,10 +78,6 @@ class ClipBatch:
     K: torch.Tensor
     windows: list[EventBatch]
     window: int
-    depth: torch.Tensor | None = None
-    rel_pose: torch.Tensor | None = None
-    flow: torch.Tensor | None = None
-    flow_bwd: torch.Tensor | None = None
     t_edges: torch.Tensor | None = None
 
     @property
@@ -108,7 +98,7 @@ class ClipBatch:
         return ClipBatch(**moved)
 
 
-def collate_clips(clips: Sequence[Clip], window: int, min_events: int = 10) -> ClipBatch:
+def collate_clips(clips: Sequence[Clip], window: int, min_events: int = MIN_EVENTS_PER_BIN) -> ClipBatch:
     """Stack B clips of equal length L into a :class:`ClipBatch` (``L % window == 0`` required).
 
     Args:
@@ -130,7 +120,7 @@ def collate_clips(clips: Sequence[Clip], window: int, min_events: int = 10) -> C
         "frames": torch.from_numpy(np.stack([c.frames for c in clips])),
         "K": torch.from_numpy(np.stack([c.K for c in clips]).astype(np.float32)),
     }
-    for name in (*CLIP_GT_FIELDS, "t_edges"):
+    for name in CLIP_EXTRA_FIELDS:
         present = [getattr(c, name) is not None for c in clips]
         if any(present) and not all(present):
             b = present.index(False)
@@ -167,14 +157,14 @@ class ClipDataset(Dataset):
         slice_len: int,
         random_slices: bool = False,
         augment_cfg: AugmentConfig | None = None,
-        min_events: int = 10,
+        min_events: int = MIN_EVENTS_PER_BIN,
         seed: int = 0,
         check: str = "full",
         gt_fields: Sequence[str] | None = None,
     ) -> None:
-        self.slice_len = _check_int("ClipDataset", "slice_len", slice_len, 1)
+        self.slice_len = check_int("ClipDataset", "slice_len", slice_len, low=1)
         self.gt_fields = check_gt_fields("ClipDataset", gt_fields, augment_cfg)
-        self.min_events = _check_int("ClipDataset", "min_events", min_events, 0)
+        self.min_events = check_int("ClipDataset", "min_events", min_events, low=0)
         self.random_slices = bool(random_slices)
         self.augment_cfg = augment_cfg
         self.seed = int(seed)
@@ -290,19 +280,19 @@ class EventDataModule(L.LightningDataModule):
             raise input_error("EventDataModule", "files_by_split/dataset", "exactly one of the two",
                               "both or none")
         self.slice_len, self.window = check_slicing(slice_len, window, "data")
-        self.batch_size = _check_int("data", "batch_size", batch_size, 1)
-        self.eval_batch_size = _check_int(
-            "data", "eval_batch_size", batch_size if eval_batch_size is None else eval_batch_size, 1
+        self.batch_size = check_int("data", "batch_size", batch_size, low=1)
+        self.eval_batch_size = check_int(
+            "data", "eval_batch_size", batch_size if eval_batch_size is None else eval_batch_size, low=1
         )
-        self.num_workers = _check_int("data", "num_workers", num_workers, 0)
-        self.generate_workers = _check_int("data", "generate_workers", generate_workers, 0)
+        self.num_workers = check_int("data", "num_workers", num_workers, low=0)
+        self.generate_workers = check_int("data", "generate_workers", generate_workers, low=0)
         self.augment_cfg = _augment_config(augment)
         self.train_gt = check_gt_fields("data", train_gt, self.augment_cfg)
         self.eval_gt = check_gt_fields("data", eval_gt, None)
         self.dataset_cfg = None if dataset is None else validate_dataset_config(dataset)
         if min_events is None:
-            min_events = 10 if self.dataset_cfg is None else self.dataset_cfg["min_events_per_bin"]
-        self.min_events = _check_int("data", "min_events", min_events, 0)
+            min_events = MIN_EVENTS_PER_BIN if self.dataset_cfg is None else self.dataset_cfg["min_events_per_bin"]
+        self.min_events = check_int("data", "min_events", min_events, low=0)
         self.seed = int(seed)
         self.check = check or ("full" if dataset is None else "index")
         self.cache_root = cache_root if cache_root is not None else default_cache_root()

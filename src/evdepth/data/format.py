@@ -24,25 +24,21 @@ path                         dtype, shape           meaning
 
 Root attributes: ``format_version`` (int), ``height``, ``width`` (int, pixels) and ``provenance``
 (JSON text of :attr:`Sequence.attrs`: source, generator config, seed, software version, ...).
-The conventions of every field are those of :class:`evdepth.data.sequence.Sequence`.
+The conventions of every field are those of :class:`evdepth.events.sequence.Sequence`.
 
 Storage: event arrays are chunked along N (``EVENT_CHUNK`` events per chunk) and GT maps one chunk
 per bin edge / bin, so reading a window touches only the chunks it needs. Compression is off by
-default. Measured with ``jobs/bench_data.py --compression`` on 4 simulated 128x160 sequences (2 s,
-0.54 M events and 100 bins each): files of 48.9 / 46.7 / 39.6 MB without / with LZF / with gzip (GT
-flows and depth are most of it; float coordinates and timestamps hardly compress), and 10-bin window
-reads (55 k events) of 127 / 120 / 117 us, equal within the noise of a loaded 2-core machine; on
-incompressible random events LZF reads were 3x slower (875 vs 2776 us). A <= 20 % smaller file is not
-worth that risk, so ``write_sequence(..., compression="lzf" | "gzip")`` is an opt-in.
+default: LZF and gzip make files of simulated sequences only slightly smaller (GT maps dominate; float
+coordinates and timestamps hardly compress) and slow the reads of incompressible events, so
+``write_sequence(..., compression="lzf" | "gzip")`` is an opt-in (figures: docs/benchmarks.md).
 
 Validation: opening a :class:`SequenceFile` checks, with errors naming the file, the field and what was
 expected, that the file is readable HDF5, that every group / dataset / attribute exists with the right
 dtype and shape, the format version, the bin index (monotone offsets matching the event count, sorted
 edges) and that the sequence is not empty. By default (``check="full"``) it also scans the event
 arrays in chunks: sorted finite timestamps, every event inside its bin's time span, coordinates inside
-the sensor and polarity in {-1, +1}. The scan reads 21 bytes per event, about 40 ms per million
-events on the (loaded) 2-core development machine (``jobs/bench_data.py``: ``open_full``), cheap against
-generating or training on them, so it is on by default; ``check="index"`` (a few ms per file) skips
+the sensor and polarity in {-1, +1}. The scan reads 21 bytes per event, cheap against generating or
+training on them (``jobs/bench_data.py``: ``open_full``), so it is on by default; ``check="index"`` skips
 it for files already validated, e.g. those :func:`write_sequence` wrote (it runs the same checks).
 GT maps are checked for finite (and, for depth, non-negative) values when read.
 """
@@ -58,8 +54,9 @@ import h5py
 import numpy as np
 
 from evdepth.atomic import atomic_path
-from evdepth.data.sequence import Sequence
+from evdepth.checks import check_int
 from evdepth.errors import EvdepthInputError, input_error
+from evdepth.events.sequence import GT_FIELDS, GT_SPECS, Sequence, gt_values
 from evdepth.events.types import BinIndex, Events
 
 FORMAT_VERSION = 1
@@ -70,29 +67,9 @@ EVENT_CHUNK = 1 << 16
 SCAN_CHUNK = 1 << 22
 
 _EVENT_FIELDS = {"t": np.float64, "x": np.float32, "y": np.float32, "p": np.int8}
-_GT_DTYPES = {
-    "depth": np.float32,
-    "rel_pose": np.float32,
-    "cam_pose": np.float64,
-    "flow": np.float32,
-    "flow_bwd": np.float32,
-}
-GT_FIELDS = tuple(_GT_DTYPES)
-# GT maps stored one HDF5 chunk per bin edge / bin, so that a window reads only its own frames.
-_PER_FRAME_GT = ("depth", "flow", "flow_bwd")
 _COMPRESSIONS = (None, "lzf", "gzip")
 # h5py handles a forked child inherited from its parent (see SequenceFile._h5); never used again.
 _INHERITED_HANDLES: list[h5py.File] = []
-
-
-def _gt_shape(name: str, n_bins: int, height: int, width: int) -> tuple[int, ...]:
-    return {
-        "depth": (n_bins + 1, height, width),
-        "rel_pose": (n_bins, 6),
-        "cam_pose": (n_bins + 1, 4, 4),
-        "flow": (n_bins, 2, height, width),
-        "flow_bwd": (n_bins, 2, height, width),
-    }[name]
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -187,10 +164,7 @@ def _check_gt_values(source: str, name: str, values: np.ndarray, first: int) -> 
 
 
 def _check_size(source: str, height: object, width: object, prefix: str = "") -> tuple[int, int]:
-    for name, v in (("height", height), ("width", width)):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-            raise input_error(source, prefix + name, "a positive integer number of pixels", v)
-    return int(height), int(width)
+    return check_int(source, prefix + "height", height, low=1), check_int(source, prefix + "width", width, low=1)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -227,12 +201,10 @@ def write_sequence(path: str | os.PathLike, seq: Sequence, compression: str | No
     if K.shape != (3, 3) or not np.all(np.isfinite(K)):
         raise input_error(source, "calib/K", "a finite (3, 3) intrinsics matrix", f"shape {K.shape}")
     gt = {}
-    for name, dtype in _GT_DTYPES.items():
-        value = getattr(seq, name)
-        if value is None:
-            continue
-        value = np.asarray(value, dtype=dtype)
-        expected = _gt_shape(name, bins.n_bins, height, width)
+    for name, value in gt_values(seq).items():
+        spec = GT_SPECS[name]
+        value = np.asarray(value, dtype=spec.dtype)
+        expected = spec.shape(bins.n_bins, height, width)
         if value.shape != expected:
             raise input_error(source, f"gt/{name}", f"shape {expected}", value.shape)
         _check_gt_values(source, name, value, 0)
@@ -259,7 +231,8 @@ def write_sequence(path: str | os.PathLike, seq: Sequence, compression: str | No
         if gt:
             g = f.create_group("gt")
             for name, value in gt.items():
-                chunks = (1, *value.shape[1:]) if name in _PER_FRAME_GT else None
+                # GT maps: one chunk per bin edge / bin, so that a window reads only its own frames.
+                chunks = (1, *value.shape[1:]) if GT_SPECS[name].is_map else None
                 g.create_dataset(name, data=value, chunks=chunks, **(opts if chunks else {}))
     return path
 
@@ -333,7 +306,7 @@ class SequenceFile:
         ok = False
         try:
             version = self._attr(f, "format_version")
-            if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
+            if isinstance(version, bool) or version != FORMAT_VERSION:
                 raise input_error(source, "attrs/format_version", f"format version {FORMAT_VERSION}",
                                   f"{version!r} (unknown format version)")
             self.height, self.width = _check_size(source, self._attr(f, "height"), self._attr(f, "width"),
@@ -357,7 +330,8 @@ class SequenceFile:
                 raise input_error(source, "calib/K", "finite intrinsics", "NaN or inf")
             present = [k for k in GT_FIELDS if "gt" in f and k in f["gt"]]
             for k in present:
-                self._dataset(f, f"gt/{k}", _GT_DTYPES[k], _gt_shape(k, self.n_bins, self.height, self.width))
+                spec = GT_SPECS[k]
+                self._dataset(f, f"gt/{k}", spec.dtype, spec.shape(self.n_bins, self.height, self.width))
             self.gt_fields: tuple[str, ...] = tuple(present)
             if check == "full":
                 _scan_events(source, ev["t"], ev["x"], ev["y"], ev["p"], self.offsets, self.t_edges,
@@ -452,8 +426,7 @@ class SequenceFile:
             raise input_error(str(self.path), "gt", f"GT fields among {list(GT_FIELDS)}", unknown)
         out = {}
         for name in self.gt_fields if fields is None else [k for k in self.gt_fields if k in fields]:
-            per_edge = name in ("depth", "cam_pose")
-            value = self._read(f"gt/{name}", slice(start, stop + 1 if per_edge else stop))
+            value = self._read(f"gt/{name}", slice(start, GT_SPECS[name].stop(stop)))
             _check_gt_values(str(self.path), name, value, start)
             out[name] = value
         return out

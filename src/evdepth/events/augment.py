@@ -29,12 +29,9 @@ def _copy(a: np.ndarray | None) -> np.ndarray | None:
 
 def flip_polarity(clip: Clip) -> Clip:
     """Negate every polarity (p -> -p) and swap the two frame channels. An involution."""
-    return Clip(
+    return clip.copy_with(
         events=[Events(ev.t.copy(), ev.x.copy(), ev.y.copy(), -ev.p) for ev in clip.events],
         frames=clip.frames[:, ::-1].copy(),
-        K=clip.K.copy(), height=clip.height, width=clip.width,
-        depth=_copy(clip.depth), rel_pose=_copy(clip.rel_pose), flow=_copy(clip.flow),
-        flow_bwd=_copy(clip.flow_bwd), t_edges=_copy(clip.t_edges),
     )
 
 
@@ -66,16 +63,15 @@ def flip_left_right(clip: Clip) -> Clip:
     rel_pose = _copy(clip.rel_pose)
     if rel_pose is not None:
         rel_pose[:, _MIRRORED_POSE_COMPONENTS] *= -1.0
-    return Clip(
+    return clip.copy_with(
         events=[
             Events(ev.t.copy(), (w1 - ev.x.astype(np.float64)).astype(np.float32), ev.y.copy(), ev.p.copy())
             for ev in clip.events
         ],
         frames=clip.frames[..., ::-1].copy(),
-        K=K, height=clip.height, width=clip.width,
+        K=K,
         depth=None if clip.depth is None else clip.depth[..., ::-1].copy(),
         rel_pose=rel_pose, flow=_mirror_flow(clip.flow), flow_bwd=_mirror_flow(clip.flow_bwd),
-        t_edges=_copy(clip.t_edges),
     )
 
 
@@ -205,11 +201,4 @@ def augment(clip: Clip, cfg: AugmentConfig, rng: np.random.Generator) -> Clip:
         out = flip_left_right(out)
     if u[2] < cfg.time_reversal:
         out = reverse_time(out)
-    if out is clip:
-        out = Clip(
-            events=[Events(ev.t.copy(), ev.x.copy(), ev.y.copy(), ev.p.copy()) for ev in clip.events],
-            frames=clip.frames.copy(), K=clip.K.copy(), height=clip.height, width=clip.width,
-            depth=_copy(clip.depth), rel_pose=_copy(clip.rel_pose), flow=_copy(clip.flow),
-            flow_bwd=_copy(clip.flow_bwd), t_edges=_copy(clip.t_edges),
-        )
-    return out
+    return clip.copy_with() if out is clip else out

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from evdepth.errors import input_error
-from evdepth.events.bin_time import is_empty_bin, normalised_time
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN, is_empty_bin, normalised_time
 from evdepth.events.types import Events
 
 
@@ -71,7 +71,7 @@ class EventBatch:
 
 
 def collate_events(
-    windows: Sequence[Sequence[Events]], min_events: int = 10, dtype: torch.dtype = torch.float32
+    windows: Sequence[Sequence[Events]], min_events: int = MIN_EVENTS_PER_BIN, dtype: torch.dtype = torch.float32
 ) -> EventBatch:
     """Flatten B windows of T bins into one :class:`EventBatch`.
 

@@ -12,13 +12,16 @@ import numpy as np
 
 from evdepth.errors import input_error
 
+#: The default empty-bin threshold of docs/design.md §2: a bin with fewer events is empty.
+MIN_EVENTS_PER_BIN = 10
 
-def is_empty_bin(t: np.ndarray, min_events: int = 10) -> bool:
+
+def is_empty_bin(t: np.ndarray, min_events: int = MIN_EVENTS_PER_BIN) -> bool:
     """Whether a bin with timestamps ``t`` is empty under the rule of DESIGN.md §2.
 
     Args:
         t: (N,) timestamps of the bin's events in seconds, sorted non-decreasing.
-        min_events: a bin with fewer events than this is empty (default 10, DESIGN.md §2).
+        min_events: a bin with fewer events than this is empty (docs/design.md §2).
 
     Returns:
         True if ``N < min_events`` or ``t_last == t_first`` (which includes N <= 1).

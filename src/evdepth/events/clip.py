@@ -6,30 +6,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evdepth.checks import check_array
 from evdepth.errors import input_error
-from evdepth.events.bin_time import is_empty_bin
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN, is_empty_bin
 from evdepth.events.frames import count_frame
+from evdepth.events.sequence import CLIP_GT_FIELDS, ClipGroundTruth, gt_specs, gt_values
 from evdepth.events.types import Events
 
-GT_FIELDS = ("depth", "rel_pose", "flow", "flow_bwd", "t_edges")
+#: What ``make_clip`` accepts besides the events: the clip GT fields and the bin edge times.
+CLIP_EXTRA_FIELDS = (*CLIP_GT_FIELDS, "t_edges")
 
 
 @dataclass
-class Clip:
+class Clip(ClipGroundTruth):
     """L consecutive bins of one sequence, as read for training.
 
-    Shapes (L = number of bins, H x W = sensor size in pixels); conventions as in
-    :class:`evdepth.data.sequence.Sequence` (DESIGN.md §2 and §5):
+    Shapes (L = number of bins, H x W = sensor size in pixels); the GT fields (``depth``, ``rel_pose``,
+    ``flow``, ``flow_bwd``, optional) are those of :class:`~evdepth.events.sequence.ClipGroundTruth`
+    with n = L (docs/design.md §2 and §5):
 
     - ``events``: length-L list, the raw events of each bin (t in seconds, sorted);
     - ``frames`` (L, 2, H, W) float32: count frames (negative, positive); zero for empty bins;
     - ``K`` (3, 3) float64: pinhole intrinsics in pixels;
-    - ``depth`` (L+1, H, W) float32: GT z-depth in metres at the L+1 bin edges, 0 = invalid;
-    - ``rel_pose`` (L, 6) float32: per bin j, (axis-angle omega [rad], translation t [m]) of the
-      rigid motion mapping a point in the camera frame at edge j+1 into the frame at edge j;
-    - ``flow`` (L, 2, H, W) float32: forward GT flow of bin j (grid at edge j, to edge j+1), (u, v),
-      pixels per bin;
-    - ``flow_bwd`` (L, 2, H, W) float32: backward GT flow of bin j (grid at edge j+1, to edge j);
     - ``t_edges`` (L+1,) float64: bin edge times in seconds, non-decreasing (a bin has zero
       duration only if more events than the bin cap share one timestamp, see ``bin_events``).
 
@@ -41,10 +39,6 @@ class Clip:
     K: np.ndarray
     height: int
     width: int
-    depth: np.ndarray | None = None
-    rel_pose: np.ndarray | None = None
-    flow: np.ndarray | None = None
-    flow_bwd: np.ndarray | None = None
     t_edges: np.ndarray | None = None
 
     def __post_init__(self) -> None:
@@ -60,35 +54,58 @@ class Clip:
             if not isinstance(ev, Events):
                 raise input_error("clip", f"events[{j}]", "an Events value", type(ev).__name__)
         L, H, W = len(self.events), self.height, self.width
-        self.frames = _checked("frames", self.frames, (L, 2, H, W), np.float32)
-        self.K = _checked("K", self.K, (3, 3), np.float64)
+        self.frames = check_array("clip", "frames", self.frames, (L, 2, H, W), np.float32)
+        self.K = check_array("clip", "K", self.K, (3, 3), np.float64)
         if not np.all(np.isfinite(self.K)):
             raise input_error("clip", "K", "finite intrinsics", self.K.tolist())
-        shapes = {
-            "depth": ((L + 1, H, W), np.float32),
-            "rel_pose": ((L, 6), np.float32),
-            "flow": ((L, 2, H, W), np.float32),
-            "flow_bwd": ((L, 2, H, W), np.float32),
-            "t_edges": ((L + 1,), np.float64),
-        }
-        for name, (shape, dtype) in shapes.items():
-            value = getattr(self, name)
+        for spec in gt_specs(self):
+            value = getattr(self, spec.name)
             if value is not None:
-                setattr(self, name, _checked(name, value, shape, dtype))
-        if self.t_edges is not None and not np.all(np.diff(self.t_edges) >= 0):
-            raise input_error("clip", "t_edges", "non-decreasing bin edge times", self.t_edges.tolist())
+                setattr(self, spec.name, check_array("clip", spec.name, value, spec.shape(L, H, W), spec.dtype))
+        if self.t_edges is not None:
+            self.t_edges = check_array("clip", "t_edges", self.t_edges, (L + 1,), np.float64)
+            if not np.all(np.diff(self.t_edges) >= 0):
+                raise input_error("clip", "t_edges", "non-decreasing bin edge times", self.t_edges.tolist())
 
     @property
     def n_bins(self) -> int:
         """L, the number of bins."""
         return len(self.events)
 
+    def copy_with(self, **changes: object) -> Clip:
+        """A new clip with ``changes`` applied and every other array (events included) copied."""
+        values: dict[str, object] = {
+            "events": [Events(ev.t.copy(), ev.x.copy(), ev.y.copy(), ev.p.copy()) for ev in self.events],
+            "frames": self.frames.copy(),
+            "K": self.K.copy(),
+            "height": self.height,
+            "width": self.width,
+            "t_edges": None if self.t_edges is None else self.t_edges.copy(),
+        }
+        values |= {name: value.copy() for name, value in gt_values(self).items()}
+        return Clip(**(values | changes))
 
-def _checked(name: str, value: object, shape: tuple[int, ...], dtype: type) -> np.ndarray:
-    arr = np.asarray(value, dtype=dtype)
-    if arr.shape != shape:
-        raise input_error("clip", name, f"shape {shape}", arr.shape)
-    return arr
+
+def _check_bin_events(j: int, ev: Events, previous_last: float | None, t_edges: np.ndarray | None) -> None:
+    """The time checks of bin j of :func:`make_clip` (coordinates and polarity: :func:`count_frame`)."""
+    source = f"make_clip: events[{j}]"
+    n = len(ev)
+    for name in ("x", "y", "p"):
+        if getattr(ev, name).shape != (n,):
+            raise input_error(source, name, f"shape ({n},) like 't'", getattr(ev, name).shape)
+    if n == 0:
+        return
+    if not np.all(np.isfinite(ev.t)):
+        raise input_error(source, "t", "finite timestamps", "NaN or inf")
+    if np.any(np.diff(ev.t) < 0):
+        raise input_error(source, "t", "timestamps sorted non-decreasing", "unsorted timestamps")
+    if previous_last is not None and ev.t[0] < previous_last:
+        raise input_error(source, "t", f"times after the previous bin's last event t={previous_last!r}", ev.t[0])
+    if t_edges is not None and (ev.t[0] < t_edges[j] or ev.t[-1] > t_edges[j + 1]):
+        raise input_error(
+            source, "t", f"times within t_edges [{t_edges[j]!r}, {t_edges[j + 1]!r}]",
+            f"[{ev.t[0]!r}, {ev.t[-1]!r}]",
+        )
 
 
 def make_clip(
@@ -96,7 +113,9 @@ def make_clip(
     K: np.ndarray,
     height: int,
     width: int,
-    min_events: int = 10,
+    min_events: int = MIN_EVENTS_PER_BIN,
+    *,
+    check_events: bool = True,
     **gt: np.ndarray | None,
 ) -> Clip:
     """Build a :class:`Clip` from the raw events of L consecutive bins.
@@ -105,22 +124,24 @@ def make_clip(
     (:func:`~evdepth.events.bin_time.is_empty_bin` with ``min_events``). The events of empty bins are
     kept in ``Clip.events`` unchanged (consumers apply the same rule).
 
-    Checks, naming the bin and field: every bin's timestamps are finite and sorted, bins follow one
-    another in time (no event of bin j is later than an event of bin j+1), polarity is +-1 and
-    coordinates lie on the sensor (see :func:`count_frame`), and, if ``t_edges`` is given, the events
-    of bin j lie within [t_edges[j], t_edges[j+1]].
+    Checks (``check_events``), naming the bin and field: every bin's timestamps are finite and sorted, bins
+    follow one another in time (no event of bin j is later than an event of bin j+1) and, if ``t_edges`` is
+    given, the events of bin j lie within [t_edges[j], t_edges[j+1]]. Events read from a sequence file were
+    validated when the file was opened or written, so the clip reader turns these checks off. Polarity and
+    coordinates are always checked by :func:`count_frame` (they index the frame).
 
     Args:
         events_per_bin: length-L list of the events of each bin.
         K: (3, 3) intrinsics.
         height, width: sensor size in pixels.
-        min_events: empty-bin threshold (DESIGN.md §2).
+        min_events: empty-bin threshold (docs/design.md §2).
+        check_events: run the time checks above.
         **gt: optional ground truth, any of ``depth``, ``rel_pose``, ``flow``, ``flow_bwd``,
             ``t_edges`` with the shapes of :class:`Clip`.
     """
-    unknown = sorted(set(gt) - set(GT_FIELDS))
+    unknown = sorted(set(gt) - set(CLIP_EXTRA_FIELDS))
     if unknown:
-        raise input_error("make_clip", unknown[0], f"one of {', '.join(GT_FIELDS)}", repr(unknown[0]))
+        raise input_error("make_clip", unknown[0], f"one of {', '.join(CLIP_EXTRA_FIELDS)}", repr(unknown[0]))
     for name, value in (("height", height), ("width", width)):
         if int(value) != value or value < 1:
             raise input_error("make_clip", name, "a positive integer", value)
@@ -132,31 +153,15 @@ def make_clip(
         raise input_error("make_clip", "t_edges", f"shape ({len(events_per_bin) + 1},)", t_edges.shape)
     previous_last: float | None = None
     for j, ev in enumerate(events_per_bin):
-        source = f"make_clip: events[{j}]"
         if not isinstance(ev, Events):
             raise input_error("make_clip", f"events[{j}]", "an Events value", type(ev).__name__)
-        n = len(ev)
-        for name in ("x", "y", "p"):
-            if getattr(ev, name).shape != (n,):
-                raise input_error(source, name, f"shape ({n},) like 't'", getattr(ev, name).shape)
-        if n == 0:
+        if check_events:
+            _check_bin_events(j, ev, previous_last, t_edges)
+        if len(ev) == 0:
             continue
-        if not np.all(np.isfinite(ev.t)):
-            raise input_error(source, "t", "finite timestamps", "NaN or inf")
-        if np.any(np.diff(ev.t) < 0):
-            raise input_error(source, "t", "timestamps sorted non-decreasing", "unsorted timestamps")
-        if previous_last is not None and ev.t[0] < previous_last:
-            raise input_error(
-                source, "t", f"times after the previous bin's last event t={previous_last!r}", ev.t[0]
-            )
-        if t_edges is not None and (ev.t[0] < t_edges[j] or ev.t[-1] > t_edges[j + 1]):
-            raise input_error(
-                source, "t", f"times within t_edges [{t_edges[j]!r}, {t_edges[j + 1]!r}]",
-                f"[{ev.t[0]!r}, {ev.t[-1]!r}]",
-            )
         previous_last = float(ev.t[-1])
         # Counting every bin also validates its polarity and coordinates, empty or not.
-        frame = count_frame(ev.x, ev.y, ev.p, height, width, source=source)
+        frame = count_frame(ev.x, ev.y, ev.p, height, width, source=f"make_clip: events[{j}]")
         if not is_empty_bin(ev.t, min_events):
             frames[j] = frame
     return Clip(events=events_per_bin, frames=frames, K=K, height=height, width=width, **gt)

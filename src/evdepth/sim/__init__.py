@@ -1,7 +1,7 @@
 """The built-in synthetic event world: textured rooms and forests, smooth camera motion, ESIM events.
 
 ``simulate_sequence(cfg, height=..., width=..., duration=..., bin_duration=..., bin_cap=..., seed=...)``
-returns an :class:`evdepth.data.sequence.Sequence` with events and exact ground truth (depth, poses,
+returns an :class:`evdepth.events.sequence.Sequence` with events and exact ground truth (depth, poses,
 relative poses, forward/backward optical flow) at the actual bin edges. Modules, one concern each:
 ``config`` (SimConfig), ``camera`` (intrinsics, rays), ``rigid`` (poses), ``textures`` (procedural
 textures, mip-mapped sampling), ``scene`` (geometry, ray casting), ``render`` (images), ``trajectory``

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from evdepth.events.sequence import GroundTruth
 from evdepth.sim.camera import RayGrid
 from evdepth.sim.render import Renderer
 from evdepth.sim.rigid import invert_pose, pose_vectors, relative_poses
@@ -13,19 +12,6 @@ from evdepth.sim.trajectory import Trajectory
 
 # Points at or closer than this to the camera plane [m] have no defined projection (flow 0).
 _MIN_DEPTH = 1e-6
-
-
-@dataclass
-class GroundTruth:
-    """Shapes with n bins: depth (n + 1, H, W) float32 [m]; cam_pose (n + 1, 4, 4) float64;
-    rel_pose (n, 6) float32 (omega [rad], t [m]), camera at edge j + 1 -> camera at edge j;
-    flow, flow_bwd (n, 2, H, W) float32 [px per bin]."""
-
-    depth: np.ndarray
-    cam_pose: np.ndarray
-    rel_pose: np.ndarray
-    flow: np.ndarray
-    flow_bwd: np.ndarray
 
 
 def rigid_flow(depth: np.ndarray, transform: np.ndarray, grid: RayGrid, K: np.ndarray) -> np.ndarray:
@@ -53,7 +39,10 @@ def rigid_flow(depth: np.ndarray, transform: np.ndarray, grid: RayGrid, K: np.nd
 def ground_truth(
     renderer: Renderer, trajectory: Trajectory, K: np.ndarray, t_edges: np.ndarray
 ) -> GroundTruth:
-    """Ground truth at the actual bin edges ``t_edges`` (n + 1,) [s], rendered on the pixel-centre grid."""
+    """Ground truth at the actual bin edges ``t_edges`` (n + 1,) [s], rendered on the pixel-centre grid.
+
+    Every field of :class:`~evdepth.events.sequence.GroundTruth` is set, in its documented shape and dtype.
+    """
     grid = RayGrid.for_image(K, renderer.height, renderer.width, 1)
     cam_pose = np.array([trajectory.pose(float(t)) for t in t_edges])
     depth = np.array([renderer.depth(T, grid) for T in cam_pose], dtype=np.float32)

@@ -7,8 +7,8 @@ from dataclasses import asdict
 import numpy as np
 
 import evdepth
-from evdepth.data.sequence import Sequence
-from evdepth.errors import input_error
+from evdepth.events.sequence import Sequence, gt_values
+from evdepth.checks import check_int, check_positive
 from evdepth.events.binning import bin_events
 from evdepth.sim.camera import pinhole_intrinsics
 from evdepth.sim.config import SimConfig
@@ -50,17 +50,11 @@ def simulate_sequence(cfg: SimConfig, *, height: int, width: int, duration: floa
         seed: seed of the numpy Generator that draws everything random.
     """
     source = "simulate_sequence"
-    for name, value in (("height", height), ("width", width)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 2:
-            raise input_error(source, name, "an integer >= 2", value)
-    if not duration > 0:
-        raise input_error(source, "duration", "a positive number of seconds", duration)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise input_error(source, "seed", "a non-negative integer", seed)
-    if not bin_duration > 0:
-        raise input_error(source, "bin_duration", "a positive number of seconds", bin_duration)
-    if bin_cap is not None and (isinstance(bin_cap, bool) or int(bin_cap) != bin_cap or bin_cap < 1):
-        raise input_error(source, "bin_cap", "null or a positive integer", bin_cap)
+    height, width = check_int(source, "height", height, low=2), check_int(source, "width", width, low=2)
+    check_positive(source, "duration", duration)
+    seed = check_int(source, "seed", seed, low=0)
+    check_positive(source, "bin_duration", bin_duration)
+    check_int(source, "bin_cap", bin_cap, low=1, allow_none=True)
     renderer, trajectory, K, rng = build_world(cfg, height=height, width=width, duration=duration, seed=seed)
     events, stats = simulate_events(renderer, trajectory, cfg, duration, rng)
     bins = bin_events(events.t, bin_duration, bin_cap, t_start=0.0, t_end=duration, source=source)
@@ -72,11 +66,7 @@ def simulate_sequence(cfg: SimConfig, *, height: int, width: int, duration: floa
         K=K,
         height=height,
         width=width,
-        depth=gt.depth,
-        rel_pose=gt.rel_pose,
-        cam_pose=gt.cam_pose,
-        flow=gt.flow,
-        flow_bwd=gt.flow_bwd,
+        **gt_values(gt),
         attrs={
             "source": "synthetic",
             "sim_config": asdict(cfg),
