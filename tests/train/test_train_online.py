@@ -14,7 +14,8 @@ from evdepth.errors import EvdepthInputError
 from evdepth.train.checkpoints import latest_checkpoint, read_run_record
 from evdepth.train.components import dataset_files
 from evdepth.train.offline import OfflineSchedule
-from evdepth.train.online import EventStream, OnlineSchedule
+from evdepth.data.stream import EventStream
+from evdepth.train.online import OnlineSchedule
 from evdepth.train.runner import train
 
 

@@ -12,7 +12,7 @@ from evdepth.events.batch import EventBatch
 from evdepth.geometry import flow_from_depth_pose, make_intrinsics
 from evdepth.loss import cm_loss
 from evdepth.model import DepthPoseNet
-from evdepth.train.window_loss import window_loss, window_rsat
+from evdepth.loss.window import window_loss, window_rsat
 
 H, W, T = 40, 48, 4
 FX = 40.0

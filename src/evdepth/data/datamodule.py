@@ -27,6 +27,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, get_worker_info
 
 from evdepth.data.cache import default_cache_root, ensure_dataset, plain_config, validate_dataset_config
+from evdepth.data.clips import read_clip
 from evdepth.data.format import SequenceFile
 from evdepth.data.processes import worker_context
 from evdepth.checks import check_int
@@ -34,7 +35,7 @@ from evdepth.errors import input_error
 from evdepth.events.augment import AugmentConfig, augment
 from evdepth.events.batch import EventBatch, collate_events
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
-from evdepth.events.clip import CLIP_EXTRA_FIELDS, Clip, make_clip
+from evdepth.events.clip import CLIP_EXTRA_FIELDS, Clip
 from evdepth.events.sequence import CLIP_GT_FIELDS, ClipGroundTruth
 
 def check_gt_fields(source: str, fields: Sequence[str] | None, augment_cfg: AugmentConfig | None
@@ -205,10 +206,8 @@ class ClipDataset(Dataset):
 
     def __getitem__(self, index: int) -> Clip:
         f, start = self.slice_start(index)
-        sf, stop = self.files[f], start + self.slice_len
-        gt = sf.read_gt(start, stop, self.gt_fields)
-        clip = make_clip(sf.read_bins(start, stop), sf.K, sf.height, sf.width, self.min_events,
-                         t_edges=sf.t_edges[start : stop + 1], **gt)
+        clip = read_clip(self.files[f], start, start + self.slice_len, gt_fields=self.gt_fields,
+                         min_events=self.min_events)
         if self.augment_cfg is not None:
             clip = augment(clip, self.augment_cfg, self.rng())
         return clip

@@ -29,6 +29,9 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from evdepth.backends import CMBackend
+from evdepth.checks import check_int
+from evdepth.data.clips import read_clip
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
 from evdepth.eval.images import WindowPictures
@@ -42,9 +45,8 @@ from evdepth.eval.metrics import (
     median_scale,
 )
 from evdepth.events.batch import EventBatch, collate_events
-from evdepth.events.clip import make_clip
-from evdepth.geometry import flow_from_depth_pose
-from evdepth.loss import cm_loss, rsat
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
+from evdepth.loss.window import warp_window, window_cm, window_flows, window_rsat
 
 
 @dataclass
@@ -71,26 +73,12 @@ class EvalResult:
     counts: dict[str, int] = field(default_factory=dict)
 
 
-def _check_positive_int(name: str, value: object, allow_none: bool = False) -> int | None:
-    if value is None and allow_none:
-        return None
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise input_error("evaluate_sequences", name, "an integer >= 1" + (" or None" if allow_none else ""),
-                          repr(value))
-    return int(value)
-
-
-def _warp(backend: object, events: EventBatch, flows: torch.Tensor, base: int) -> tuple[torch.Tensor, ...]:
-    return backend.warp_splat(*events.cm_args(), flows, base)
-
-
-def _window_motion_figures(backend: object, events: EventBatch, flows: torch.Tensor, base: int
+def _window_motion_figures(backend: CMBackend, events: EventBatch, flows: torch.Tensor, base: int
                            ) -> dict[str, float]:
     """CM loss (with ``base``) and RSAT (base = T) of one window's flows (1, T, 2, H, W)."""
-    e = events
     return {
-        "cm_loss": float(cm_loss(*_warp(backend, e, flows, base))),
-        "rsat": float(rsat(e.xy, e.z, e.bin, e.p, e.batch, flows, backend).mean()),
+        "cm_loss": float(window_cm(flows, events, backend, base)),
+        "rsat": float(window_rsat(flows, events, backend).mean()),
     }
 
 
@@ -102,7 +90,7 @@ def _window_pictures(backend: object, events: EventBatch, frames: np.ndarray, fl
     ref = T // 2
 
     def iwe(f: torch.Tensor) -> np.ndarray:
-        return _warp(backend, events, f, T)[0][0, :, ref].cpu().numpy()
+        return warp_window(f, events, backend, T)[0][0, :, ref].cpu().numpy()
 
     if gt_depth is not None and np.any(gt_depth > 0):
         valid = gt_depth > 0
@@ -168,7 +156,7 @@ def evaluate_sequences(
     device: str | torch.device = "cpu",
     image_every: int | None = 10,
     max_image_windows: int = 4,
-    min_events: int = 10,
+    min_events: int = MIN_EVENTS_PER_BIN,
     cutoffs: Sequence[float] = DEFAULT_CUTOFFS,
     max_depth: float | None = None,
     focal_baseline: float | None = None,
@@ -200,13 +188,12 @@ def evaluate_sequences(
     Raises:
         EvdepthInputError: a missing or malformed file, a bad argument.
     """
-    window = _check_positive_int("window", window)
-    base = _check_positive_int("base", base)
-    max_bins = _check_positive_int("max_bins", max_bins, allow_none=True)
-    image_every = _check_positive_int("image_every", image_every, allow_none=True)
-    if isinstance(max_image_windows, bool) or not isinstance(max_image_windows, int) or max_image_windows < 0:
-        raise input_error("evaluate_sequences", "max_image_windows", "an integer >= 0",
-                          repr(max_image_windows))
+    source = "evaluate_sequences"
+    window = check_int(source, "window", window, low=1)
+    base = check_int(source, "base", base, low=1)
+    max_bins = check_int(source, "max_bins", max_bins, low=1, allow_none=True)
+    image_every = check_int(source, "image_every", image_every, low=1, allow_none=True)
+    max_image_windows = check_int(source, "max_image_windows", max_image_windows, low=0)
     if focal_baseline is not None:
         _check_disparity(focal_baseline, disparity_scales, disparity_ratio)
     files = [Path(f) for f in files]
@@ -240,17 +227,16 @@ def evaluate_sequences(
             net.reset()
             for w, start in enumerate(range(0, n, window)):
                 stop = min(start + window, n)
-                events = sf.read_bins(start, stop)
-                gt = sf.read_gt(start, stop)
-                frames = make_clip(events, sf.K, sf.height, sf.width, min_events=min_events).frames
+                clip = read_clip(sf, start, stop, gt_fields=("depth", "flow"), min_events=min_events)
+                frames = clip.frames
                 frames_t = torch.from_numpy(frames).to(device=device, dtype=dtype)
                 outputs = [net(frames_t[j : j + 1]) for j in range(stop - start)]
                 depth = torch.cat([d for d, _ in outputs])  # (T, 1, H, W), depth at edges start+1 .. stop
                 pose = torch.cat([p for _, p in outputs])  # (T, 6)
                 depth_np = depth[:, 0].cpu().numpy().astype(np.float64)
-                if "depth" in gt:
+                if clip.depth is not None:
                     for j in range(stop - start):
-                        gt_depth = gt["depth"][j + 1]
+                        gt_depth = clip.depth[j + 1]
                         args = (gt_depth, frames[j], cutoffs, max_depth)
                         scores, reference = depth_metrics(depth_np[j], *args), constant_depth_baseline(*args)
                         if focal_baseline is not None and scores:
@@ -261,21 +247,21 @@ def evaluate_sequences(
                         depth_acc.add(scores)
                         depth_base.add(reference)
                 bar.update(stop - start)
-                batch = collate_events([events], min_events=min_events, dtype=dtype).to(device)
+                batch = collate_events([clip.events], min_events=min_events, dtype=dtype).to(device)
                 if stop - start < window or len(batch) == 0:
                     continue
-                flows = flow_from_depth_pose(depth, pose, K)[None]  # (1, T, 2, H, W)
+                flows = window_flows(depth[None], pose[None], K[None])  # (1, T, 2, H, W)
                 motion_acc.add(_window_motion_figures(backend, batch, flows, base))
                 zero = torch.zeros_like(flows)
-                motion_base.add({"cm_loss": float(cm_loss(*_warp(backend, batch, zero, base))), "rsat": 1.0})
+                motion_base.add({"cm_loss": float(window_cm(zero, batch, backend, base)), "rsat": 1.0})
                 gt_flows = None
-                if "flow" in gt:
-                    gt_flows = torch.as_tensor(gt["flow"], dtype=dtype, device=device)[None]
+                if clip.flow is not None:
+                    gt_flows = torch.as_tensor(clip.flow, dtype=dtype, device=device)[None]
                     motion_ref.add(_window_motion_figures(backend, batch, gt_flows, base))
                 picked = image_every is not None and w % image_every == image_offset
                 if picked and image_windows < max_image_windows:
                     image_windows += 1
-                    gt_depth = gt["depth"][-1].astype(np.float64) if "depth" in gt else None
+                    gt_depth = None if clip.depth is None else clip.depth[-1].astype(np.float64)
                     pictures = _window_pictures(backend, batch, frames, flows, gt_flows, depth_np[-1],
                                                 gt_depth)
                     for kind, img in pictures.items():

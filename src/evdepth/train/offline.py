@@ -20,7 +20,7 @@ import torch
 from evdepth.data.datamodule import ClipBatch
 from evdepth.errors import input_error
 from evdepth.train.recurrent import RecurrentSchedule
-from evdepth.train.window_loss import window_rsat
+from evdepth.loss.window import window_rsat
 
 
 class OfflineSchedule(RecurrentSchedule):

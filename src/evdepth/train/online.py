@@ -1,7 +1,7 @@
-"""The online schedule (DESIGN.md §7): one continuous event stream, batch 1, a learning step every T bins.
+"""The online schedule (docs/design.md §7): one continuous event stream, batch 1, a learning step every T bins.
 
-The stream is the bins of a list of sequence files played one after another (optionally several
-passes), delivered as loss windows of T bins in stream order (:class:`EventStream`). The net runs
+The stream (:class:`~evdepth.data.stream.EventStream`) is the bins of a list of sequence files played one
+after another (optionally several passes), delivered as loss windows of T bins in stream order. The net runs
 forward on every bin; after each window one learning step is taken (unless the schedule is frozen:
 the "PT" baseline of the transfer study) and the state is detached; it is reset where a new sequence
 starts. Throughput (bins/s, counting the forward passes, the CM loss and the learning step) and the
@@ -21,20 +21,15 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, fields
-from pathlib import Path
+from dataclasses import asdict
 from typing import Any
 
 import torch
 from torch import nn
-from torch.utils.data import IterableDataset
 
 from evdepth.backends import CMBackend
-from evdepth.data.datamodule import ClipBatch, collate_clips
-from evdepth.data.format import SequenceFile
+from evdepth.data.stream import EventStream, StreamWindow
 from evdepth.errors import input_error
-from evdepth.events.clip import make_clip
 from evdepth.train.checkpoints import check_schedule_of, load_net_weights
 from evdepth.train.recurrent import (
     LearningConfig,
@@ -42,148 +37,6 @@ from evdepth.train.recurrent import (
     recurrent_state,
     restore_recurrent_state,
 )
-
-
-@dataclass
-class StreamWindow:
-    """One loss window of the stream: ``batch`` (B = 1, L = T), its origin, whether a sequence starts."""
-
-    batch: ClipBatch
-    sequence: int
-    index: int
-    first: bool
-
-    def to(self, device: torch.device | str) -> StreamWindow:
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        values["batch"] = self.batch.to(device)
-        return StreamWindow(**values)
-
-
-@dataclass(frozen=True)
-class StreamPosition:
-    """Where window number ``window`` (0-based, in stream order) of an :class:`EventStream` lies:
-    pass ``pass_index``, file ``sequence`` of the list, window ``index`` of that file (its bins
-    ``index·T … (index + 1)·T − 1``)."""
-
-    window: int
-    pass_index: int
-    sequence: int
-    index: int
-
-
-class EventStream(IterableDataset):
-    """The windows of T bins of ``files``, file after file, in time order (``passes`` times over the list).
-
-    The last ``n_bins % T`` bins of each file are not part of any window. ``max_windows`` (if given)
-    ends the stream early (counted from the stream's beginning). ``start`` skips the stream's first
-    ``start`` windows without reading them: a resumed stream continues at window ``start``.
-    """
-
-    def __init__(
-        self,
-        files: Sequence[str | os.PathLike],
-        window: int,
-        min_events: int = 10,
-        passes: int = 1,
-        max_windows: int | None = None,
-        start: int = 0,
-    ) -> None:
-        if not files:
-            raise input_error("schedule.stream", "files", "at least one sequence file", "none")
-        if isinstance(passes, bool) or not isinstance(passes, int) or passes < 1:
-            raise input_error("schedule.stream", "passes", "an integer >= 1", repr(passes))
-        self.files = [str(f) for f in files]
-        self.window, self.min_events, self.passes, self.max_windows = window, min_events, passes, max_windows
-        self.n_bins = []
-        for path in self.files:
-            with SequenceFile(path) as sf:
-                if sf.n_bins < window:
-                    raise input_error(path, "bins", f"at least window={window} bins", sf.n_bins)
-                self.n_bins.append(sf.n_bins)
-        if isinstance(start, bool) or not isinstance(start, int) or not 0 <= start <= self.total_windows:
-            raise input_error(
-                "schedule.stream",
-                "start",
-                f"a window in [0, {self.total_windows}], the windows of this stream (sequences, passes, "
-                "max_windows)",
-                repr(start),
-            )
-        self.start = start
-
-    @property
-    def total_windows(self) -> int:
-        """Windows of the whole stream (all passes, ``max_windows`` applied), with those before ``start``."""
-        n = self.passes * sum(n // self.window for n in self.n_bins)
-        return n if self.max_windows is None else min(n, self.max_windows)
-
-    def __len__(self) -> int:
-        return self.total_windows - self.start
-
-    def position(self, window: int) -> StreamPosition:
-        """The pass, file and window in the file of stream window ``window`` (0-based)."""
-        per_file = [n // self.window for n in self.n_bins]
-        pass_index, rest = divmod(window, sum(per_file))
-        for sequence, count in enumerate(per_file):
-            if rest < count:
-                return StreamPosition(window, pass_index, sequence, rest)
-            rest -= count
-        raise AssertionError("unreachable: rest < sum(per_file)")
-
-    def layout(self) -> dict[str, Any]:
-        """What identifies the stream for a resume: file names, their bins, T and passes."""
-        return {
-            "files": [Path(f).name for f in self.files],
-            "n_bins": list(self.n_bins),
-            "window": self.window,
-            "passes": self.passes,
-        }
-
-    def check_layout(self, layout: dict[str, Any], source: str) -> None:
-        """A clear error (naming ``source``, the checkpoint) if ``layout`` is not this stream's."""
-        mine = self.layout()
-        for key, value in mine.items():
-            if layout.get(key) != value:
-                raise input_error(
-                    source,
-                    f"online.stream.{key}",
-                    f"the configured stream's {key} {value!r} (resume with the stream the run started with)",
-                    repr(layout.get(key)),
-                )
-
-    def __iter__(self) -> Iterator[StreamWindow]:
-        T = self.window
-        if self.start >= self.total_windows:
-            return
-        first = self.position(self.start)
-        produced = self.start
-        for pass_index in range(first.pass_index, self.passes):
-            for s, path in enumerate(self.files):
-                if (pass_index, s) < (first.pass_index, first.sequence):
-                    continue
-                begin = first.index if (pass_index, s) == (first.pass_index, first.sequence) else 0
-                with SequenceFile(path) as sf:
-                    for w in range(begin, sf.n_bins // T):
-                        if produced == self.total_windows:
-                            return
-                        start, stop = w * T, (w + 1) * T
-                        gt = sf.read_gt(start, stop)
-                        gt.pop("cam_pose", None)
-                        clip = make_clip(
-                            sf.read_bins(start, stop),
-                            sf.K,
-                            sf.height,
-                            sf.width,
-                            self.min_events,
-                            t_edges=sf.t_edges[start : stop + 1],
-                            **gt,
-                        )
-                        yield StreamWindow(collate_clips([clip], T, self.min_events), s, w, w == 0)
-                        produced += 1
-
-
-def first_item(items: list[StreamWindow]) -> StreamWindow:
-    """DataLoader collate for a stream (batch size 1): the window itself."""
-    return items[0]
 
 
 class OnlineSchedule(RecurrentSchedule):

@@ -23,7 +23,7 @@ from torch import Tensor, nn
 from evdepth.backends import CMBackend
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
-from evdepth.train.window_loss import WindowLoss, window_loss
+from evdepth.loss.window import WindowLoss, window_loss
 from evdepth.viz import depth_rgb, events_rgb
 
 

@@ -1,10 +1,12 @@
-"""The training loss of one loss window: ``L_CM + λ·L_geo`` (DESIGN.md §4, §5).
+"""The loss of one loss window: ``L_CM + λ·L_geo``, and its RSAT (docs/design.md §4, §5).
 
 For a window of T bins the network gave, per bin k, a depth map ``depths[:, k]`` (at edge k + 1) and a
 pose ``poses[:, k]`` (edge k + 1 -> edge k). They become T flow maps (``flow_from_depth_pose``), the
 window's events are warped through them to the T + 1 bin edges and splatted by the CM backend
 (``warp_splat``), and the sharpness of the images of warped events is the CM loss. The geometric
-consistency term (Bian et al. 2019) ties consecutive depth maps of the window together.
+consistency term (Bian et al. 2019) ties consecutive depth maps of the window together. Training
+(:func:`window_loss`) and held-out evaluation (:func:`window_flows`, :func:`window_cm`, :func:`window_rsat`)
+compose the same functions.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from evdepth.backends import CMBackend
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
 from evdepth.geometry import flow_from_depth_pose, window_geometric_consistency
-from evdepth.loss import cm_loss, rsat
+from evdepth.loss.cm import cm_loss, rsat
 
 #: λ of DESIGN.md §4: the weight of the geometric consistency term.
 DEFAULT_GEO_WEIGHT = 0.05
@@ -85,13 +87,23 @@ def window_loss(
             f"B={events.B}, T={events.T}",
         )
     flows = window_flows(depths, poses, K)
-    iwe, iwt = backend.warp_splat(*events.cm_args(flows.dtype), flows, base)
+    iwe, iwt = warp_window(flows, events, backend, base)
     cm = cm_loss(iwe, iwt)
     if geo_weight and depths.shape[1] >= 2:
         geo = window_geometric_consistency(depths, poses, K.to(depths.dtype)).loss
     else:
         geo = depths.new_zeros(())
     return WindowLoss(total=cm + geo_weight * geo, cm=cm, geo=geo, flows=flows, iwe=iwe, iwt=iwt)
+
+
+def warp_window(flows: Tensor, events: EventBatch, backend: CMBackend, base: int) -> tuple[Tensor, Tensor]:
+    """IWE and IWT (B, 2, T+1, H, W) of the window's events warped through ``flows`` (B, T, 2, H, W)."""
+    return backend.warp_splat(*events.cm_args(flows.dtype), flows, base)
+
+
+def window_cm(flows: Tensor, events: EventBatch, backend: CMBackend, base: int) -> Tensor:
+    """The scalar CM loss of the window's events under ``flows`` (B, T, 2, H, W) [px/bin]."""
+    return cm_loss(*warp_window(flows, events, backend, base))
 
 
 @torch.no_grad()
