@@ -7,6 +7,7 @@ import torch
 from evdepth.backends.base import CMBackend
 from evdepth.backends.inputs import CMShape, validate_cm_inputs
 from evdepth.backends.kernel import loader, ops
+from evdepth.checks import check_int
 
 #: Fewest events per parallel CPU task (``at::parallel_for`` grain): small calls stay on one thread, where
 #: starting threads would cost more than it saves. It never changes the results.
@@ -25,11 +26,7 @@ class KernelBackend(CMBackend):
 
     def __init__(self, motion: str = "iterative", grain: int = DEFAULT_GRAIN) -> None:
         super().__init__(motion)
-        if isinstance(grain, bool) or not isinstance(grain, int) or grain < 1:
-            from evdepth.errors import input_error
-
-            raise input_error("kernel backend", "grain", "an integer >= 1", repr(grain))
-        self.grain = grain
+        self.grain = check_int("kernel backend", "grain", grain, low=1)
 
     def _validate_inputs(self, xy, z, bin, p, batch, flows, base) -> CMShape:
         """The shared validation, with its per-event value checks (five reductions and host syncs) replaced,

@@ -36,19 +36,21 @@ def check_int(
     low: int | None = None,
     high: int | None = None,
     allow_none: bool = False,
+    expected: str | None = None,
 ) -> int | None:
-    """``value`` as an ``int`` (numpy integers accepted) within ``[low, high]``; None only if ``allow_none``."""
+    """``value`` as an ``int`` (numpy integers too) within ``[low, high]``; None only if ``allow_none``.
+
+    ``expected`` replaces the generated description of what was expected (e.g. "a number of pixels >= 1").
+    """
     if value is None and allow_none:
         return None
     ok = not isinstance(value, bool) and isinstance(value, int | np.integer)
     if ok and (low is None or value >= low) and (high is None or value <= high):
         return int(value)
-    if low in (0, 1) and high is None:
-        expected = "a positive integer" if low == 1 else "a non-negative integer"
-    else:
+    if expected is None:
         bounds = _bounds_text(low, high)
-        expected = "an integer" + (f" {bounds}" if bounds else "")
-    raise input_error(source, name, expected + (" or null" if allow_none else ""), repr(value))
+        expected = "an integer" + (f" {bounds}" if bounds else "") + (" or null" if allow_none else "")
+    raise input_error(source, name, expected, repr(value))
 
 
 def check_number(

@@ -27,10 +27,12 @@ def test_check_int_rejects_with_source_field_and_value(value):
 
 
 def test_check_int_names_the_bound():
-    with pytest.raises(EvdepthInputError, match="a positive integer"):
+    with pytest.raises(EvdepthInputError, match="an integer >= 1, found 0"):
         check_int("s", "n", 0, low=1)
-    with pytest.raises(EvdepthInputError, match="a non-negative integer"):
-        check_int("s", "n", -1, low=0)
+    with pytest.raises(EvdepthInputError, match="an integer >= 0 or null, found -1"):
+        check_int("s", "n", -1, low=0, allow_none=True)
+    with pytest.raises(EvdepthInputError, match="expected a number of pixels, found 0"):
+        check_int("s", "n", 0, low=1, expected="a number of pixels")
     with pytest.raises(EvdepthInputError, match=">= 2 and <= 4"):
         check_int("s", "n", 5, low=2, high=4)
 
@@ -43,7 +45,7 @@ def test_check_number_finite_bounds_and_open_low():
             check_number("s", "lr", bad)
     with pytest.raises(EvdepthInputError, match="> 0"):
         check_number("s", "x", 0.0, low=0, low_open=True, high=1)
-    with pytest.raises(EvdepthInputError, match="positive"):
+    with pytest.raises(EvdepthInputError, match="a positive finite number, found 0.0"):
         check_positive("s", "duration", 0.0)
     assert check_positive("s", "duration", None, allow_none=True) is None
 

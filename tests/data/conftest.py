@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from evdepth.events.sequence import Sequence
 from evdepth.events.binning import bin_events
+from evdepth.events.sequence import Sequence
 from evdepth.events.types import Events
 
 

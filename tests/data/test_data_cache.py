@@ -15,9 +15,9 @@ from evdepth.data.cache import (
     validate_dataset_config,
 )
 from evdepth.data.format import SequenceFile
-from evdepth.events.sequence import Sequence
 from evdepth.errors import EvdepthInputError
 from evdepth.events.binning import bin_events
+from evdepth.events.sequence import Sequence
 from evdepth.events.types import Events
 
 

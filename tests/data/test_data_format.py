@@ -11,8 +11,8 @@ import pytest
 
 from evdepth.atomic import atomic_path, remove_temp_files
 from evdepth.data.format import FORMAT_VERSION, SequenceFile, write_sequence
-from evdepth.events.sequence import Sequence
 from evdepth.errors import EvdepthInputError
+from evdepth.events.sequence import Sequence
 from evdepth.events.types import BinIndex, Events
 
 GT = ("depth", "rel_pose", "cam_pose", "flow", "flow_bwd")

@@ -14,8 +14,8 @@ import pytest
 import torch
 
 from evdepth.data.format import write_sequence
-from evdepth.events.sequence import Sequence
 from evdepth.events.binning import bin_events
+from evdepth.events.sequence import Sequence
 from evdepth.events.types import Events
 from evdepth.geometry import flow_from_depth_pose
 

@@ -10,11 +10,11 @@ import torch
 from mlflow.tracking import MlflowClient
 from train_helpers import TINY_STREAM
 
+from evdepth.data.stream import EventStream
 from evdepth.errors import EvdepthInputError
 from evdepth.train.checkpoints import latest_checkpoint, read_run_record
 from evdepth.train.components import dataset_files
 from evdepth.train.offline import OfflineSchedule
-from evdepth.data.stream import EventStream
 from evdepth.train.online import OnlineSchedule
 from evdepth.train.runner import train
 

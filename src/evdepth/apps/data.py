@@ -22,6 +22,7 @@ import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from evdepth.checks import check_int
 from evdepth.data.cache import CachedDataset, ensure_dataset
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
@@ -70,8 +71,7 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[CachedDataset, list[Path]]:
     if p.split not in cached.files:
         raise input_error("preview.split", "split", f"one of {sorted(cached.files)}", repr(p.split))
     for key in ("sequences", "bins", "scale"):
-        if isinstance(p[key], bool) or not isinstance(p[key], int) or p[key] < 1:
-            raise input_error(f"preview.{key}", key, "an integer >= 1", repr(p[key]))
+        check_int(f"preview.{key}", key, p[key], low=1)
     out_dir = run_dir / "preview"
     written = []
     for i, path in enumerate(cached.files[p.split][: p.sequences]):

@@ -43,10 +43,11 @@ from tqdm import tqdm
 
 import evdepth
 from evdepth.atomic import atomic_path, remove_temp_files
+from evdepth.checks import check_int, check_positive
 from evdepth.data.format import FORMAT_VERSION, SequenceFile, write_sequence
 from evdepth.data.processes import worker_context
-from evdepth.events.sequence import Sequence
 from evdepth.errors import EvdepthInputError, input_error
+from evdepth.events.sequence import Sequence
 
 SPLITS = ("train", "val", "test")
 # Each split's component of a sequence's SeedSequence spawn key (stable: changing it changes data).
@@ -88,18 +89,11 @@ def plain_config(cfg: object) -> object:
 
 
 def _positive_int(cfg: Mapping, key: str, allow_zero: bool = False, prefix: str = "dataset.") -> int:
-    v = cfg.get(key)
-    low = 0 if allow_zero else 1
-    if isinstance(v, bool) or not isinstance(v, int) or v < low:
-        raise input_error(f"{prefix}{key}", key, f"an integer >= {low}", repr(v))
-    return v
+    return check_int(f"{prefix}{key}", key, cfg.get(key), low=0 if allow_zero else 1)
 
 
 def _positive_float(cfg: Mapping, key: str) -> float:
-    v = cfg.get(key)
-    if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v <= 0:
-        raise input_error(f"dataset.{key}", key, "a positive number (seconds)", repr(v))
-    return float(v)
+    return check_positive(f"dataset.{key}", key, cfg.get(key))
 
 
 def validate_dataset_config(cfg: Mapping) -> dict:
@@ -255,8 +249,7 @@ def ensure_dataset(
         A :class:`CachedDataset` with the first ``splits[s]`` files of every split ``s``.
     """
     cfg = validate_dataset_config(cfg)
-    if isinstance(num_workers, bool) or not isinstance(num_workers, int) or num_workers < 0:
-        raise input_error("num_workers", "num_workers", "an integer >= 0", repr(num_workers))
+    check_int("num_workers", "num_workers", num_workers, low=0)
     generator = generator or GENERATORS[cfg["kind"]]
     key = dataset_key(cfg)
     root = Path(cache_root if cache_root is not None else default_cache_root()).expanduser().resolve()

@@ -26,17 +26,18 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, get_worker_info
 
+from evdepth.checks import check_int
 from evdepth.data.cache import default_cache_root, ensure_dataset, plain_config, validate_dataset_config
 from evdepth.data.clips import read_clip
 from evdepth.data.format import SequenceFile
 from evdepth.data.processes import worker_context
-from evdepth.checks import check_int
 from evdepth.errors import input_error
 from evdepth.events.augment import AugmentConfig, augment
 from evdepth.events.batch import EventBatch, collate_events
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.events.clip import CLIP_EXTRA_FIELDS, Clip
 from evdepth.events.sequence import CLIP_GT_FIELDS, ClipGroundTruth
+
 
 def check_gt_fields(source: str, fields: Sequence[str] | None, augment_cfg: AugmentConfig | None
                     ) -> tuple[str, ...]:
@@ -290,7 +291,8 @@ class EventDataModule(L.LightningDataModule):
         self.eval_gt = check_gt_fields("data", eval_gt, None)
         self.dataset_cfg = None if dataset is None else validate_dataset_config(dataset)
         if min_events is None:
-            min_events = MIN_EVENTS_PER_BIN if self.dataset_cfg is None else self.dataset_cfg["min_events_per_bin"]
+            dataset_cfg = self.dataset_cfg or {}
+            min_events = dataset_cfg.get("min_events_per_bin", MIN_EVENTS_PER_BIN)
         self.min_events = check_int("data", "min_events", min_events, low=0)
         self.seed = int(seed)
         self.check = check or ("full" if dataset is None else "index")

@@ -164,7 +164,9 @@ def _check_gt_values(source: str, name: str, values: np.ndarray, first: int) -> 
 
 
 def _check_size(source: str, height: object, width: object, prefix: str = "") -> tuple[int, int]:
-    return check_int(source, prefix + "height", height, low=1), check_int(source, prefix + "width", width, low=1)
+    expected = "a positive integer number of pixels"
+    return (check_int(source, prefix + "height", height, low=1, expected=expected),
+            check_int(source, prefix + "width", width, low=1, expected=expected))
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -71,7 +71,9 @@ class EventBatch:
 
 
 def collate_events(
-    windows: Sequence[Sequence[Events]], min_events: int = MIN_EVENTS_PER_BIN, dtype: torch.dtype = torch.float32
+    windows: Sequence[Sequence[Events]],
+    min_events: int = MIN_EVENTS_PER_BIN,
+    dtype: torch.dtype = torch.float32,
 ) -> EventBatch:
     """Flatten B windows of T bins into one :class:`EventBatch`.
 

@@ -61,7 +61,8 @@ class Clip(ClipGroundTruth):
         for spec in gt_specs(self):
             value = getattr(self, spec.name)
             if value is not None:
-                setattr(self, spec.name, check_array("clip", spec.name, value, spec.shape(L, H, W), spec.dtype))
+                shape = spec.shape(L, H, W)
+                setattr(self, spec.name, check_array("clip", spec.name, value, shape, spec.dtype))
         if self.t_edges is not None:
             self.t_edges = check_array("clip", "t_edges", self.t_edges, (L + 1,), np.float64)
             if not np.all(np.diff(self.t_edges) >= 0):
@@ -100,7 +101,8 @@ def _check_bin_events(j: int, ev: Events, previous_last: float | None, t_edges: 
     if np.any(np.diff(ev.t) < 0):
         raise input_error(source, "t", "timestamps sorted non-decreasing", "unsorted timestamps")
     if previous_last is not None and ev.t[0] < previous_last:
-        raise input_error(source, "t", f"times after the previous bin's last event t={previous_last!r}", ev.t[0])
+        expected = f"times after the previous bin's last event t={previous_last!r}"
+        raise input_error(source, "t", expected, ev.t[0])
     if t_edges is not None and (ev.t[0] < t_edges[j] or ev.t[-1] > t_edges[j + 1]):
         raise input_error(
             source, "t", f"times within t_edges [{t_edges[j]!r}, {t_edges[j + 1]!r}]",
@@ -141,7 +143,8 @@ def make_clip(
     """
     unknown = sorted(set(gt) - set(CLIP_EXTRA_FIELDS))
     if unknown:
-        raise input_error("make_clip", unknown[0], f"one of {', '.join(CLIP_EXTRA_FIELDS)}", repr(unknown[0]))
+        expected = f"one of {', '.join(CLIP_EXTRA_FIELDS)}"
+        raise input_error("make_clip", unknown[0], expected, repr(unknown[0]))
     for name, value in (("height", height), ("width", width)):
         if int(value) != value or value < 1:
             raise input_error("make_clip", name, "a positive integer", value)

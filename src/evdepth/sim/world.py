@@ -7,9 +7,9 @@ from dataclasses import asdict
 import numpy as np
 
 import evdepth
-from evdepth.events.sequence import Sequence, gt_values
 from evdepth.checks import check_int, check_positive
 from evdepth.events.binning import bin_events
+from evdepth.events.sequence import Sequence, gt_values
 from evdepth.sim.camera import pinhole_intrinsics
 from evdepth.sim.config import SimConfig
 from evdepth.sim.esim import simulate_events
@@ -30,7 +30,7 @@ def build_world(cfg: SimConfig, *, height: int, width: int, duration: float, see
     """
     rng = np.random.default_rng(seed)
     K = pinhole_intrinsics(height, width, cfg.fov_deg)
-    trajectory = make_trajectory(cfg, rng)
+    trajectory = make_trajectory(cfg, rng, duration)
     times = np.linspace(0.0, duration, max(2, int(np.ceil(duration * _PATH_SAMPLES_PER_S)) + 1))
     scene = build_scene(cfg, trajectory.positions(times), rng)
     texture = MipTexture(make_texture(cfg.texture_family, cfg, rng))

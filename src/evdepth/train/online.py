@@ -1,4 +1,4 @@
-"""The online schedule (docs/design.md §7): one continuous event stream, batch 1, a learning step every T bins.
+"""The online schedule (docs/design.md §7): one continuous stream, batch 1, a learning step every T bins.
 
 The stream (:class:`~evdepth.data.stream.EventStream`) is the bins of a list of sequence files played one
 after another (optionally several passes), delivered as loss windows of T bins in stream order. The net runs

@@ -21,6 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from evdepth.backends import CMBackend
+from evdepth.checks import check_int, check_number
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
 from evdepth.loss.window import WindowLoss, window_loss
@@ -46,18 +47,11 @@ class LearningConfig:
     base: int = 5
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.lr, int | float) and self.lr >= 0):
-            raise input_error("schedule.lr", "lr", "a learning rate >= 0", repr(self.lr))
-        if self.grad_clip is not None and not (
-            isinstance(self.grad_clip, int | float) and self.grad_clip >= 0
-        ):
-            raise input_error("schedule.grad_clip", "grad_clip", "null or a norm >= 0", repr(self.grad_clip))
-        if not (isinstance(self.geo_weight, int | float) and self.geo_weight >= 0):
-            raise input_error("schedule.geo_weight", "geo_weight", "a weight >= 0", repr(self.geo_weight))
+        check_number("schedule.lr", "lr", self.lr, low=0)
+        check_number("schedule.grad_clip", "grad_clip", self.grad_clip, low=0, allow_none=True)
+        check_number("schedule.geo_weight", "geo_weight", self.geo_weight, low=0)
         for name in ("window", "base"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise input_error(f"schedule.{name}", name, "an integer >= 1 (bins)", repr(v))
+            check_int(f"schedule.{name}", name, getattr(self, name), low=1)
 
 
 class RecurrentSchedule(L.LightningModule):
