@@ -21,25 +21,18 @@ Writes a CSV (``--out``, default ``outputs/bench_data.csv``): metric, value, uni
 from __future__ import annotations
 
 import argparse
-import csv
 import functools
 import glob
-import io
-import statistics
 import tempfile
-import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from evdepth.bench.timing import TimingStats
 
-def _timed(fn, repeats: int) -> list[float]:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
+CSV_COLUMNS = ("metric", "value", "unit", "n", "details")
 
 
 def _files_from_config(overrides: list[str], num_workers: int) -> list[Path]:
@@ -73,7 +66,8 @@ def main() -> None:
     import torch
     from torch.utils.data import DataLoader
 
-    from evdepth.atomic import atomic_path
+    from evdepth.bench.table import write_table
+    from evdepth.bench.timing import SplitTimer, time_call
     from evdepth.data.datamodule import ClipDataset, collate_clips
     from evdepth.data.format import SequenceFile, write_sequence
     from evdepth.events.augment import AugmentConfig
@@ -86,12 +80,13 @@ def main() -> None:
     if not files:
         raise SystemExit(f"no sequence files found ({args.files or args.overrides})")
     rng = np.random.default_rng(args.seed)
-    rows: list[tuple] = []
+    rows: list[dict] = []
 
-    def record(metric: str, seconds: list[float], per: float = 1.0, details: str = "") -> None:
-        value = statistics.median(seconds) / per * 1e6
-        rows.append((metric, f"{value:.1f}", "us", len(seconds), details))
-        print(f"{metric:16s} {value:12.1f} us  (median of {len(seconds)}) {details}")
+    def record(metric: str, stats: TimingStats, per: float = 1.0, details: str = "") -> None:
+        value = stats.median_ms * 1e3 / per
+        cells = (metric, f"{value:.1f}", "us", stats.repeats, details)
+        rows.append(dict(zip(CSV_COLUMNS, cells, strict=True)))
+        print(f"{metric:16s} {value:12.1f} us  (median of {stats.repeats}) {details}")
 
     opened = [SequenceFile(p, check="index") for p in files]
     n_events = sum(f.n_events for f in opened)
@@ -99,34 +94,28 @@ def main() -> None:
     h, w = opened[0].height, opened[0].width
     print(f"{len(files)} files, {n_bins} bins, {n_events} events ({n_events / n_bins:.0f} per bin), {h}x{w}")
     sizes = f"{n_events / len(files):.0f} events/file"
-    record("open_full", _timed(lambda: [SequenceFile(p, check="full").close() for p in files], 3),
+    record("open_full", time_call(lambda: [SequenceFile(p, check="full").close() for p in files], 3),
            per=n_events / 1e6, details=f"per million events; {sizes}")
-    record("open_index", _timed(lambda: [SequenceFile(p, check="index").close() for p in files], 3),
+    record("open_index", time_call(lambda: [SequenceFile(p, check="index").close() for p in files], 3),
            per=len(files), details="per file")
 
     T = args.window
     starts = [(int(i), int(rng.integers(0, opened[i].n_bins - T + 1)))
               for i in rng.integers(0, len(opened), args.repeats)]
-    t_read, t_frames, t_collate, counts = [], [], [], []
+    window, counts = SplitTimer(), []
     for i, s in starts:
         f = opened[i]
-        t0 = time.perf_counter()
-        bins = f.read_bins(s, s + T)
-        t1 = time.perf_counter()
-        make_clip(bins, f.K, f.height, f.width, t_edges=f.t_edges[s : s + T + 1])
-        t2 = time.perf_counter()
-        collate_events([bins])
-        t3 = time.perf_counter()
-        t_read.append(t1 - t0)
-        t_frames.append(t2 - t1)
-        t_collate.append(t3 - t2)
+        with window.measure("window_read"):
+            bins = f.read_bins(s, s + T)
+        with window.measure("window_frames"):
+            make_clip(bins, f.K, f.height, f.width, t_edges=f.t_edges[s : s + T + 1])
+        with window.measure("window_collate"):
+            collate_events([bins])
         counts.append(sum(len(b) for b in bins))
-    details = f"T={T}, median {statistics.median(counts):.0f} events/window"
-    record("window_read", t_read, details=details)
-    record("window_frames", t_frames, details=details)
-    record("window_collate", t_collate, details=details)
-    record("window_total", [a + b + c for a, b, c in zip(t_read, t_frames, t_collate, strict=True)],
-           details=details)
+    details = f"T={T}, median {np.median(counts):.0f} events/window"
+    for metric, stats in window.stats().items():
+        record(metric, stats, details=details)
+    record("window_total", window.total(), details=details)
 
     L, B = args.slice_len, args.batch_size
     gt = tuple(k for k in args.gt.split(",") if k)
@@ -134,8 +123,11 @@ def main() -> None:
                      gt_fields=gt)
     idx = rng.integers(0, len(ds), (args.batches, B))
     batch_details = f"B={B}, L={L}, T={T}, augmented, GT {'+'.join(gt) or 'none'}"
-    record("batch_main", [sum(_timed(lambda r=r: collate_clips([ds[int(k)] for k in r], T), 1)) for r in idx],
-           details=batch_details)
+    main_batches = SplitTimer()
+    for r in idx:
+        with main_batches.measure("batch_main"):
+            collate_clips([ds[int(k)] for k in r], T)
+    record("batch_main", main_batches.stats()["batch_main"], details=batch_details)
     if len(ds) >= B:
         loader = DataLoader(ds, batch_size=B, shuffle=True, drop_last=True, num_workers=args.loader_workers,
                             persistent_workers=args.loader_workers > 0,
@@ -147,7 +139,7 @@ def main() -> None:
 
         it = batches()
         next(it)  # worker start-up is not part of the steady state
-        record("batch_loader", _timed(lambda: next(it), args.batches),
+        record("batch_loader", time_call(lambda: next(it), args.batches),
                details=f"{batch_details}, {args.loader_workers} workers")
 
     if args.compression:
@@ -156,19 +148,15 @@ def main() -> None:
             for comp in (None, "lzf", "gzip"):
                 path = write_sequence(Path(tmp) / f"{comp}.h5", seq, compression=comp)
                 f = SequenceFile(path, check="index")
-                ss = rng.integers(0, f.n_bins - T + 1, args.repeats)
-                times = [sum(_timed(lambda s=s, f=f: f.read_bins(int(s), int(s) + T), 1)) for s in ss]
+                reads = SplitTimer()
+                for s in rng.integers(0, f.n_bins - T + 1, args.repeats):
+                    with reads.measure("read"):
+                        f.read_bins(int(s), int(s) + T)
                 mb = path.stat().st_size / 1e6
-                record(f"read_{comp or 'none'}", times, details=f"T={T}; file {mb:.2f} MB")
+                record(f"read_{comp or 'none'}", reads.stats()["read"], details=f"T={T}; file {mb:.2f} MB")
                 f.close()
 
-    out = Path(args.out)
-    buf = io.StringIO()
-    writer = csv.writer(buf)
-    writer.writerow(["metric", "value", "unit", "n", "details"])
-    writer.writerows(rows)
-    with atomic_path(out) as tmp:
-        tmp.write_text(buf.getvalue())
+    out = write_table(rows, args.out, CSV_COLUMNS)
     print(f"wrote {out}")
 
 

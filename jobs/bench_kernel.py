@@ -5,7 +5,8 @@ Forward + backward of the CM loss (DESIGN §4) through ``warp_splat`` on the spe
 per bin) at each events-per-bin value and thread count; the median wall time of the repeats after one
 warm-up call (which also JIT-builds the kernel), and the process CPU time per call (``cpu_ms``: on a machine
 shared with other work, wall time >> cpu_ms / threads shows contention). Writes one CSV row per (backend,
-events per bin, threads) with the kernel's speed-up over batched (wall-time medians).
+events per bin, threads) with the kernel's speed-up over batched (wall-time medians) and the machine
+(torch version, logical CPUs, CPU model and SIMD extension: :mod:`evdepth.bench.machine`).
 
     python jobs/bench_kernel.py                                   # 10k and 100k events/bin, 1 and 2 threads
     python jobs/bench_kernel.py --events-per-bin 10000 --threads 2 --out kernel_vs_batched.csv
@@ -14,23 +15,25 @@ events per bin, threads) with the kernel's speed-up over batched (wall-time medi
 from __future__ import annotations
 
 import argparse
-import os
-import statistics
 import sys
-import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import torch  # noqa: E402
 from checkout import import_from_checkout  # noqa: E402  (jobs/checkout.py)
 
+if TYPE_CHECKING:
+    from evdepth.bench.timing import TimingStats
+
 REPO = Path(__file__).resolve().parents[1]
 CSV_FIELDS = ("backend", "events_per_bin", "num_events", "threads", "median_ms", "min_ms", "cpu_ms",
-              "repeats", "speedup_vs_batched", "torch", "cpus")
+              "repeats", "speedup_vs_batched", "torch", "cpus", "cpu", "isa")
 
 
-def time_forward_backward(backend, inputs, repeats: int) -> tuple[list[float], list[float]]:
-    """Wall times and process CPU times (ms) of ``repeats`` forward + backward calls after one warm-up."""
+def time_forward_backward(backend, inputs, repeats: int) -> TimingStats:
+    """Wall and process CPU times of ``repeats`` forward + backward calls after one warm-up."""
+    from evdepth.bench.timing import time_call
     from evdepth.loss import cm_loss
 
     args = [t.detach() for t in inputs.args()]
@@ -41,14 +44,7 @@ def time_forward_backward(backend, inputs, repeats: int) -> tuple[list[float], l
         iwe, iwt = backend.warp_splat(*args[:5], flows, inputs.base)
         cm_loss(iwe, iwt).backward()
 
-    step()  # warm-up (and the kernel's JIT build)
-    times, cpu = [], []
-    for _ in range(repeats):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        step()
-        times.append((time.perf_counter() - start) * 1e3)
-        cpu.append((time.process_time() - start_cpu) * 1e3)
-    return times, cpu
+    return time_call(step, repeats, warmup=1)  # the warm-up call also JIT-builds the kernel
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,7 +57,10 @@ def main(argv: list[str] | None = None) -> int:
     import_from_checkout()
     from evdepth.backends import get_backend
     from evdepth.bench.inputs import synthetic_cm_inputs
+    from evdepth.bench.machine import available_cpus, cpu_isa, cpu_model
+    from evdepth.bench.table import write_table
 
+    machine = {"torch": torch.__version__, "cpus": available_cpus(), "cpu": cpu_model(), "isa": cpu_isa()}
     backends = {name: get_backend(name) for name in ("batched", "kernel")}
     rows = []
     for per_bin in args.events_per_bin:
@@ -70,23 +69,20 @@ def main(argv: list[str] | None = None) -> int:
             torch.set_num_threads(threads)
             medians = {}
             for name, backend in backends.items():
-                times, cpu = time_forward_backward(backend, inputs, args.repeats)
-                medians[name] = statistics.median(times)
+                stats = time_forward_backward(backend, inputs, args.repeats)
+                medians[name] = stats.median_ms
                 rows.append({
                     "backend": name, "events_per_bin": per_bin, "num_events": int(inputs.args()[0].shape[0]),
-                    "threads": threads, "median_ms": round(medians[name], 3), "min_ms": round(min(times), 3),
-                    "cpu_ms": round(statistics.median(cpu), 3),
-                    "repeats": args.repeats, "speedup_vs_batched": "", "torch": torch.__version__,
-                    "cpus": os.cpu_count(),
+                    "threads": threads, "median_ms": round(stats.median_ms, 3),
+                    "min_ms": round(stats.min_ms, 3), "cpu_ms": round(stats.cpu_median_ms, 3),
+                    "repeats": args.repeats, "speedup_vs_batched": "", **machine,
                 })
             speedup = medians["batched"] / medians["kernel"]
             rows[-1]["speedup_vs_batched"] = round(speedup, 2)
             print(f"{per_bin:>7d} ev/bin, {threads} thread(s): batched {medians['batched']:8.1f} ms, "
                   f"kernel {medians['kernel']:7.2f} ms (cpu {rows[-1]['cpu_ms']:.1f} ms), "
                   f"speed-up {speedup:5.1f}x")
-    from evdepth.atomic import write_csv_rows
-
-    write_csv_rows(args.out, CSV_FIELDS, rows)
+    write_table(rows, args.out, CSV_FIELDS)
     print(f"wrote {args.out}")
     return 0
 

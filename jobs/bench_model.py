@@ -16,16 +16,16 @@ Each mode runs eagerly and, with ``--compile``, through ``torch.compile`` (a fai
 from __future__ import annotations
 
 import argparse
-import csv
+import math
 import os
-import statistics
-import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 
-from evdepth.atomic import atomic_path
+from evdepth.bench.machine import cpu_isa, cpu_model
+from evdepth.bench.table import write_table
+from evdepth.bench.timing import TimingStats, stopwatch, synchronizer, time_call
 from evdepth.model import DepthPoseNet
 
 MODES = ("forward", "forward_backward", "tbptt_step")
@@ -51,6 +51,8 @@ class Row:
     bins_per_s: float
     load_avg_1min: float  # of the whole machine during the run: > cores means contended timings
     torch_version: str
+    cpu: str  # CPU model
+    isa: str  # widest SIMD extension of the CPU
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -87,27 +89,15 @@ def make_step(
     return {"forward": forward_only, "forward_backward": forward_backward, "tbptt_step": tbptt_step}[mode]
 
 
-def time_step(step: Callable, warmup: int, repeats: int) -> tuple[float, list[float], list[float]]:
-    """Run ``warmup`` untimed calls (compilation happens there), then time ``repeats`` calls.
+def time_step(step: Callable, warmup: int, repeats: int, device: torch.device) -> tuple[float, TimingStats]:
+    """Run ``warmup`` untimed calls (compilation happens there), then time ``repeats`` calls on ``device``.
 
-    Returns the warm-up wall time [s] and per-call wall and process CPU times [ms].
+    Returns the warm-up wall time [s] and the statistics of the timed calls.
     """
-    start = time.perf_counter()
-    for _ in range(warmup):
-        step()
-    warmup_s = time.perf_counter() - start
-    times, cpu_times = [], []
-    for _ in range(repeats):
-        start, cpu_start = time.perf_counter(), time.process_time()
-        step()
-        times.append((time.perf_counter() - start) * 1e3)
-        cpu_times.append((time.process_time() - cpu_start) * 1e3)
-    return warmup_s, times, cpu_times
-
-
-def quantile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+    with stopwatch(synchronizer(device)) as warm:
+        for _ in range(warmup):
+            step()
+    return warm.wall_s, time_call(step, repeats, device=device)
 
 
 def bench_one(
@@ -118,21 +108,29 @@ def bench_one(
     net = DepthPoseNet().to(device)
     frame = torch.poisson(torch.full((batch, 2, height, width), args.event_rate, device=device))
     repeats = args.tbptt_repeats if mode == "tbptt_step" else args.repeats
-    status, warmup_s, times, cpu_times = "ok", float("nan"), [float("nan")], [float("nan")]
+    status, warmup_s = "ok", math.nan
+    timing = dict(median_ms=math.nan, p10_ms=math.nan, p90_ms=math.nan, cpu_ms=math.nan, repeats=0,
+                  bins_per_s=math.nan)
     # Compiled runs start from an empty cache (no dynamic-shape recompiles carried over from other
     # configurations) and warm up for at least the zero-state, carried-state and detached-state calls.
     warmup = max(args.warmup, COMPILE_WARMUP) if compiled else args.warmup
+    bins = batch * (args.tbptt_steps if mode == "tbptt_step" else 1)
     try:
         if compiled:
             torch.compiler.reset()
         forward = torch.compile(net) if compiled else net
-        warmup_s, times, cpu_times = time_step(
-            make_step(net, forward, frame, mode, args.tbptt_steps), warmup, repeats
+        step = make_step(net, forward, frame, mode, args.tbptt_steps)
+        warmup_s, stats = time_step(step, warmup, repeats, device)
+        timing = dict(
+            median_ms=round(stats.median_ms, 3),
+            p10_ms=round(stats.percentile_ms(10, method="nearest"), 3),
+            p90_ms=round(stats.percentile_ms(90, method="nearest"), 3),
+            cpu_ms=round(stats.cpu_median_ms, 3),
+            repeats=stats.repeats,
+            bins_per_s=round(bins * 1e3 / stats.median_ms, 2),
         )
     except Exception as error:  # noqa: BLE001 - a failing compile is a result to record, not a crash
         status = f"failed: {type(error).__name__}: {str(error).splitlines()[0][:200] if str(error) else ''}"
-    median = statistics.median(times)
-    bins = batch * (args.tbptt_steps if mode == "tbptt_step" else 1)
     return Row(
         device=str(device),
         threads=torch.get_num_threads(),
@@ -143,22 +141,12 @@ def bench_one(
         compiled=compiled,
         status=status,
         warmup_s=round(warmup_s, 2),
-        median_ms=round(median, 3),
-        p10_ms=round(quantile(times, 0.1), 3),
-        p90_ms=round(quantile(times, 0.9), 3),
-        cpu_ms=round(statistics.median(cpu_times), 3),
-        repeats=len(times) if status == "ok" else 0,
-        bins_per_s=round(bins * 1e3 / median, 2) if status == "ok" else float("nan"),
+        **timing,
         load_avg_1min=round(os.getloadavg()[0], 2),
         torch_version=torch.__version__,
+        cpu=cpu_model(),
+        isa=cpu_isa(),
     )
-
-
-def write_csv(path: str, rows: list[Row]) -> None:
-    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(asdict(rows[0])))
-        writer.writeheader()
-        writer.writerows(asdict(r) for r in rows)
 
 
 def main(argv: list[str] | None = None) -> list[Row]:
@@ -193,7 +181,7 @@ def main(argv: list[str] | None = None) -> list[Row]:
                         f"warm-up {row.warmup_s:6.1f} s  {row.status}",
                         flush=True,
                     )
-                    write_csv(args.out, rows)  # after every row, so an interrupted run keeps its results
+                    write_table(rows, args.out)  # after every row, so an interrupted run keeps its results
     print(f"wrote {args.out}")
     return rows
 

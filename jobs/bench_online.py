@@ -15,21 +15,19 @@ per-window latency (median, p95) with its split into forward (all T bins) and lo
 from __future__ import annotations
 
 import argparse
-import csv
-import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from evdepth.atomic import atomic_path
 from evdepth.backends import get_backend
+from evdepth.bench.table import write_table
+from evdepth.bench.timing import SplitTimer
 from evdepth.data.cache import ensure_dataset
+from evdepth.data.stream import EventStream
 from evdepth.events.batch import EventBatch
+from evdepth.loss.window import window_loss
 from evdepth.model import DepthPoseNet
-from evdepth.train.online import EventStream
-from evdepth.train.window_loss import window_loss
 
 DEFAULT_DATASET = Path(__file__).resolve().parents[1] / "conf" / "dataset" / "synthetic.yaml"
 
@@ -41,20 +39,21 @@ def _dataset_files(dataset_yaml: Path, cache_root: str, sequences: int) -> list[
     return ensure_dataset(cfg, cache_root, num_workers=2).files["test"]
 
 
-def _learning_step(net, opt, frames, K, events, backend, base, geo_weight, grad_clip) -> tuple[float, float]:
-    """One window: forward per bin, window loss, backward, clip, Adam step, detach; (fwd, rest) [s]."""
-    start = time.perf_counter()
-    depths, poses = zip(*(net(frames[:, k]) for k in range(frames.shape[1])), strict=True)
-    forwarded = time.perf_counter()
-    terms = window_loss(
-        torch.stack(depths, 1), torch.stack(poses, 1), K, events, backend, base=base, geo_weight=geo_weight
-    )
-    opt.zero_grad(set_to_none=True)
-    terms.total.backward()
-    torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
-    opt.step()
-    net.detach()
-    return forwarded - start, time.perf_counter() - forwarded
+def _learning_step(
+    net, opt, frames, K, events, backend, base, geo_weight, grad_clip, timer: SplitTimer
+) -> None:
+    """One window: forward per bin (part ``forward``), then window loss, backward, clip, Adam step, detach
+    (part ``loss_step``), each timed by ``timer``."""
+    with timer.measure("forward"):
+        depths, poses = zip(*(net(frames[:, k]) for k in range(frames.shape[1])), strict=True)
+    with timer.measure("loss_step"):
+        depth, pose = torch.stack(depths, 1), torch.stack(poses, 1)
+        terms = window_loss(depth, pose, K, events, backend, base=base, geo_weight=geo_weight)
+        opt.zero_grad(set_to_none=True)
+        terms.total.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
+        opt.step()
+        net.detach()
 
 
 def bench(
@@ -75,7 +74,7 @@ def bench(
     for b, s in enumerate(streams):
         for _ in range(b * 3):
             next(s)
-    fwd, rest = [], []
+    timer = SplitTimer()
     for i in range(warmup + windows):
         items = [next(s) for s in streams]
         frames = torch.cat([it.batch.frames for it in items])
@@ -97,11 +96,8 @@ def bench(
             )
             if i % 10 == 0:
                 net.reset()
-        f, r = _learning_step(net, opt, frames, K, events, backend, base, 0.05, 1.0)
-        if i >= warmup:
-            fwd.append(f)
-            rest.append(r)
-    total = np.array(fwd) + np.array(rest)
+        _learning_step(net, opt, frames, K, events, backend, base, 0.05, 1.0, timer)
+    per_part, total = timer.stats(skip=warmup), timer.total(skip=warmup)
     h, w = frames.shape[-2:]
     return {
         "mode": "online" if batch == 1 else "offline",
@@ -112,12 +108,12 @@ def bench(
         "window": window,
         "windows": windows,
         "threads": torch.get_num_threads(),
-        "bins_per_s": window * batch * windows / total.sum(),
-        "windows_per_s": batch * windows / total.sum(),
-        "latency_ms_median": 1e3 * float(np.median(total)),
-        "latency_ms_p95": 1e3 * float(np.percentile(total, 95)),
-        "forward_ms_median": 1e3 * float(np.median(fwd)),
-        "loss_step_ms_median": 1e3 * float(np.median(rest)),
+        "bins_per_s": window * batch * windows / (total.total_ms / 1e3),
+        "windows_per_s": batch * windows / (total.total_ms / 1e3),
+        "latency_ms_median": total.median_ms,
+        "latency_ms_p95": total.percentile_ms(95),
+        "forward_ms_median": per_part["forward"].median_ms,
+        "loss_step_ms_median": per_part["loss_step"].median_ms,
     }
 
 
@@ -143,10 +139,7 @@ def main() -> None:
             row = bench(files, name, batch, args.windows, args.warmup, args.window, args.base, lr)
             print({k: round(v, 2) if isinstance(v, float) else v for k, v in row.items()}, flush=True)
             rows.append(row)
-    with atomic_path(args.out) as tmp, open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_table(rows, args.out)
     print(f"wrote {args.out}")
 
 

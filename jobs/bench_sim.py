@@ -12,12 +12,12 @@ of two, as the data app does, and sequences/min is the pool's throughput.
 from __future__ import annotations
 
 import argparse
-import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from evdepth.atomic import write_csv_rows
+from evdepth.bench.table import write_table
+from evdepth.bench.timing import stopwatch
 from evdepth.sim.config import SimConfig
 from evdepth.sim.world import simulate_sequence
 
@@ -31,10 +31,10 @@ FIELDS = [
 def run_one(args: tuple) -> dict:
     seq, overrides, height, width, duration, bin_duration = args
     cfg = SimConfig(**overrides)
-    wall, cpu = time.perf_counter(), time.process_time()
-    sequence = simulate_sequence(cfg, height=height, width=width, duration=duration,
-                                 bin_duration=bin_duration, bin_cap=None, seed=seq)
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    with stopwatch() as watch:
+        sequence = simulate_sequence(cfg, height=height, width=width, duration=duration,
+                                     bin_duration=bin_duration, bin_cap=None, seed=seq)
+    wall, cpu = watch.wall_s, watch.cpu_s
     stats = sequence.attrs["sim_stats"]
     speed = np.hypot(sequence.flow[:, 0], sequence.flow[:, 1])
     return {
@@ -76,13 +76,13 @@ def main() -> None:
         kind = type(getattr(defaults, name))
         overrides[name] = (value.lower() in ("1", "true", "yes")) if kind is bool else kind(value)
     jobs = [(i, overrides, args.height, args.width, args.duration, args.bin_duration) for i in range(args.n)]
-    start = time.perf_counter()
-    if args.workers > 1:
-        with ProcessPoolExecutor(args.workers) as pool:
-            rows = list(pool.map(run_one, jobs))
-    else:
-        rows = [run_one(job) for job in jobs]
-    total = time.perf_counter() - start
+    with stopwatch() as watch:
+        if args.workers > 1:
+            with ProcessPoolExecutor(args.workers) as pool:
+                rows = list(pool.map(run_one, jobs))
+        else:
+            rows = [run_one(job) for job in jobs]
+    total = watch.wall_s
     sim_s = args.n * args.duration
     summary = {
         "seq": "all", "scene": args.scene, "motion": args.motion, "height": args.height, "width": args.width,
@@ -98,7 +98,7 @@ def main() -> None:
         "flow_p99_px_per_bin": float(np.median([r["flow_p99_px_per_bin"] for r in rows])),
         "sequences_per_min": 60.0 * args.n / total,
     }
-    write_csv_rows(args.out, FIELDS, rows + [summary])
+    write_table(rows + [summary], args.out, FIELDS)
     print(f"{args.n} x {args.duration} s at {args.height}x{args.width}, scene {args.scene}, "
           f"motion {args.motion}, "
           f"{args.workers} worker(s)")

@@ -5,7 +5,9 @@ flow gradients of the CM loss and of a random linear functional, float64 and flo
 runs a float64 ``torch.autograd.gradcheck`` of the CUDA op on a tiny case, and times forward and
 forward+backward (CM loss included) with CUDA events (warm-up, then the median of the repeats) at 1k, 10k
 and 100k events per bin (B = 1, T = 10, 128 x 128, base = T; the speed-study inputs of
-:func:`evdepth.bench.inputs.synthetic_cm_inputs`). The CPU op is timed on the same inputs for comparison.
+:func:`evdepth.bench.inputs.synthetic_cm_inputs`). The CPU op is timed on the same inputs for comparison
+(``--cpu-repeats 0`` skips it). Timing and machine columns (CPU model, SIMD extension) come from
+:mod:`evdepth.bench`.
 
     python jobs/gpu_check.py                      # CSV to $OUT/gpu_check.csv (or ./gpu_check.csv)
     python jobs/gpu_check.py --out check.csv --events-per-bin 1000 10000
@@ -18,9 +20,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -28,7 +28,8 @@ import torch  # noqa: E402
 from checkout import import_from_checkout  # noqa: E402  (jobs/checkout.py)
 
 CSV_FIELDS = ("device", "device_name", "dtype", "stage", "events_per_bin", "num_events", "batch_size",
-              "num_bins", "height", "width", "base", "median_ms", "min_ms", "repeats", "torch", "cuda")
+              "num_bins", "height", "width", "base", "median_ms", "min_ms", "repeats", "torch", "cuda", "cpu",
+              "isa")
 
 
 def relative_error(actual: torch.Tensor, expected: torch.Tensor) -> float:
@@ -104,36 +105,22 @@ def correctness_checks() -> list[tuple[str, float, float]]:
     return results
 
 
-def time_ms(fn, device: str, warmup: int, repeats: int) -> list[float]:
-    """Wall time of ``fn()`` per repeat in ms: CUDA events on the GPU, perf_counter on the CPU."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        if device == "cuda":
-            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
-            start.record()
-            fn()
-            end.record()
-            torch.cuda.synchronize()
-            times.append(start.elapsed_time(end))
-        else:
-            t0 = time.perf_counter()
-            fn()
-            times.append((time.perf_counter() - t0) * 1e3)
-    return times
-
-
 def timings(events_per_bin: list[int], warmup: int, repeats: int, cpu_repeats: int) -> list[dict]:
+    """One row per (events per bin, device, stage): CUDA with ``warmup`` and ``repeats`` calls, then the CPU
+    with one warm-up call and ``cpu_repeats`` calls (none: the CPU is skipped)."""
     from evdepth.backends.kernel import KernelBackend
     from evdepth.bench.inputs import synthetic_cm_inputs
+    from evdepth.bench.machine import available_cpus, cpu_isa, cpu_model, device_name
+    from evdepth.bench.timing import time_call
     from evdepth.loss import cm_loss
 
     backend = KernelBackend()
+    machine = {"torch": torch.__version__, "cuda": torch.version.cuda, "cpu": cpu_model(), "isa": cpu_isa()}
+    devices = [("cuda", repeats, warmup)] + ([("cpu", cpu_repeats, 1)] if cpu_repeats > 0 else [])
     rows = []
     for per_bin in events_per_bin:
         inputs = synthetic_cm_inputs(per_bin)  # B = 1, T = 10, 128 x 128, base = T, float32
-        for device, reps, warm in (("cuda", repeats, warmup), ("cpu", cpu_repeats, 1)):
+        for device, reps, warm in devices:
             args = [t.detach().to(device) for t in inputs.args()]
             flows = args[5].clone().requires_grad_(True)
 
@@ -146,18 +133,18 @@ def timings(events_per_bin: list[int], warmup: int, repeats: int, cpu_repeats: i
                 iwe, iwt = backend.warp_splat(*args[:5], flows, base)
                 cm_loss(iwe, iwt).backward()
 
-            name = (torch.cuda.get_device_name() if device == "cuda"
-                    else f"{os.cpu_count()} cpus, {torch.get_num_threads()} threads")
+            name = (device_name(device) if device == "cuda"
+                    else f"{available_cpus()} cpus, {torch.get_num_threads()} threads")
             for stage, fn in (("forward", forward), ("forward_backward", forward_backward)):
-                times = time_ms(fn, device, warm, reps)
+                stats = time_call(fn, reps, warm, device)  # CUDA events on the GPU
                 rows.append({
                     "device": device,
                     "device_name": name,
                     "dtype": "float32", "stage": stage, "events_per_bin": per_bin,
                     "num_events": int(args[0].shape[0]), "batch_size": 1, "num_bins": int(flows.shape[1]),
                     "height": int(flows.shape[3]), "width": int(flows.shape[4]), "base": inputs.base,
-                    "median_ms": round(statistics.median(times), 4), "min_ms": round(min(times), 4),
-                    "repeats": reps, "torch": torch.__version__, "cuda": torch.version.cuda,
+                    "median_ms": round(stats.median_ms, 4), "min_ms": round(stats.min_ms, 4),
+                    "repeats": reps, **machine,
                 })
                 print(f"{device:4s} {stage:16s} {per_bin:>7d} ev/bin: median {rows[-1]['median_ms']:9.3f} ms")
     return rows
@@ -174,16 +161,17 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     import_from_checkout()
     from evdepth.backends.kernel import loader
+    from evdepth.bench.table import write_table
+    from evdepth.bench.timing import stopwatch
 
     if not torch.cuda.is_available():
         print(f"gpu_check: no CUDA device (torch {torch.__version__}, torch.version.cuda="
               f"{torch.version.cuda}); nothing to check", file=sys.stderr)
         return 2
     try:
-        start = time.perf_counter()
-        loader.cuda_extension()
-        print(f"CUDA op built in {time.perf_counter() - start:.1f} s "
-              f"under {loader.build_directory(loader.CUDA_NAME)}")
+        with stopwatch() as build:
+            loader.cuda_extension()
+        print(f"CUDA op built in {build.wall_s:.1f} s under {loader.build_directory(loader.CUDA_NAME)}")
         loader.cpu_extension()
     except loader.KernelBuildError as exc:
         print(f"gpu_check: {exc}", file=sys.stderr)
@@ -196,11 +184,7 @@ def main(argv: list[str] | None = None) -> int:
         if err >= tol:
             failed.append(name)
     rows = timings(args.events_per_bin, args.warmup, args.repeats, args.cpu_repeats)
-    if args.cpu_repeats == 0:
-        rows = [r for r in rows if r["device"] == "cuda"]
-    from evdepth.atomic import write_csv_rows
-
-    write_csv_rows(args.out, CSV_FIELDS, rows)
+    write_table(rows, args.out, CSV_FIELDS)
     print(f"wrote {args.out}")
     if failed:
         print(f"gpu_check: {len(failed)} check(s) failed: {', '.join(failed)}", file=sys.stderr)

@@ -8,7 +8,8 @@ the CSV into a figure with the rest of the study on a machine that has the full 
     python jobs/gpu_speed_study.py --devices cpu cuda --threads 16 --out study.csv  # CPU too
     evdepth-bench bench.backend=[] bench.pipeline.enabled=false extra_csv=[study.csv]   # the figure
 
-The kernel backend JIT-builds its CUDA op on first use (about a minute; cached under ``.cache/``).
+The kernel backend JIT-builds its CUDA op on first use (cached under ``.cache/``; build time:
+``docs/benchmarks.md`` §5).
 """
 
 from __future__ import annotations

@@ -55,8 +55,8 @@ namespace {
 using evdepth::Dims;
 
 // Scratch memory reused across calls. A fresh multi-megabyte allocation is returned to the system when freed
-// and page-faulted again on first touch at the next call, which measured as much as the warp phase itself;
-// freed blocks are therefore kept here (at most kMaxBlocks, the largest) and handed out again. Thread-safe.
+// and page-faulted again on first touch at the next call (figures: NOTES.md, step 9); freed blocks are
+// therefore kept here (at most kMaxBlocks, the largest) and handed out again. Thread-safe.
 class ScratchPool {
  public:
   static ScratchPool& instance() {
@@ -184,7 +184,7 @@ auto started_inside(const at::Tensor& xy, const Dims& d) {
 // Rows per band of the secondary sort key: within a bin, events are ordered by the band of image rows they
 // start in (then in their input order), so that consecutive events sample nearby flow and gradient pixels
 // (flows move events by a few pixels per bin, so the bands stay roughly coherent at every reference).
-// Measured: warp 2.8 -> 2.3 ms, adjoint 5.9 -> 4.5 ms against time order (NOTES.md).
+// This speeds up the warp and the adjoint against time order (figures: NOTES.md, step 12).
 constexpr int64_t kSortBandRows = 4;
 
 // Most chunks of the parallel counting sort (each has a histogram of T * bands counters).

@@ -3,9 +3,9 @@
 // otherwise cm_cpu.cpp runs its scalar loops alone.
 //
 // Why: both loops add two cell rows of four interleaved scalars per event into L1/L2-resident planes. GCC
-// leaves them scalar (about 45 instructions and 20 cycles per event and reference); here the cell and the
-// eight values are computed for 16 events in vector registers and transposed in registers, so that each
-// event costs two 16-byte read-modify-writes and a few shuffles.
+// leaves them scalar; here the cell and the eight values are computed for 16 events in vector registers and
+// transposed in registers, so that each event costs two 16-byte read-modify-writes and a few shuffles
+// (figures: NOTES.md, step 19).
 //
 // Bit-identical to the scalar loops, by construction: every lane runs exactly the IEEE operations of
 // evdepth::cell_of / time_weight in the same order (no contraction: the build disables it, and there are no

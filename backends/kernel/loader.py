@@ -16,10 +16,10 @@ compiled with ``torch.utils.cpp_extension.load`` on first use and cached:
 Flags of the CPU op: ``-O3 -fopenmp -ffp-contract=off`` always (the op parallelises with
 ``at::parallel_for``, which torch backs with OpenMP; no floating-point contraction, so that a vectorised
 loop and its scalar remainder round alike and the results stay bit-identical for every thread count and
-grain), then the ISA flags: ``-march=native`` by default (the op's loops are written to be vectorised: about
-2x faster than a baseline x86-64 build), or env ``EVDEPTH_KERNEL_CFLAGS`` if set (space separated; it
-replaces ``-march=native``, e.g. ``-mavx2`` for a build that also runs on older CPUs, or an empty string for
-the compiler's default target).
+grain), then the ISA flags: ``-march=native`` by default (the op's loops are written to be vectorised, and
+the splat and scatter have AVX-512 versions; figures against a baseline x86-64 build: ``NOTES.md``), or env
+``EVDEPTH_KERNEL_CFLAGS`` if set (space separated; it replaces ``-march=native``, e.g. ``-mavx2`` for a
+build that also runs on older CPUs, or an empty string for the compiler's default target).
 
 Stale locks: torch serialises builds with a ``lock`` file in the build folder and waits for it to
 disappear. A build killed half-way leaves that file and every later build would wait forever. Before

@@ -116,7 +116,7 @@ def _setup_context(ctx, inputs, output) -> None:
     ctx.base, ctx.grain, ctx.linear = base, grain, linear
     ctx.mark_non_differentiable(positions, valid, order)
     # No zero-filled gradients for the non-differentiable outputs: positions alone is (T+1) * N * 2 values,
-    # and filling them measured 1.5 ms of a 15 ms step at 10k events per bin.
+    # which autograd would otherwise fill with zeros at every backward (figures: NOTES.md, step 18).
     ctx.set_materialize_grads(False)
 
 

@@ -19,10 +19,10 @@ PAPER_EVENTS_PER_BIN: tuple[int, ...] = (1, 10, 100, 1_000, 10_000, 100_000, 1_0
 
 
 def _default_caps() -> dict[str, dict[str, int]]:
-    # The naive backend's cost is linear in the events: ~1 s per forward + backward at 10 events per bin on
-    # one core, ~2 min and several GiB at 1000 (its backward materialises a flows-sized gradient for every
-    # scalar flow sample); on CUDA every scalar op is a kernel launch, so it stops at 10 there. The batched
-    # backend needs several GiB of RAM at 100k events per bin on CPU and ~10x more at 1M.
+    # The naive backend's time and memory grow linearly with the events (its backward materialises a
+    # flows-sized gradient for every scalar flow sample), and on CUDA every scalar op is a kernel launch, so
+    # it stops early, earliest on CUDA; the batched backend's memory grows with the events times the
+    # references, so it stops below the largest size on CPU. (Figures: docs/benchmarks.md §5.)
     return {
         "cpu": {"naive": 1000, "batched": 100_000, "kernel": 1_000_000},
         "cuda": {"naive": 10, "batched": 1_000_000, "kernel": 1_000_000},
@@ -92,7 +92,7 @@ class StudyConfig:
     ``threads`` None means all CPUs available to the process. ``isolate_cpu`` runs every CPU case in a fresh
     process (required for the honest RSS-based memory figures); ``case_timeout_s`` bounds each such process.
     ``backend_timing[backend]`` overrides fields of ``timing`` for one backend (e.g. fewer calls of the
-    naive backend, whose calls take minutes at its largest sizes); see :meth:`timing_for`.
+    naive backend, by far the slowest at its largest sizes); see :meth:`timing_for`.
     """
 
     cm: CMStudyConfig = field(default_factory=CMStudyConfig)

@@ -1,4 +1,5 @@
-"""Description of the machine and device a measurement ran on (the CSV columns machine, device_name)."""
+"""Description of the machine and device a measurement ran on (the CSV columns machine, device_name, cpu,
+isa)."""
 
 from __future__ import annotations
 
@@ -8,16 +9,42 @@ from pathlib import Path
 
 import torch
 
+#: SIMD extensions, widest first: (feature flag in ``/proc/cpuinfo``, name reported by :func:`cpu_isa`).
+_ISA_FLAGS: tuple[tuple[str, str], ...] = (
+    ("avx512f", "avx512"),
+    ("avx2", "avx2"),
+    ("avx", "avx"),
+    ("sse4_2", "sse4.2"),
+    ("sve", "sve"),
+    ("asimd", "neon"),
+)
+
+
+def _cpuinfo(key: str) -> str | None:
+    """The value of the first ``key`` line of ``/proc/cpuinfo`` (None where there is none, or no file)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            name, sep, value = line.partition(":")
+            if sep and name.strip() == key:
+                return value.strip()
+    except OSError:
+        pass
+    return None
+
 
 def cpu_model() -> str:
     """The CPU model name (``/proc/cpuinfo`` on Linux, else ``platform.processor()``)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown CPU"
+    return _cpuinfo("model name") or platform.processor() or platform.machine() or "unknown CPU"
+
+
+def cpu_isa() -> str:
+    """The widest SIMD extension the CPU reports (``avx512``, ``avx2``, ``avx``, ``sse4.2``, ``sve`` or
+    ``neon``; feature flags of ``/proc/cpuinfo``), else the architecture (``platform.machine()``)."""
+    flags = set(((_cpuinfo("flags") or "") + " " + (_cpuinfo("Features") or "")).split())
+    for flag, name in _ISA_FLAGS:
+        if flag in flags:
+            return name
+    return platform.machine() or "unknown ISA"
 
 
 def available_cpus() -> int:

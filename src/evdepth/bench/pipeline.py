@@ -16,7 +16,6 @@ are the same every step (their content does not change the cost).
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -27,7 +26,7 @@ from evdepth.backends import get_backend
 from evdepth.bench.config import PipelineConfig, TimingPolicy
 from evdepth.bench.inputs import synthetic_cm_inputs
 from evdepth.bench.memory import peak_memory_increase_mb
-from evdepth.bench.timing import summarize, synchronizer, time_phase
+from evdepth.bench.timing import SplitTimer, TimingStats, synchronizer, time_phase
 from evdepth.events.frames import count_frame
 from evdepth.geometry import flow_from_depth_pose, make_intrinsics, window_geometric_consistency
 from evdepth.loss import cm_loss
@@ -128,30 +127,23 @@ def learning_step_parts(
 
 def time_learning_steps(
     parts: list[StepPart], start: Callable[[], dict[str, Any]], policy: TimingPolicy, device: str
-) -> dict[str, Any]:
-    """Per-phase timing statistics (``TimingStats`` by phase name, ``step`` included)."""
+) -> dict[str, TimingStats]:
+    """Per-phase timing statistics (by phase name, ``step`` included)."""
     sync = synchronizer(device)
 
     def whole(state: dict[str, Any]) -> None:
         for _, fn in parts:
             fn(state)
 
-    samples: dict[str, list[float]] = {name: [] for name, _ in parts}
-    cpu_samples: dict[str, list[float]] = {name: [] for name, _ in parts}
+    timer = SplitTimer(sync)
 
     def split(state: dict[str, Any]) -> None:
         for name, fn in parts:
-            sync()
-            t0, c0 = time.perf_counter(), time.process_time()
-            fn(state)
-            sync()
-            samples[name].append((time.perf_counter() - t0) * 1e3)
-            cpu_samples[name].append((time.process_time() - c0) * 1e3)
+            with timer.measure(name):
+                fn(state)
 
     time_phase(split, start, policy, sync)  # its own summary is not reported: the parts include syncs
-    stats = {
-        name: summarize(s[policy.warmup :], cpu_samples[name][policy.warmup :]) for name, s in samples.items()
-    }
+    stats = timer.stats(skip=policy.warmup)
     stats["step"] = time_phase(whole, start, policy, sync)
     return stats
 

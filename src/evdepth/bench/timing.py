@@ -1,9 +1,12 @@
-"""Wall-clock timing of one phase: warm-up, repeats within a time budget, median and interquartile range."""
+"""Wall-clock timing: one block (:func:`stopwatch`), repeated calls (:func:`time_call`, :func:`time_phase`),
+named parts of repeated multi-part calls (:class:`SplitTimer`); median, interquartile range, CPU time."""
 
 from __future__ import annotations
 
+import contextlib
+import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,6 +25,48 @@ class TimingStats:
     # Median CPU time of the process per call, all threads (time.process_time): what the call consumed,
     # much less sensitive than wall time to other processes on a shared machine.
     cpu_median_ms: float
+
+    @property
+    def min_ms(self) -> float:
+        """The fastest call."""
+        return min(self.samples_ms)
+
+    @property
+    def total_ms(self) -> float:
+        """The sum of all timed calls."""
+        return math.fsum(self.samples_ms)
+
+    def percentile_ms(self, q: float, method: str = "linear") -> float:
+        """The ``q``-th percentile (0..100) of the calls; ``method`` as in ``numpy.percentile`` ("nearest":
+        the sample of rank ``round(q / 100 * (repeats - 1))``)."""
+        return float(np.percentile(np.asarray(self.samples_ms, dtype=np.float64), q, method=method))
+
+
+@dataclass
+class Stopwatch:
+    """Wall-clock and process CPU time (all threads) of one timed block, seconds; set when the block ends."""
+
+    wall_s: float = math.nan
+    cpu_s: float = math.nan
+
+
+def _no_sync() -> None:
+    return None
+
+
+@contextlib.contextmanager
+def stopwatch(sync: Callable[[], None] = _no_sync) -> Iterator[Stopwatch]:
+    """Time the ``with`` block (``time.perf_counter`` and ``time.process_time``).
+
+    ``sync`` (e.g. :func:`synchronizer` of a CUDA device) runs before the clocks start and before they are
+    read, so asynchronous work queued in the block is charged to it. Nothing is recorded if the block raises.
+    """
+    watch = Stopwatch()
+    sync()
+    start, cpu_start = time.perf_counter(), time.process_time()
+    yield watch
+    sync()
+    watch.wall_s, watch.cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
 
 
 @dataclass(frozen=True)
@@ -60,7 +105,7 @@ def synchronizer(device: torch.device | str) -> Callable[[], None]:
     device = torch.device(device)
     if device.type == "cuda":
         return lambda: torch.cuda.synchronize(device)
-    return lambda: None
+    return _no_sync
 
 
 def time_phase(
@@ -85,16 +130,88 @@ def time_phase(
     spent = 0.0
     while len(samples) < policy.repeats and (len(samples) < policy.min_repeats or spent < policy.budget_s):
         state = setup()
-        sync()
-        start, cpu_start = time.perf_counter(), time.process_time()
-        run(state)
-        sync()
-        elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+        with stopwatch(sync) as watch:
+            run(state)
         del state
-        samples.append(elapsed * 1e3)
-        cpu_samples.append(cpu * 1e3)
-        spent += elapsed
+        samples.append(watch.wall_s * 1e3)
+        cpu_samples.append(watch.cpu_s * 1e3)
+        spent += watch.wall_s
     return summarize(samples, cpu_samples)
+
+
+def time_call(
+    fn: Callable[[], object], repeats: int, warmup: int = 0, device: torch.device | str = "cpu"
+) -> TimingStats:
+    """Time ``repeats`` calls of ``fn()`` (at least one) after ``warmup`` untimed ones.
+
+    On a CUDA ``device`` the wall time of a call is the GPU time between two CUDA events recorded before and
+    after it (on the current stream; the device is synchronised before reading them), elsewhere
+    ``time.perf_counter``; the CPU time is the process's (``time.process_time``) in both cases.
+    """
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        from evdepth.errors import input_error
+
+        raise input_error("time_call", "repeats", "an integer >= 1", repr(repeats))
+    device = torch.device(device)
+    for _ in range(warmup):
+        fn()
+    samples: list[float] = []
+    cpu_samples: list[float] = []
+    for _ in range(repeats):
+        if device.type == "cuda":
+            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+            cpu_start = time.process_time()
+            start.record()
+            fn()
+            end.record()
+            torch.cuda.synchronize(device)
+            samples.append(start.elapsed_time(end))
+            cpu_samples.append((time.process_time() - cpu_start) * 1e3)
+        else:
+            with stopwatch() as watch:
+                fn()
+            samples.append(watch.wall_s * 1e3)
+            cpu_samples.append(watch.cpu_s * 1e3)
+    return summarize(samples, cpu_samples)
+
+
+class SplitTimer:
+    """Wall and CPU samples (ms) of the named parts of repeated multi-part calls, one sample per ``with``.
+
+    For calls whose parts depend on each other or whose inputs change from call to call (a window read,
+    then its frames; one batch after another): ``with timer.measure("read"): ...`` inside the caller's own
+    loop, then :meth:`stats` per part and :meth:`total` per call. ``sync`` is :func:`stopwatch`'s.
+    """
+
+    def __init__(self, sync: Callable[[], None] = _no_sync) -> None:
+        self._sync = sync
+        self._wall_ms: dict[str, list[float]] = {}
+        self._cpu_ms: dict[str, list[float]] = {}
+
+    @contextlib.contextmanager
+    def measure(self, part: str) -> Iterator[None]:
+        """Time the ``with`` block as one sample of ``part``."""
+        with stopwatch(self._sync) as watch:
+            yield
+        self._wall_ms.setdefault(part, []).append(watch.wall_s * 1e3)
+        self._cpu_ms.setdefault(part, []).append(watch.cpu_s * 1e3)
+
+    def stats(self, skip: int = 0) -> dict[str, TimingStats]:
+        """Statistics of every part (in the order first measured), without each part's first ``skip``
+        samples (warm-up calls)."""
+        return {p: summarize(s[skip:], self._cpu_ms[p][skip:]) for p, s in self._wall_ms.items()}
+
+    def total(self, skip: int = 0) -> TimingStats:
+        """Statistics of the calls' totals: sample k is the sum of every part's sample k (so every part
+        must have been measured equally often), without the first ``skip`` calls."""
+        counts = {len(s) for s in self._wall_ms.values()}
+        if len(counts) > 1:
+            from evdepth.errors import input_error
+
+            raise input_error("SplitTimer.total", "parts", "the same number of samples each", sorted(counts))
+        wall = [math.fsum(call) for call in zip(*self._wall_ms.values(), strict=True)]
+        cpu = [math.fsum(call) for call in zip(*self._cpu_ms.values(), strict=True)]
+        return summarize(wall[skip:], cpu[skip:])
 
 
 def summarize(samples_ms: list[float], cpu_samples_ms: list[float]) -> TimingStats:

@@ -397,7 +397,7 @@ class SequenceFile:
         try:
             f = self._h5()
             ds = self._datasets.get(name)
-            if ds is None:  # path lookups cost ~0.5 ms each in h5py: resolve each dataset once
+            if ds is None:  # h5py path lookups are slow: resolve each dataset once
                 ds = self._datasets[name] = f[name]
             return ds[sel]
         except OSError as e:

@@ -142,7 +142,7 @@ _NUMPY_DTYPES = {torch.float16: np.float16, torch.float32: np.float32, torch.flo
 
 def _as_tensor(a: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
     # Casting in numpy, then sharing the memory, avoids a torch cast of a fresh tensor, which on a
-    # busy multi-threaded CPU costs ~10x more than the whole collation.
+    # busy multi-threaded CPU costs more than the whole collation (docs/benchmarks.md).
     if dtype in _NUMPY_DTYPES:
         return torch.from_numpy(np.ascontiguousarray(a, dtype=_NUMPY_DTYPES[dtype]))
     return torch.from_numpy(a).to(dtype)

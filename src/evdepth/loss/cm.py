@@ -26,8 +26,8 @@ def _check_images(iwe: torch.Tensor, iwt: torch.Tensor) -> None:
 
 class _SquaredAverageTimestamps(torch.autograd.Function):
     """``L[b, r]`` with a hand-written backward: four passes over the images instead of autograd's ten
-    (``pow``, ``div`` and their backward nodes), which measured a tenth of the kernel backend's whole
-    forward + loss + backward at 10k events per bin. Gradients (``n`` is a constant):
+    (``pow``, ``div`` and their backward nodes), a sizeable part of the kernel backend's whole forward +
+    loss + backward (docs/benchmarks.md §5). Gradients (``n`` is a constant):
     ``dL/d iwt = 2 avg / (iwe + eps) / (n + eps)``, ``dL/d iwe = -avg * dL/d iwt``."""
 
     @staticmethod
@@ -36,11 +36,11 @@ class _SquaredAverageTimestamps(torch.autograd.Function):
         denominator = iwe + eps
         average = iwt / denominator
         # Pixels with iwe_0 + iwe_1 > 0 per (b, r): sign() then relu_() is that indicator as floats (1 for a
-        # positive sum, else 0), which sums in one fast pass (a bool mask and its sum took 4x as long).
+        # positive sum, else 0), which sums in one fast pass (a bool mask and its sum is slower).
         indicator = torch.sign(iwe[:, 0] + iwe[:, 1]).relu_()
         count = indicator.reshape(batch_size, num_references, -1).sum(-1) + eps  # (B, T+1)
         # Σ avg² over (c, y, x): per (b, c, r) a dot product of the image with itself, one pass (a batched
-        # matrix product; a product and a sum took three times as long).
+        # matrix product; a product and a sum is slower).
         pixels = average.reshape(batch_size * 2 * num_references, 1, -1)
         squares = torch.bmm(pixels, pixels.transpose(1, 2)).reshape(batch_size, 2, num_references).sum(1)
         ctx.save_for_backward(average, denominator, count)
