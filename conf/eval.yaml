@@ -28,7 +28,7 @@ max_bins: null        # and only the first N bins of each
 device: auto          # auto (cuda if available), cpu, cuda, cuda:1, ...
 threads: null         # torch CPU threads (intra-op); null keeps torch's default (on a busy shared CPU, 1 can be
                       # much faster than oversubscribed threads)
-window: 10            # T, bins per loss window (CM loss, RSAT)
+window: ${backend.window}   # T, bins per loss window (CM loss, RSAT); base: backend.base, as in training
 cutoffs: [10.0, 20.0, 30.0]   # MAE depth cutoffs [m]
 max_depth: null       # GT beyond this depth [m] is ignored by every depth metric
 disparity:            # also score depth as stereo disparity (DSEC: MAE, RMSE, 1PE, 2PE) when focal_baseline is set

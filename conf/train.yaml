@@ -54,7 +54,7 @@ hydra:
     chdir: false
   callbacks:
     mlflow_parent:
-      _target_: evdepth.train.sweep.ParentRunCallback
+      _target_: evdepth.tracking.sweep.ParentRunCallback
   help:
     app_name: evdepth-train
     header: |

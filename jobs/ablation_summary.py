@@ -14,7 +14,7 @@ from pathlib import Path
 from mlflow.tracking import MlflowClient
 
 from evdepth.atomic import write_csv_rows
-from evdepth.train.sweep import PARENT_FILE
+from evdepth.tracking.sweep import PARENT_FILE
 
 METRICS = (
     "test/abs_rel", "test_baseline/abs_rel", "test/rsat", "test/cm_loss", "val/rsat", "train/loss",

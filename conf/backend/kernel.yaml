@@ -2,7 +2,7 @@
 name: kernel
 # Motion model: iterative (warp through every flow map, DESIGN §3) or linear (flow of the event's own bin).
 motion: iterative
-# Half-width, in bins, of the window of references an event contributes to (DESIGN §4: 5 for T = 10).
+# The CM loss window (DESIGN §4), used by training (schedule.window, schedule.base) and evdepth-eval alike:
+# T, bins per loss window; base, the half-width in bins of the references an event contributes to.
+window: 10
 base: 5
-# CPU threads of the op; null keeps torch's setting (torch.get_num_threads()).
-num_threads: null

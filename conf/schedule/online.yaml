@@ -5,7 +5,7 @@ kind: online
 lr: 1.0e-5
 grad_clip: 1.0
 geo_weight: 0.05
-window: 10
+window: ${backend.window}
 base: ${backend.base}
 learn: true             # false: frozen network (forward and loss only; the PT baseline)
 init_checkpoint: null   # start from this checkpoint's network (null: from scratch)

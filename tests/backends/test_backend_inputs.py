@@ -91,7 +91,5 @@ def test_backend_config_group(name):
     cfg = yaml.safe_load((CONF / f"{name}.yaml").read_text())
     assert cfg["name"] == name and cfg["motion"] in ("iterative", "linear")
     assert isinstance(cfg["base"], int) and cfg["base"] >= 1
-    if name == "kernel":
-        assert "num_threads" in cfg and cfg["num_threads"] is None
-    else:
+    if name != "kernel":
         get_backend(cfg["name"], cfg["motion"])

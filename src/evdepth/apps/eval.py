@@ -22,9 +22,9 @@ from pathlib import Path
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from evdepth.components import build_backend, build_net
 from evdepth.data.cache import ensure_dataset
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
@@ -120,12 +120,10 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
         if isinstance(cfg.threads, bool) or not isinstance(cfg.threads, int) or cfg.threads < 1:
             raise input_error("threads", "threads", "null or an integer >= 1", repr(cfg.threads))
         torch.set_num_threads(cfg.threads)
-    net = instantiate(cfg.model)
+    net = build_net(cfg.model)
     stored = load_weights(net, ckpt)
     files, source = held_out_files(cfg)
-    from evdepth.backends import get_backend
-
-    backend = get_backend(cfg.backend.name, cfg.backend.motion)
+    backend = build_backend(cfg.backend)
     result = evaluate_sequences(
         net, files, backend, window=cfg.window, base=cfg.backend.base, max_bins=cfg.max_bins,
         device=resolve_device(str(cfg.device)), image_every=cfg.images.every,

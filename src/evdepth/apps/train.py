@@ -25,7 +25,8 @@ from hydra.core.hydra_config import HydraConfig
 from lightning.pytorch.utilities.rank_zero import rank_zero_only
 from omegaconf import DictConfig
 
-from evdepth.train.runner import TrainResult, train
+from evdepth.train.runner import train
+from evdepth.train.stages import TrainResult
 
 
 def summarise(result: TrainResult) -> list[str]:

@@ -1,7 +1,13 @@
 """Experiment tracking: the MLflow store (embedded SQLite by default), experiments and runs (DESIGN.md §10).
 
-This package imports mlflow: use it from apps and training code only, never from backends, model,
-geometry, loss, events or sim code.
+- :mod:`~evdepth.tracking.mlflow_store`: where the store is, experiments, :func:`tracked_run` (exported here);
+- :mod:`~evdepth.tracking.training_run`: :class:`TrainingRun`, one MLflow run of a training job;
+- :mod:`~evdepth.tracking.run_lifecycle`: a training job's run started with its tags, reopened, finished;
+- :mod:`~evdepth.tracking.sweep`: the parent run of a Hydra multirun sweep.
+
+The last three import Lightning or Hydra and are not imported here, so that ``import evdepth.tracking``
+costs only mlflow (the eval app). Use this package from apps and training code only, never from backends,
+model, geometry, loss, events or sim code.
 """
 
 from evdepth.tracking.mlflow_store import (

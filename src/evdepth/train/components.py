@@ -1,33 +1,17 @@
-"""Build the parts of a training job from its config: network, CM backend, learning settings, files."""
+"""The training-only parts of a job built from its config: learning settings and dataset files.
+
+The network and the CM backend come from :mod:`evdepth.components` (shared with evdepth-eval).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
-from torch import nn
 
-from evdepth.backends import CMBackend, get_backend
 from evdepth.data.cache import ensure_dataset
 from evdepth.errors import input_error
 from evdepth.train.recurrent import LearningConfig
-
-
-def build_net(model_cfg: DictConfig) -> nn.Module:
-    """The network of the ``model`` group (``_target_`` + arguments)."""
-    try:
-        return hydra.utils.instantiate(model_cfg)
-    except hydra.errors.InstantiationException as e:
-        raise input_error("model", "_target_", "an importable network class with these arguments", e) from e
-
-
-def build_backend(backend_cfg: DictConfig) -> CMBackend:
-    """The CM backend of the ``backend`` group (``name``, ``motion``; the kernel's ``num_threads``)."""
-    backend = get_backend(backend_cfg.name, motion=backend_cfg.get("motion", "iterative"))
-    if backend_cfg.get("num_threads") is not None:
-        backend.num_threads = int(backend_cfg.num_threads)
-    return backend
 
 
 def learning_config(schedule_cfg: DictConfig, **overrides: object) -> LearningConfig:

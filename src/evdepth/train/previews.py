@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import lightning as L
 
-from evdepth.train.mlflow_logging import TrainingRun
+from evdepth.tracking.training_run import TrainingRun
 
 
 class PreviewImages(L.Callback):

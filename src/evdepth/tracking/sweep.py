@@ -31,7 +31,7 @@ class ParentRunCallback(Callback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         if not config.logger.enabled:
             return
-        from evdepth.train.mlflow_logging import TrainingRun
+        from evdepth.tracking.training_run import TrainingRun
 
         sweep_dir = Path(config.hydra.sweep.dir)
         name = config.logger.run_name or f"sweep-{sweep_dir.name}"
@@ -48,7 +48,7 @@ class ParentRunCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         path = Path(config.hydra.sweep.dir) / PARENT_FILE
         if config.logger.enabled and path.is_file():
-            from evdepth.train.mlflow_logging import TrainingRun
+            from evdepth.tracking.training_run import TrainingRun
 
             TrainingRun.reopen(RunRecord(**json.loads(path.read_text()))).finish()
 

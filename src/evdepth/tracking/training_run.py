@@ -1,7 +1,8 @@
-"""MLflow bookkeeping of training runs: runs (and parent/child runs), params, tags, artifacts.
+"""One MLflow run of a training job: params, tags, metrics, artifacts, parent/child runs (DESIGN.md §10).
 
 The store (tracking URI, default SQLite store, race-safe experiment creation) comes from
-:mod:`evdepth.tracking`; this module adds what a training run records (DESIGN.md §10):
+:mod:`evdepth.tracking.mlflow_store`; when a job starts, reopens and finishes its run is
+:mod:`evdepth.tracking.run_lifecycle`. This module is what a training run records:
 
 - params: the resolved Hydra config, flattened to dotted keys (``schedule.lr`` ...);
 - tags: git commit, CM backend, device, schedule, ``mlflow.parentRunId`` for child runs;

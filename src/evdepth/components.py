@@ -1,0 +1,26 @@
+"""The network and the CM backend of a config: the one place evdepth-train and evdepth-eval build them.
+
+Kept out of :mod:`evdepth.train` so that evaluation does not import Lightning (seconds of imports).
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+from torch import nn
+
+from evdepth.backends import CMBackend, get_backend
+from evdepth.errors import input_error
+
+
+def build_net(model_cfg: DictConfig) -> nn.Module:
+    """The network of the ``model`` group (``_target_`` + arguments)."""
+    try:
+        return hydra.utils.instantiate(model_cfg)
+    except hydra.errors.InstantiationException as e:
+        raise input_error("model", "_target_", "an importable network class with these arguments", e) from e
+
+
+def build_backend(backend_cfg: DictConfig) -> CMBackend:
+    """The CM backend of the ``backend`` group (``name``, ``motion``)."""
+    return get_backend(backend_cfg.name, motion=backend_cfg.get("motion", "iterative"))

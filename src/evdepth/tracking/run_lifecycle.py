@@ -1,0 +1,110 @@
+"""The life of a training job's MLflow run: started with its tags, reopened on resume, finished.
+
+Only rank 0 of a job with ``logger.enabled`` logs (:func:`logs_to_mlflow`); elsewhere :func:`start_run`
+and :func:`reopen_run` return None, and :func:`finishing` accepts None, so callers need no branches.
+A resumed job reopens the run named by the ``run.json`` next to its checkpoints
+(:mod:`evdepth.train.checkpoints`) and logs into it again (:mod:`evdepth.tracking.training_run`).
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import torch
+from lightning.pytorch.utilities.rank_zero import rank_zero_only
+from omegaconf import DictConfig, OmegaConf
+
+from evdepth.errors import input_error
+from evdepth.tracking.mlflow_store import git_revision
+from evdepth.tracking.training_run import TrainingRun
+from evdepth.train.checkpoints import RUN_FILE, read_run_record
+
+
+def logs_to_mlflow(cfg: DictConfig) -> bool:
+    """Whether this process logs the job of ``cfg`` (the ``train`` config): logging on, and rank 0."""
+    return bool(cfg.logger.enabled) and rank_zero_only.rank == 0
+
+
+def default_run_name(cfg: DictConfig) -> str:
+    """``logger.run_name``, else ``<schedule>-<dataset>-<backend>``."""
+    return cfg.logger.run_name or f"{cfg.schedule.kind}-{cfg.dataset.get('name')}-{cfg.backend.name}"
+
+
+def run_tags(cfg: DictConfig, stage: str) -> dict[str, str | None]:
+    """The tags of a run of stage ``stage``: code version, backend, device, schedule, dataset, host."""
+    device = cfg.trainer.accelerator
+    if device in ("gpu", "cuda") and torch.cuda.is_available():
+        device = f"cuda:{torch.cuda.get_device_name(0)}"
+    return {
+        "mlflow.source.git.commit": git_revision(),
+        "git_sha": git_revision() or "unknown",
+        "evdepth.backend": cfg.backend.name,
+        "evdepth.motion": cfg.backend.get("motion"),
+        "evdepth.device": device,
+        "evdepth.devices": str(cfg.trainer.devices),
+        "evdepth.strategy": str(cfg.trainer.strategy),
+        "evdepth.schedule": cfg.schedule.kind,
+        "evdepth.stage": stage,
+        "evdepth.dataset": cfg.dataset.get("name"),
+        "evdepth.host": platform.node(),
+        "evdepth.torch": torch.__version__,
+    }
+
+
+def start_run(cfg: DictConfig, stage: str, run_name: str, parent_id: str | None) -> TrainingRun | None:
+    """A new run (a child of ``parent_id`` if given) with the tags and the config of ``cfg``."""
+    if not logs_to_mlflow(cfg):
+        return None
+    run = TrainingRun.start(
+        cfg.logger.tracking_uri,
+        cfg.logger.experiment_name,
+        run_name=run_name,
+        parent_run_id=parent_id,
+        tags=run_tags(cfg, stage),
+    )
+    run.log_config(cfg)
+    return run
+
+
+def reopen_run(cfg: DictConfig, ckpt_dir: Path, resume_ckpt: Path | None) -> TrainingRun | None:
+    """The run recorded in ``ckpt_dir`` (its ``run.json``), marked as resumed from ``resume_ckpt``.
+
+    The config of the resumed job is logged next to the original one (``config_resume_<unix time>.yaml``).
+    """
+    if not logs_to_mlflow(cfg):
+        return None
+    record = read_run_record(ckpt_dir)
+    if record is None:
+        raise input_error(
+            "resume",
+            RUN_FILE,
+            f"the MLflow run record next to {resume_ckpt or 'the checkpoints'}",
+            f"no {RUN_FILE} in {ckpt_dir}",
+        )
+    run = TrainingRun.reopen(record)
+    run.log_text(OmegaConf.to_yaml(cfg, resolve=True), f"config_resume_{int(time.time())}.yaml")
+    run.set_tags({"evdepth.resumed_from": str(resume_ckpt or ckpt_dir)})
+    return run
+
+
+@contextmanager
+def finishing(run: TrainingRun | None) -> Iterator[TrainingRun | None]:
+    """Finish ``run`` (if any) when the block ends: FINISHED, or FAILED if the block raises."""
+    status = "FAILED"
+    try:
+        yield run
+        status = "FINISHED"
+    finally:
+        if run is not None:
+            run.finish(status)
+
+
+def finish_if_open(run: TrainingRun, run_id: str) -> None:
+    """Mark run ``run_id`` of ``run``'s store FINISHED unless it already is (a job killed after its result
+    was written but before the run was closed)."""
+    if run.client.get_run(run_id).info.status != "FINISHED":
+        run.client.set_terminated(run_id, "FINISHED")

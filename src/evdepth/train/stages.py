@@ -1,0 +1,398 @@
+"""One stage of a training job: one Lightning fit (offline or online), its held-out evaluation, its result.
+
+:func:`offline_stage` trains on dataset epochs (:class:`~evdepth.train.offline.OfflineSchedule`), then
+evaluates the final network on held-out sequences (``eval.json``); :func:`online_stage` learns on one
+stream (:class:`~evdepth.train.online.OnlineSchedule`) and records its held-out curve
+(``heldout_curve.csv`` / ``.png``). Both write checkpoints to ``<run dir>/checkpoints`` next to ``run.json``
+(the MLflow run to resume into) and resume from a checkpoint of their own schedule.
+
+A stage's outcome is a :class:`StageResult`; a finished stage of a multi-stage job leaves it as
+``stage.json`` in its folder, and every job writes ``result.json`` (:func:`write_result`).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.utilities.rank_zero import rank_zero_only
+from omegaconf import DictConfig, OmegaConf
+from torch.utils.data import DataLoader
+
+from evdepth.atomic import atomic_path
+from evdepth.backends import CMBackend
+from evdepth.components import build_backend, build_net
+from evdepth.data.datamodule import EventDataModule
+from evdepth.data.stream import EventStream, first_item
+from evdepth.errors import input_error
+from evdepth.eval.evaluate import EvalResult, evaluate_sequences
+from evdepth.tracking.training_run import TrainingRun
+from evdepth.train.checkpoints import (
+    LAST,
+    AtomicCheckpointIO,
+    check_schedule_of,
+    load_checkpoint,
+    load_net_weights,
+    write_run_record,
+)
+from evdepth.train.components import dataset_files
+from evdepth.train.curves import CurvePoint, HeldOutCurve, plot_curves, write_curve_csv
+from evdepth.train.offline import OfflineSchedule
+from evdepth.train.online import OnlineSchedule
+from evdepth.train.previews import PreviewImages
+from evdepth.train.recurrent import LearningConfig
+
+#: The schedule module whose checkpoints each kind of stage resumes from.
+SCHEDULE_MODULES = {"offline": OfflineSchedule.__name__, "online": OnlineSchedule.__name__}
+#: A finished stage of a multi-stage run leaves this file (its :class:`StageResult`) in its folder.
+STAGE_FILE = "stage.json"
+RESULT_FILE = "result.json"
+#: Lightning notes that are expected here: checkpoints with manual optimisation hold the post-step state
+#: (wanted), and the checkpoint folder holds run.json before the first checkpoint.
+EXPECTED_LIGHTNING_WARNINGS = (
+    ".*ModelCheckpoint with manual optimization.*",
+    ".*Checkpoint directory .* exists and is not empty.*",
+)
+
+
+@dataclass
+class StageResult:
+    """Outcome of one stage (one Lightning fit, one MLflow run).
+
+    ``metrics`` / ``baseline``: the held-out evaluation of the final network and of the constant-depth /
+    zero-flow baseline (empty if not evaluated); ``curve``: the online schedule's held-out curve;
+    ``throughput``: online bins/s and latency figures.
+    """
+
+    name: str
+    run_id: str | None
+    checkpoint: Path
+    metrics: dict[str, float] = field(default_factory=dict)
+    baseline: dict[str, float] = field(default_factory=dict)
+    curve: list[CurvePoint] = field(default_factory=list)
+    throughput: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return asdict(self) | {"checkpoint": str(self.checkpoint)}
+
+    @classmethod
+    def from_json(cls, values: dict) -> StageResult:
+        curve = [CurvePoint(**p) for p in values["curve"]]
+        return cls(**values | {"checkpoint": Path(values["checkpoint"]), "curve": curve})
+
+
+@dataclass
+class TrainResult:
+    """Outcome of a training job: its run (the parent run for pretrain_online), run dir and stages."""
+
+    run_id: str | None
+    run_dir: Path
+    stages: list[StageResult]
+
+
+def write_stage_result(folder: Path, result: StageResult) -> Path:
+    """Mark the stage of ``folder`` finished: its result as ``stage.json``, atomically."""
+    path = folder / STAGE_FILE
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(result.to_json(), indent=2))
+    return path
+
+
+def read_stage_result(folder: Path) -> StageResult | None:
+    """The result of the finished stage of ``folder``; None if it did not finish."""
+    path = folder / STAGE_FILE
+    if not path.is_file():
+        return None
+    try:
+        return StageResult.from_json(json.loads(path.read_text()))
+    except (json.JSONDecodeError, TypeError, KeyError) as e:
+        raise input_error(str(path), "stage result", "the JSON a finished stage writes", e) from e
+
+
+def write_result(result: TrainResult, multi_stage: bool) -> None:
+    """``result.json`` in the run dir (rank 0 only): the job's MLflow run and its stage's result fields, or
+    for a multi-stage job the list of its stages' results under ``stages``."""
+    if rank_zero_only.rank != 0:
+        return
+    stages = result.stages
+    values = {"run_id": result.run_id} | (
+        {"stages": [s.to_json() for s in stages]} if multi_stage else stages[0].to_json()
+    )
+    with atomic_path(result.run_dir / RESULT_FILE) as tmp:
+        tmp.write_text(json.dumps(values, indent=2, default=str))
+
+
+def check_resume_compatible(cfg: DictConfig, ckpt: Path, kind: str) -> None:
+    """A clear error if ``ckpt`` is not of a stage of ``kind`` or its network does not fit the model."""
+    check_schedule_of(ckpt, load_checkpoint(ckpt), SCHEDULE_MODULES[kind], kind)
+    load_net_weights(build_net(cfg.model), ckpt)
+
+
+def online_files(cfg: DictConfig, dataset_cfg: DictConfig) -> tuple[list[Path], list[Path]]:
+    """(stream, held-out) sequence files of an online stage (``schedule.stream`` / ``schedule.heldout``)."""
+    sc = cfg.schedule
+    stream = dataset_files(
+        dataset_cfg,
+        cfg.cache_root,
+        sc.stream.split,
+        sc.stream.sequences,
+        "schedule.stream",
+        cfg.data.generate_workers,
+    )
+    heldout = dataset_files(
+        dataset_cfg,
+        cfg.cache_root,
+        sc.heldout.split,
+        sc.heldout.sequences,
+        "schedule.heldout",
+        cfg.data.generate_workers,
+    )
+    return stream, heldout
+
+
+def _trainer(
+    cfg: DictConfig, run: TrainingRun | None, run_dir: Path, callbacks: list, **overrides: object
+) -> L.Trainer:
+    """The Lightning trainer of the ``trainer`` group (``overrides`` replace its keys), logging to ``run``."""
+    kwargs = OmegaConf.to_container(cfg.trainer, resolve=True) | overrides
+    return L.Trainer(
+        logger=run.lightning_logger() if run is not None else False,
+        callbacks=callbacks,
+        plugins=[AtomicCheckpointIO()],
+        default_root_dir=str(run_dir),
+        **kwargs,
+    )
+
+
+def _fit(trainer: L.Trainer, module: L.LightningModule, **kwargs: object) -> None:
+    """``trainer.fit(module, **kwargs)`` without the :data:`EXPECTED_LIGHTNING_WARNINGS`."""
+    with warnings.catch_warnings():
+        for message in EXPECTED_LIGHTNING_WARNINGS:
+            warnings.filterwarnings("ignore", message=message)
+        trainer.fit(module, **kwargs)
+
+
+def evaluate_stage(
+    cfg: DictConfig,
+    net: torch.nn.Module,
+    backend: CMBackend,
+    learning: LearningConfig,
+    dataset_cfg: DictConfig,
+    run: TrainingRun | None,
+    run_dir: Path,
+    device: torch.device,
+) -> EvalResult | None:
+    """Evaluate the final net on held-out sequences (``cfg.evaluate``); log and write ``eval.json``.
+
+    None if ``evaluate.enabled`` is false.
+    """
+    ev = cfg.evaluate
+    if not ev.enabled:
+        return None
+    files = dataset_files(
+        dataset_cfg, cfg.cache_root, ev.split, ev.sequences, "evaluate", cfg.data.generate_workers
+    )
+    result = evaluate_sequences(
+        net,
+        files,
+        backend,
+        window=learning.window,
+        base=learning.base,
+        max_bins=ev.max_bins,
+        device=device,
+        image_every=ev.image_every,
+        max_image_windows=ev.max_image_windows,
+        min_events=dataset_cfg.get("min_events_per_bin", 10),
+        progress=False,
+    )
+    summary = {
+        "split": ev.split,
+        "files": [str(f) for f in files],
+        "n_frames": result.n_frames,
+        "metrics": result.metrics,
+        "baseline": result.baseline,
+        "reference": result.reference,
+    }
+    path = run_dir / "eval.json"
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(summary, indent=2))
+    if run is not None:
+        run.log_metrics({f"{ev.split}/{k}": v for k, v in result.metrics.items()})
+        run.log_metrics({f"{ev.split}_baseline/{k}": v for k, v in result.baseline.items()})
+        run.log_metrics({f"{ev.split}_reference/{k}": v for k, v in result.reference.items()})
+        run.log_artifact(path)
+        run.log_images(result.images, f"images/{ev.split}")
+    return result
+
+
+def offline_stage(
+    cfg: DictConfig,
+    run_dir: Path,
+    run: TrainingRun | None,
+    learning: LearningConfig,
+    dataset_cfg: DictConfig,
+    name: str = "offline",
+    resume: Path | None = None,
+    ckpt_dir: Path | None = None,
+) -> StageResult:
+    """Offline training on ``dataset_cfg`` (resuming from checkpoint ``resume``), then held-out evaluation.
+
+    Checkpoints go to ``ckpt_dir`` (default ``<run_dir>/checkpoints``).
+    """
+    ckpt_dir = ckpt_dir or run_dir / "checkpoints"
+    if run is not None:
+        write_run_record(ckpt_dir, run.record)
+    augment = cfg.data.augment
+    dm = EventDataModule(
+        dataset=OmegaConf.to_container(dataset_cfg, resolve=True),
+        cache_root=cfg.cache_root,
+        slice_len=cfg.data.slice_len,
+        window=learning.window,
+        batch_size=cfg.data.batch_size,
+        eval_batch_size=cfg.data.eval_batch_size,
+        num_workers=cfg.data.num_workers,
+        augment=None if augment is None else OmegaConf.to_container(augment),
+        seed=cfg.seed,
+        generate_workers=cfg.data.generate_workers,
+    )
+    net, backend = build_net(cfg.model), build_backend(cfg.backend)
+    module = OfflineSchedule(net, backend, learning)
+    ck = cfg.callbacks.checkpoint
+    callbacks: list = [
+        ModelCheckpoint(
+            dirpath=ckpt_dir,
+            filename="step_{step:06d}",  # no "=": a path Hydra overrides take unquoted
+            auto_insert_metric_name=False,
+            every_n_train_steps=ck.every_n_train_steps,
+            save_top_k=ck.save_top_k,
+            save_last=True,
+        )
+    ]
+    if run is not None and cfg.callbacks.preview_images:
+        callbacks.append(PreviewImages(run))
+    overrides = {}
+    if (dataset_cfg.get("splits") or {}).get("val", 1) == 0:
+        overrides["limit_val_batches"] = 0
+    trainer = _trainer(cfg, run, run_dir, callbacks, **overrides)
+    _fit(trainer, module, datamodule=dm, ckpt_path=str(resume) if resume is not None else None)
+    last = ckpt_dir / LAST
+    trainer.save_checkpoint(last)
+    result = StageResult(name=name, run_id=run.run_id if run else None, checkpoint=last)
+    if trainer.is_global_zero:
+        evaluated = evaluate_stage(
+            cfg, module.net, backend, learning, dataset_cfg, run, run_dir, module.device
+        )
+        if evaluated is not None:
+            result.metrics, result.baseline = evaluated.metrics, evaluated.baseline
+        if run is not None and cfg.logger.log_checkpoints:
+            run.log_artifact(last, "checkpoints")
+    return result
+
+
+def _log_curve_point(run: TrainingRun, point: CurvePoint) -> None:
+    """Log a held-out curve point at its step (windows seen)."""
+    run.log_metrics(
+        {"heldout/abs_rel": point.abs_rel, "heldout/rsat": point.rsat, "heldout/cm_loss": point.cm_loss},
+        step=point.step,
+    )
+
+
+def online_stage(
+    cfg: DictConfig,
+    run_dir: Path,
+    run: TrainingRun | None,
+    learning: LearningConfig,
+    stream_files: list[Path],
+    heldout_files: list[Path],
+    learn: bool = True,
+    init_checkpoint: str | os.PathLike | None = None,
+    name: str = "online",
+    min_events: int = 10,
+    resume: Path | None = None,
+    ckpt_dir: Path | None = None,
+) -> StageResult:
+    """Online learning on the stream of ``stream_files``; checkpoints evaluated on ``heldout_files``.
+
+    ``learn``: false freezes the network (forward and loss only). ``init_checkpoint``: the network's
+    starting weights (None: from scratch). ``resume``: a checkpoint of this stage to continue from
+    (weights, Adam state, stream position, hidden state, the held-out curve so far; ``init_checkpoint`` is
+    then ignored). Checkpoints go to ``ckpt_dir`` (default ``<run_dir>/checkpoints``).
+    """
+    sc = cfg.schedule
+    ckpt_dir = ckpt_dir or run_dir / "checkpoints"
+    if run is not None:
+        write_run_record(ckpt_dir, run.record)
+    net, backend = build_net(cfg.model), build_backend(cfg.backend)
+    module = OnlineSchedule(net, backend, learning, learn=learn, log_every=sc.log_every)
+    checkpoint = None
+    if resume is not None:
+        checkpoint = load_checkpoint(resume)
+        module.resume_from(checkpoint, resume)
+    elif init_checkpoint is not None:
+        load_net_weights(net, init_checkpoint)
+    stream = EventStream(
+        stream_files,
+        learning.window,
+        min_events,
+        passes=sc.stream.passes,
+        max_windows=sc.stream.max_windows,
+        start=module.windows_seen,
+    )
+    if checkpoint is not None:
+        stream.check_layout(checkpoint["online"]["stream"] or {}, str(resume))
+    module.stream = stream
+    on_point = None if run is None else functools.partial(_log_curve_point, run)
+    curve = HeldOutCurve(heldout_files, sc.heldout.every, ckpt_dir, sc.heldout.max_bins, on_point=on_point)
+    if checkpoint is not None and curve.state_key in checkpoint.get("callbacks", {}):
+        curve.load_state_dict(checkpoint["callbacks"][curve.state_key])
+    trainer = _trainer(
+        cfg,
+        run,
+        run_dir,
+        [curve],
+        devices=1,
+        strategy="auto",
+        max_epochs=1,
+        max_steps=-1,
+        limit_train_batches=None,
+        limit_val_batches=0,
+        val_check_interval=None,
+        enable_checkpointing=False,
+    )
+    loader = DataLoader(stream, batch_size=1, collate_fn=first_item, num_workers=0)
+    _fit(trainer, module, train_dataloaders=loader)
+    last = ckpt_dir / LAST
+    trainer.save_checkpoint(last)
+    throughput = {
+        "online/mean_bins_per_s": module.bins_seen / max(module.busy_s, 1e-9),
+        "online/mean_step_latency_ms": 1e3 * module.busy_s / max(module.windows_seen, 1),
+        "online/windows": float(module.windows_seen),
+    }
+    final = curve.points[-1]
+    result = StageResult(
+        name=name,
+        run_id=run.run_id if run else None,
+        checkpoint=last,
+        curve=curve.points,
+        metrics={"abs_rel": final.abs_rel, "rsat": final.rsat, "cm_loss": final.cm_loss},
+        baseline={"abs_rel": final.baseline_abs_rel},
+        throughput=throughput,
+    )
+    csv_path = write_curve_csv(curve.points, run_dir / "heldout_curve.csv", label=name)
+    png_path = plot_curves(
+        {name: curve.points}, run_dir / "heldout_curve.png", title=f"{name}: held-out sequence"
+    )
+    if run is not None:
+        run.log_metrics(throughput, step=module.windows_seen)
+        run.log_artifact(csv_path, "plots")
+        run.log_artifact(png_path, "plots")
+        if cfg.logger.log_checkpoints:
+            run.log_artifact(last, "checkpoints")
+    return result
