@@ -1,4 +1,4 @@
-"""CM warp-and-splat backends (DESIGN.md §3), selected by name.
+"""CM warp-and-splat backends (docs/design.md §3), selected by name.
 
 ``get_backend(name, motion)`` returns an object with ``name`` and
 ``warp_splat(xy, z, bin, p, batch, flows, base) -> (iwe, iwt)``, each output (B, 2, T+1, H, W):
@@ -26,8 +26,8 @@ __all__ = ["BACKEND_NAMES", "MOTION_MODELS", "CMBackend", "get_backend", "valida
 def get_backend(name: str, motion: str = "iterative") -> CMBackend:
     """Construct the backend called ``name`` ("naive", "batched" or "kernel") with the given motion model.
 
-    ``motion`` is "iterative" (DESIGN §3) or "linear" (flow sampled once at the event's own position in its
-    own bin's map). Raises ``ValueError`` (an ``EvdepthInputError``) for an unknown name or motion, and
+    ``motion`` is "iterative" (docs/design.md §3) or "linear" (flow sampled once at the event's position in
+    its own bin's map). Raises ``ValueError`` (an ``EvdepthInputError``) for an unknown name or motion, and
     ``ImportError`` if the kernel backend cannot be imported.
     """
     check_motion(motion, source="get_backend")

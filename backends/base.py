@@ -1,4 +1,4 @@
-"""The interface every CM backend implements, and the input handling they all share (DESIGN.md §3)."""
+"""The interface every CM backend implements, and the input handling they all share (docs/design.md §3)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ class CMBackend(abc.ABC):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Warp every event to the references r = 0 … T and splat it; returns ``(iwe, iwt)``.
 
-        Arguments as in DESIGN.md §3: ``xy`` (N, 2) px, ``z`` (N,) bin time, ``bin`` (N,) int64,
+        Arguments as in docs/design.md §3: ``xy`` (N, 2) px, ``z`` (N,) bin time, ``bin`` (N,) int64,
         ``p`` (N,) ±1, ``batch`` (N,) int64, ``flows`` (B, T, 2, H, W) px/bin, ``base`` the contribution
         half-width in bins. ``iwe`` and ``iwt`` are (B, 2, T+1, H, W), channels (neg, pos). Gradients flow
         to ``flows`` only.

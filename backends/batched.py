@@ -7,11 +7,11 @@ j = T-1 … 0 over the bins i >= j. Every stage works on the whole padded block,
 events included: this wasted work, and the memory the autograd graph keeps per stage, are what the batched
 baseline is compared on. The images are built by one ``index_add`` per output.
 
-Events that leave the image keep being "warped" (DESIGN §3.4) but their positions are parked at (0, 0), a
-valid sampling position, so the masked lanes never index outside the flow maps or produce NaN; they are
-masked at every reference and so contribute nothing, neither value nor gradient.
+Events that leave the image keep being "warped" (docs/design.md §3.4) but their positions are parked at
+(0, 0), a valid sampling position, so the masked lanes never index outside the flow maps or produce NaN; they
+are masked at every reference and so contribute nothing, neither value nor gradient.
 
-Motion models: ``"iterative"`` (DESIGN §3) and ``"linear"`` (flow sampled once, at the event's original
+Motion models: ``"iterative"`` (docs/design.md §3) and ``"linear"`` (flow sampled once, at the original
 position in its own bin's map i; ``x_r = x + (r - z)·u_i``; the cheaper variant the paper mentions; same
 masking, window and splat). Gradients flow to ``flows`` only.
 """
@@ -87,9 +87,7 @@ def pad_events(
     )
 
 
-def sample_flow(
-    flow: torch.Tensor, x: torch.Tensor, y: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor]:
+def sample_flow(flow: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Bilinearly sample ``flow`` (B, 2, H, W) at inside positions ``x``, ``y`` (B, ...); returns (u, v)."""
     num_windows, _, height, width = flow.shape
     x0, y0, fx, fy = floor_corner(x, y)
@@ -109,7 +107,7 @@ def _park(alive: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
 
 
 def warp_iterative(events: PaddedEvents, flows: torch.Tensor) -> WarpedEvents:
-    """Both warp chains of DESIGN §3, stage by stage over the padded block."""
+    """Both warp chains of docs/design.md §3, stage by stage over the padded block."""
     num_bins, height, width = flows.shape[1], flows.shape[3], flows.shape[4]
     alive0 = events.valid & inside(events.x, events.y, height, width)
     x0, y0 = _park(alive0, events.x), _park(alive0, events.y)
@@ -124,8 +122,11 @@ def warp_iterative(events: PaddedEvents, flows: torch.Tensor) -> WarpedEvents:
         if x is None:
             x, y, alive, z_cur = x0[:, new], y0[:, new], alive0[:, new], events.z[:, new]
         else:
-            x, y, alive = torch.cat([x, x0[:, new]], 1), torch.cat([y, y0[:, new]], 1), torch.cat(
-                [alive, alive0[:, new]], 1)
+            x, y, alive = (
+                torch.cat([x, x0[:, new]], 1),
+                torch.cat([y, y0[:, new]], 1),
+                torch.cat([alive, alive0[:, new]], 1),
+            )
             z_cur = torch.cat([torch.full_like(x[:, :j], j), events.z[:, new]], 1)
         dz = (j + 1) - z_cur
         u, v = sample_flow(flows[:, j], x, y)
@@ -143,8 +144,11 @@ def warp_iterative(events: PaddedEvents, flows: torch.Tensor) -> WarpedEvents:
         if x is None:
             x, y, alive, z_cur = x0[:, new], y0[:, new], alive0[:, new], events.z[:, new]
         else:
-            x, y, alive = torch.cat([x0[:, new], x], 1), torch.cat([y0[:, new], y], 1), torch.cat(
-                [alive0[:, new], alive], 1)
+            x, y, alive = (
+                torch.cat([x0[:, new], x], 1),
+                torch.cat([y0[:, new], y], 1),
+                torch.cat([alive0[:, new], alive], 1),
+            )
             z_cur = torch.cat([events.z[:, new], torch.full_like(x[:, 1:], j + 1)], 1)
         dz = z_cur - j
         u, v = sample_flow(flows[:, j], x, y)
@@ -168,8 +172,11 @@ def warp_linear(events: PaddedEvents, flows: torch.Tensor) -> WarpedEvents:
     x0, y0 = _park(alive, events.x), _park(alive, events.y)
     lanes = x0.shape[2]
     # Every event samples its own bin's map: fold the bins into the batch dimension.
-    u, v = sample_flow(flows.reshape(num_windows * num_bins, 2, height, width),
-                       x0.reshape(num_windows * num_bins, lanes), y0.reshape(num_windows * num_bins, lanes))
+    u, v = sample_flow(
+        flows.reshape(num_windows * num_bins, 2, height, width),
+        x0.reshape(num_windows * num_bins, lanes),
+        y0.reshape(num_windows * num_bins, lanes),
+    )
     u, v = u.reshape(x0.shape), v.reshape(x0.shape)
     refs = torch.arange(num_bins + 1, dtype=x0.dtype, device=x0.device).reshape(-1, 1, 1, 1)
     dz = refs - events.z
@@ -215,7 +222,7 @@ def splat(
 
 
 class BatchedBackend(CMBackend):
-    """Padded, stage-by-stage PyTorch implementation of ``warp_splat`` (DESIGN.md §3)."""
+    """Padded, stage-by-stage PyTorch implementation of ``warp_splat`` (docs/design.md §3)."""
 
     name = "batched"
 

@@ -1,4 +1,4 @@
-"""Bilinear sampling and splatting pieces shared by the PyTorch backends (DESIGN.md §3).
+"""Bilinear sampling and splatting pieces shared by the PyTorch backends (docs/design.md §3).
 
 Conventions: x is the column, y the row, in pixels; a position (x, y) is *inside* the image iff
 0 <= x < W - 1 and 0 <= y < H - 1 (strict), so that all four corners around its floor corner exist.

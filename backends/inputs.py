@@ -1,4 +1,4 @@
-"""Input validation shared by every CM warp-and-splat backend (DESIGN.md §3).
+"""Input validation shared by every CM warp-and-splat backend (docs/design.md §3).
 
 Every backend (naive, batched, kernel) calls :func:`validate_cm_inputs` first, so a malformed call fails the
 same way everywhere, with a message naming the argument, what was expected and what was found.
@@ -13,7 +13,7 @@ import torch
 
 from evdepth.errors import input_error
 
-#: The motion models a backend may implement: "iterative" warps through every flow map in turn (DESIGN §3);
+#: The motion models a backend may implement: "iterative" warps through every flow map in turn (§3);
 #: "linear" samples the event's own bin's map once, at its original position (the cheaper variant).
 MOTION_MODELS: tuple[str, ...] = ("iterative", "linear")
 
@@ -68,7 +68,7 @@ def validate_cm_inputs(
     source: str = _SOURCE,
     check_values: bool = True,
 ) -> CMShape:
-    """Check the arguments of ``warp_splat`` against DESIGN.md §3 and return the call's sizes.
+    """Check the arguments of ``warp_splat`` against docs/design.md §3 and return the call's sizes.
 
     Expected: ``flows`` (B, T, 2, H, W) floating, B, T >= 1, H, W >= 2; ``xy`` (N, 2), ``z`` (N,) and
     ``p`` (N,) of the same floating dtype and device as ``flows``; ``bin`` and ``batch`` (N,) int64 on that
@@ -112,18 +112,27 @@ def validate_cm_inputs(
     bad = (batch < 0) | (batch >= num_windows)
     if bool(bad.any()):
         k = first_bad(bad)
-        raise input_error(source, "batch", f"values in [0, {num_windows}) (B = flows.shape[0])",
-                          f"batch[{k}] = {int(batch[k])}")
+        raise input_error(
+            source,
+            "batch",
+            f"values in [0, {num_windows}) (B = flows.shape[0])",
+            f"batch[{k}] = {int(batch[k])}",
+        )
     bad = (bin < 0) | (bin >= num_bins)
     if bool(bad.any()):
         k = first_bad(bad)
-        raise input_error(source, "bin", f"values in [0, {num_bins}) (T = flows.shape[1])",
-                          f"bin[{k}] = {int(bin[k])}")
+        raise input_error(
+            source, "bin", f"values in [0, {num_bins}) (T = flows.shape[1])", f"bin[{k}] = {int(bin[k])}"
+        )
     bad = ~((z >= bin) & (z <= bin + 1))  # also catches NaN
     if bool(bad.any()):
         k = first_bad(bad)
-        raise input_error(source, "z", "bin time in [bin, bin + 1]",
-                          f"z[{k}] = {float(z[k])!r} with bin[{k}] = {int(bin[k])}")
+        raise input_error(
+            source,
+            "z",
+            "bin time in [bin, bin + 1]",
+            f"z[{k}] = {float(z[k])!r} with bin[{k}] = {int(bin[k])}",
+        )
     bad = ~torch.isfinite(xy).all(dim=1)
     if bool(bad.any()):
         k = first_bad(bad)
@@ -131,6 +140,7 @@ def validate_cm_inputs(
     bad = ~torch.isfinite(p) | (p == 0)
     if bool(bad.any()):
         k = first_bad(bad)
-        raise input_error(source, "p", "polarity -1 or +1 (nonzero; its sign is used)",
-                          f"p[{k}] = {float(p[k])}")
+        raise input_error(
+            source, "p", "polarity -1 or +1 (nonzero; its sign is used)", f"p[{k}] = {float(p[k])}"
+        )
     return CMShape(num_windows, num_bins, height, width, n)

@@ -1,11 +1,11 @@
 """The naive CM backend: a Python loop over events and warp steps, plain PyTorch autograd.
 
-It mirrors DESIGN.md §3 line by line and is the readable oracle the other backends are tested against.
+It mirrors docs/design.md §3 line by line and is the readable oracle the other backends are tested against.
 Every arithmetic operation is a 0-d tensor operation, so it is only usable on tiny inputs (tests, and the
 slow end of the speed study).
 
 Motion models:
-- ``"iterative"`` (DESIGN §3): the event is warped step by step through the flow maps, the flow being
+- ``"iterative"`` (docs/design.md §3): the event is warped step by step through the flow maps, the flow being
   sampled at the event's current position in map j for the step from edge j to edge j + 1 (or back).
 - ``"linear"``: the cheaper variant the paper mentions. The flow is sampled once, at the event's original
   position in its own bin's map i, and the event moves on a straight line, ``x_r = x + (r - z)·u_i``, to
@@ -37,7 +37,7 @@ def _sample(flow: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> tuple[torch
 
 
 class NaiveBackend(CMBackend):
-    """Per-event loop implementation of ``warp_splat`` (DESIGN.md §3)."""
+    """Per-event loop implementation of ``warp_splat`` (docs/design.md §3)."""
 
     name = "naive"
 
@@ -45,7 +45,7 @@ class NaiveBackend(CMBackend):
         """Positions at every reference r = 0 … T, or None if the event leaves the image at some step.
 
         Warping stops at the first step that leaves the image: the event is then masked at all references
-        whatever the remaining steps do, which is the same outcome as warping it all the way (DESIGN §3.4).
+        whatever the remaining steps do: the same outcome as warping it all the way (docs/design.md §3.4).
         """
         num_bins = flows_b.shape[0]
         positions = {}
@@ -82,7 +82,7 @@ class NaiveBackend(CMBackend):
         return positions
 
     def _warp_splat(self, xy, z, bin, p, batch, flows, base: int, shape: CMShape):
-        """Event by event, chain by chain: the readable transcription of DESIGN.md §3."""
+        """Event by event, chain by chain: the readable transcription of docs/design.md §3."""
         num_windows, num_bins, height, width = shape.batch_size, shape.num_bins, shape.height, shape.width
         warp = self._positions_iterative if self.motion == "iterative" else self._positions_linear
 

@@ -19,12 +19,12 @@ bench:
   width: 128
   base: null                         # contribution half-width in bins; null = num_bins
   # Share of each bin's slots that are padding events, placed at (-1, -1) outside the image: the batched
-  # backend warps and splats them like real events, the kernel skips them (DESIGN §3.1).
+  # backend warps and splats them like real events, the kernel skips them (docs/design.md §3.1).
   padding_fraction: 0.1
   max_flow: 2.0                      # random smooth flows, uniform in [-max_flow, max_flow] px/bin
   flow_grid: 4                       # side of the coarse grid the flows are upsampled from
   seed: 0
-  motion: iterative                  # iterative (DESIGN §3) or linear
+  motion: iterative                  # iterative (docs/design.md §3) or linear
   # Largest events per bin a backend runs at, per device. naive: ~1 s per forward + backward at 10 events
   # per bin on one core, ~11 s at 100, ~2 min and several GiB at 1000 (its cost is linear in the events);
   # batched: several GiB of RAM at 100k.
@@ -46,7 +46,7 @@ bench:
   # has nothing to warm up (no JIT, no thread pool), so it is timed without warm-up, from one call on.
   backend_timing:
     naive: {warmup: 0, min_repeats: 1}
-  # --- one online learning step (DESIGN §7, §12): T network forwards, flows, CM + geometric loss,
+  # --- one online learning step (docs/design.md §7, §12): T network forwards, flows, CM + geometric loss,
   # backward, Adam, split by phase.
   pipeline:
     enabled: true
@@ -57,7 +57,7 @@ bench:
     num_bins: 10
     height: 128
     width: 160
-    base: 5                          # the training base (DESIGN §4)
+    base: 5                          # the training base (docs/design.md §4)
     padding_fraction: 0.0            # a stream has no padding events
     lr: 1.0e-5                       # the online schedule's learning rate
     grad_clip: 1.0

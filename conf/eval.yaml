@@ -1,4 +1,4 @@
-# evdepth-eval: evaluate a trained network on held-out sequences (DESIGN.md §8) and print the metrics next to
+# evdepth-eval: evaluate a trained network on held-out sequences (docs/design.md §8) and print the metrics next to
 # the constant-depth / zero-flow baseline; writes eval.json and PNGs into the Hydra run dir and, when the
 # checkpoint belongs to an MLflow run, logs them back into that run (metrics eval/*, artifacts eval/).
 #   evdepth-eval ckpt=outputs/.../checkpoints/last.ckpt
@@ -7,7 +7,7 @@
 defaults:
   - dataset: synthetic
   - model: depth_pose_net
-  - backend: kernel    # identical results to naive / batched (DESIGN §3), much faster
+  - backend: kernel    # identical results to naive / batched (docs/design.md §3), much faster
   - _self_
 
 ckpt: null            # Lightning checkpoint (net under "net.") or a plain state_dict file

@@ -1,5 +1,5 @@
 # evdepth-train: self-supervised training of the recurrent depth / ego-motion network by contrast
-# maximization (DESIGN.md §4–§7), logged to MLflow.
+# maximization (docs/design.md §4–§7), logged to MLflow.
 #   evdepth-train                                   # offline on the default synthetic dataset
 #   evdepth-train experiment=smoke                  # a complete run in about a minute on 2 CPU cores
 #   evdepth-train experiment=main                   # the main job (train, then evaluate on held-out sequences)
@@ -35,7 +35,7 @@ data:
   eval_batch_size: null   # null: batch_size
   num_workers: 2          # DataLoader worker processes
   generate_workers: 2     # processes generating a dataset that is not cached yet
-  augment:                # per-slice augmentation probabilities (DESIGN.md §2); null: off
+  augment:                # per-slice augmentation probabilities (docs/design.md §2); null: off
     polarity: 0.5
     left_right: 0.5
     time_reversal: 0.5

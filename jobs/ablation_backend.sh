@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Backend ablation: the CM backends share one semantics (DESIGN §3), so the same training gives the same
+# Backend ablation: the CM backends share one semantics (docs/design.md §3), so the same training gives the same
 # losses up to float rounding, at different speeds.
 #   1. naive vs batched vs kernel on a tiny config (the smoke job with bins capped at 30 events, float64
 #      rounding apart identical losses step by step: compare train_loss.csv of that sweep);

@@ -17,7 +17,12 @@ from evdepth.atomic import write_csv_rows
 from evdepth.tracking.sweep import PARENT_FILE
 
 METRICS = (
-    "test/abs_rel", "test_baseline/abs_rel", "test/rsat", "test/cm_loss", "val/rsat", "train/loss",
+    "test/abs_rel",
+    "test_baseline/abs_rel",
+    "test/rsat",
+    "test/cm_loss",
+    "val/rsat",
+    "train/loss",
     "train/windows_per_s",
 )
 
@@ -41,21 +46,27 @@ def main() -> None:
     rows = []
     for r in children:
         end = r.info.end_time or r.info.start_time
-        rows.append({
-            "run_id": r.info.run_id,
-            "status": r.info.status,
-            **{p: r.data.params.get(p) for p in params},
-            **{m: r.data.metrics.get(m) for m in METRICS},
-            "wall_s": (end - r.info.start_time) / 1e3,
-        })
+        rows.append(
+            {
+                "run_id": r.info.run_id,
+                "status": r.info.status,
+                **{p: r.data.params.get(p) for p in params},
+                **{m: r.data.metrics.get(m) for m in METRICS},
+                "wall_s": (end - r.info.start_time) / 1e3,
+            }
+        )
     write_csv_rows(args.out, ["run_id", "status", *params, *METRICS, "wall_s"], rows)
     for row in rows:
         print(row)
     print(f"wrote {args.out}")
     if args.history is not None:
         history = [
-            {"run_id": r.info.run_id, **{p: r.data.params.get(p) for p in params}, "step": m.step,
-             args.metric: m.value}
+            {
+                "run_id": r.info.run_id,
+                **{p: r.data.params.get(p) for p in params},
+                "step": m.step,
+                args.metric: m.value,
+            }
             for r in children
             for m in sorted(client.get_metric_history(r.info.run_id, args.metric), key=lambda m: m.step)
         ]

@@ -75,8 +75,11 @@ def main() -> None:
     from evdepth.events.clip import make_clip
 
     torch.set_num_threads(1)
-    files = sorted(Path(p) for p in glob.glob(args.files)) if args.files else _files_from_config(
-        args.overrides, args.generate_workers)
+    files = (
+        sorted(Path(p) for p in glob.glob(args.files))
+        if args.files
+        else _files_from_config(args.overrides, args.generate_workers)
+    )
     if not files:
         raise SystemExit(f"no sequence files found ({args.files or args.overrides})")
     rng = np.random.default_rng(args.seed)
@@ -94,14 +97,24 @@ def main() -> None:
     h, w = opened[0].height, opened[0].width
     print(f"{len(files)} files, {n_bins} bins, {n_events} events ({n_events / n_bins:.0f} per bin), {h}x{w}")
     sizes = f"{n_events / len(files):.0f} events/file"
-    record("open_full", time_call(lambda: [SequenceFile(p, check="full").close() for p in files], 3),
-           per=n_events / 1e6, details=f"per million events; {sizes}")
-    record("open_index", time_call(lambda: [SequenceFile(p, check="index").close() for p in files], 3),
-           per=len(files), details="per file")
+    record(
+        "open_full",
+        time_call(lambda: [SequenceFile(p, check="full").close() for p in files], 3),
+        per=n_events / 1e6,
+        details=f"per million events; {sizes}",
+    )
+    record(
+        "open_index",
+        time_call(lambda: [SequenceFile(p, check="index").close() for p in files], 3),
+        per=len(files),
+        details="per file",
+    )
 
     T = args.window
-    starts = [(int(i), int(rng.integers(0, opened[i].n_bins - T + 1)))
-              for i in rng.integers(0, len(opened), args.repeats)]
+    starts = [
+        (int(i), int(rng.integers(0, opened[i].n_bins - T + 1)))
+        for i in rng.integers(0, len(opened), args.repeats)
+    ]
     window, counts = SplitTimer(), []
     for i, s in starts:
         f = opened[i]
@@ -119,8 +132,9 @@ def main() -> None:
 
     L, B = args.slice_len, args.batch_size
     gt = tuple(k for k in args.gt.split(",") if k)
-    ds = ClipDataset(files, L, random_slices=True, augment_cfg=AugmentConfig(), seed=args.seed, check="index",
-                     gt_fields=gt)
+    ds = ClipDataset(
+        files, L, random_slices=True, augment_cfg=AugmentConfig(), seed=args.seed, check="index", gt_fields=gt
+    )
     idx = rng.integers(0, len(ds), (args.batches, B))
     batch_details = f"B={B}, L={L}, T={T}, augmented, GT {'+'.join(gt) or 'none'}"
     main_batches = SplitTimer()
@@ -129,9 +143,15 @@ def main() -> None:
             collate_clips([ds[int(k)] for k in r], T)
     record("batch_main", main_batches.stats()["batch_main"], details=batch_details)
     if len(ds) >= B:
-        loader = DataLoader(ds, batch_size=B, shuffle=True, drop_last=True, num_workers=args.loader_workers,
-                            persistent_workers=args.loader_workers > 0,
-                            collate_fn=functools.partial(collate_clips, window=T))
+        loader = DataLoader(
+            ds,
+            batch_size=B,
+            shuffle=True,
+            drop_last=True,
+            num_workers=args.loader_workers,
+            persistent_workers=args.loader_workers > 0,
+            collate_fn=functools.partial(collate_clips, window=T),
+        )
 
         def batches():
             while True:  # epochs after epoch (persistent workers), as a training run iterates
@@ -139,8 +159,11 @@ def main() -> None:
 
         it = batches()
         next(it)  # worker start-up is not part of the steady state
-        record("batch_loader", time_call(lambda: next(it), args.batches),
-               details=f"{batch_details}, {args.loader_workers} workers")
+        record(
+            "batch_loader",
+            time_call(lambda: next(it), args.batches),
+            details=f"{batch_details}, {args.loader_workers} workers",
+        )
 
     if args.compression:
         seq = opened[0].read_sequence()

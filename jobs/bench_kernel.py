@@ -1,6 +1,6 @@
 """Quick CPU speed comparison of the kernel backend against the batched PyTorch backend.
 
-Forward + backward of the CM loss (DESIGN §4) through ``warp_splat`` on the speed-study inputs
+Forward + backward of the CM loss (docs/design.md §4) through ``warp_splat`` on the speed-study inputs
 (:func:`evdepth.bench.inputs.synthetic_cm_inputs`: B = 1, T = 10, 128 x 128, base = T, float32, 10% padding
 per bin) at each events-per-bin value and thread count; the median wall time of the repeats after one
 warm-up call (which also JIT-builds the kernel), and the process CPU time per call (``cpu_ms``: on a machine
@@ -27,8 +27,21 @@ if TYPE_CHECKING:
     from evdepth.bench.timing import TimingStats
 
 REPO = Path(__file__).resolve().parents[1]
-CSV_FIELDS = ("backend", "events_per_bin", "num_events", "threads", "median_ms", "min_ms", "cpu_ms",
-              "repeats", "speedup_vs_batched", "torch", "cpus", "cpu", "isa")
+CSV_FIELDS = (
+    "backend",
+    "events_per_bin",
+    "num_events",
+    "threads",
+    "median_ms",
+    "min_ms",
+    "cpu_ms",
+    "repeats",
+    "speedup_vs_batched",
+    "torch",
+    "cpus",
+    "cpu",
+    "isa",
+)
 
 
 def time_forward_backward(backend, inputs, repeats: int) -> TimingStats:
@@ -71,17 +84,27 @@ def main(argv: list[str] | None = None) -> int:
             for name, backend in backends.items():
                 stats = time_forward_backward(backend, inputs, args.repeats)
                 medians[name] = stats.median_ms
-                rows.append({
-                    "backend": name, "events_per_bin": per_bin, "num_events": int(inputs.args()[0].shape[0]),
-                    "threads": threads, "median_ms": round(stats.median_ms, 3),
-                    "min_ms": round(stats.min_ms, 3), "cpu_ms": round(stats.cpu_median_ms, 3),
-                    "repeats": args.repeats, "speedup_vs_batched": "", **machine,
-                })
+                rows.append(
+                    {
+                        "backend": name,
+                        "events_per_bin": per_bin,
+                        "num_events": int(inputs.args()[0].shape[0]),
+                        "threads": threads,
+                        "median_ms": round(stats.median_ms, 3),
+                        "min_ms": round(stats.min_ms, 3),
+                        "cpu_ms": round(stats.cpu_median_ms, 3),
+                        "repeats": args.repeats,
+                        "speedup_vs_batched": "",
+                        **machine,
+                    }
+                )
             speedup = medians["batched"] / medians["kernel"]
             rows[-1]["speedup_vs_batched"] = round(speedup, 2)
-            print(f"{per_bin:>7d} ev/bin, {threads} thread(s): batched {medians['batched']:8.1f} ms, "
-                  f"kernel {medians['kernel']:7.2f} ms (cpu {rows[-1]['cpu_ms']:.1f} ms), "
-                  f"speed-up {speedup:5.1f}x")
+            print(
+                f"{per_bin:>7d} ev/bin, {threads} thread(s): batched {medians['batched']:8.1f} ms, "
+                f"kernel {medians['kernel']:7.2f} ms (cpu {rows[-1]['cpu_ms']:.1f} ms), "
+                f"speed-up {speedup:5.1f}x"
+            )
     write_table(rows, args.out, CSV_FIELDS)
     print(f"wrote {args.out}")
     return 0

@@ -1,11 +1,11 @@
-"""Latency of the DepthPoseNet (DESIGN.md §6) on CPU: forward, forward+backward, and a TBPTT learning step.
+"""Latency of the DepthPoseNet (docs/design.md §6) on CPU: forward, forward+backward, a TBPTT learning step.
 
 Modes, per resolution and batch size (the recurrent state is carried from call to call, as in training):
 - ``forward``: one forward pass without gradients (online inference).
 - ``forward_backward``: one forward with gradients plus the backward of a scalar of both outputs
   (the state is detached before each step, so each graph spans one bin).
 - ``tbptt_step``: ``--tbptt-steps`` forwards with gradients, one backward, one Adam step, then detach
-  (one online learning step, DESIGN.md §12); reported per learning step.
+  (one online learning step, docs/design.md §12); reported per learning step.
 
 Each mode runs eagerly and, with ``--compile``, through ``torch.compile`` (a failure is recorded in the
 ``status`` column instead of aborting). Timings are medians over ``--repeats`` after ``--warmup`` calls.
@@ -109,8 +109,9 @@ def bench_one(
     frame = torch.poisson(torch.full((batch, 2, height, width), args.event_rate, device=device))
     repeats = args.tbptt_repeats if mode == "tbptt_step" else args.repeats
     status, warmup_s = "ok", math.nan
-    timing = dict(median_ms=math.nan, p10_ms=math.nan, p90_ms=math.nan, cpu_ms=math.nan, repeats=0,
-                  bins_per_s=math.nan)
+    timing = dict(
+        median_ms=math.nan, p10_ms=math.nan, p90_ms=math.nan, cpu_ms=math.nan, repeats=0, bins_per_s=math.nan
+    )
     # Compiled runs start from an empty cache (no dynamic-shape recompiles carried over from other
     # configurations) and warm up for at least the zero-state, carried-state and detached-state calls.
     warmup = max(args.warmup, COMPILE_WARMUP) if compiled else args.warmup

@@ -1,9 +1,9 @@
 """Learning throughput: online bins/s (incl. the learning step every T bins), offline windows/s per backend.
 
-Online (DESIGN §7, §12): batch 1, the net runs forward on every bin of a real synthetic sequence, and after
-every window of T bins the window loss (CM + λ·geo), its backward, a gradient clip and an Adam step follow,
-then the state is detached — exactly the online schedule's step (evdepth.train.online), timed per window.
-Offline: B slices stepped in lockstep, one learning step per window, windows/s per CM backend.
+Online (docs/design.md §7, §12): batch 1, the net runs forward on every bin of a real synthetic sequence, and
+after every window of T bins the window loss (CM + λ·geo), its backward, a gradient clip and an Adam step
+follow, then the state is detached — exactly the online schedule's step (evdepth.train.online), timed per
+window. Offline: B slices stepped in lockstep, one learning step per window, windows/s per CM backend.
 
 Rows (CSV): mode, backend, batch, height, width, window, windows, bins_per_s, windows_per_s, and the
 per-window latency (median, p95) with its split into forward (all T bins) and loss + backward + step [ms].

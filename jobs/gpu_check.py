@@ -27,9 +27,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import torch  # noqa: E402
 from checkout import import_from_checkout  # noqa: E402  (jobs/checkout.py)
 
-CSV_FIELDS = ("device", "device_name", "dtype", "stage", "events_per_bin", "num_events", "batch_size",
-              "num_bins", "height", "width", "base", "median_ms", "min_ms", "repeats", "torch", "cuda", "cpu",
-              "isa")
+CSV_FIELDS = (
+    "device",
+    "device_name",
+    "dtype",
+    "stage",
+    "events_per_bin",
+    "num_events",
+    "batch_size",
+    "num_bins",
+    "height",
+    "width",
+    "base",
+    "median_ms",
+    "min_ms",
+    "repeats",
+    "torch",
+    "cuda",
+    "cpu",
+    "isa",
+)
 
 
 def relative_error(actual: torch.Tensor, expected: torch.Tensor) -> float:
@@ -41,8 +58,9 @@ def check_case(seed: int, dtype: torch.dtype, per_bin: int = 3000):
     """A mid-size case, two windows, events leaving the image: the speed-study inputs at 32 x 48."""
     from evdepth.bench.inputs import synthetic_cm_inputs
 
-    inputs = synthetic_cm_inputs(per_bin, batch_size=2, num_bins=4, height=32, width=48, base=3,
-                                 max_flow=3.0, seed=seed, dtype=dtype)
+    inputs = synthetic_cm_inputs(
+        per_bin, batch_size=2, num_bins=4, height=32, width=48, base=3, max_flow=3.0, seed=seed, dtype=dtype
+    )
     return [t.detach() for t in inputs.args()], inputs.base
 
 
@@ -76,14 +94,20 @@ def correctness_checks() -> list[tuple[str, float, float]]:
             cpu = run_op(backend, args, base, "cpu", weights)
             gpu = run_op(backend, args, base, "cuda", weights)
             # The loss gradient amplifies rounding where iwe is tiny (d avg^2 / d iwe ~ iwt^2 / iwe^3).
-            for name, a, b, t in zip(("iwe", "iwt", "loss", "grad_loss", "grad_linear"), gpu, cpu,
-                                     (tol, tol, tol, 10 * tol, tol), strict=True):
+            for name, a, b, t in zip(
+                ("iwe", "iwt", "loss", "grad_loss", "grad_linear"),
+                gpu,
+                cpu,
+                (tol, tol, tol, 10 * tol, tol),
+                strict=True,
+            ):
                 label = f"{motion}/{str(dtype).removeprefix('torch.')}/{name}"
                 results.append((label, relative_error(a, b), t))
     g = torch.Generator().manual_seed(3)
     n, h, w = 10, 8, 9
-    xy = torch.stack([torch.randint(2, w - 3, (n,), generator=g), torch.randint(2, h - 3, (n,), generator=g)],
-                     1)
+    xy = torch.stack(
+        [torch.randint(2, w - 3, (n,), generator=g), torch.randint(2, h - 3, (n,), generator=g)], 1
+    )
     xy = (xy.double() + 0.3 + 0.4 * torch.rand(n, 2, generator=g, dtype=torch.float64)).cuda()
     bin_ = torch.randint(0, 3, (n,), generator=g)
     z = (bin_.double() + 0.1 + 0.8 * torch.rand(n, generator=g, dtype=torch.float64)).cuda()
@@ -92,6 +116,7 @@ def correctness_checks() -> list[tuple[str, float, float]]:
     flows = (0.3 * torch.randn(1, 3, 2, h, w, generator=g, dtype=torch.float64)).cuda().requires_grad_(True)
     bin_ = bin_.cuda()
     for linear in (False, True):
+
         def images(f: torch.Tensor, linear: bool = linear):
             iwe, iwt, *_ = kernel_ops.warp_splat(xy, z, bin_, p, batch, f, 2, 64, linear)
             return iwe, iwt
@@ -133,19 +158,32 @@ def timings(events_per_bin: list[int], warmup: int, repeats: int, cpu_repeats: i
                 iwe, iwt = backend.warp_splat(*args[:5], flows, base)
                 cm_loss(iwe, iwt).backward()
 
-            name = (device_name(device) if device == "cuda"
-                    else f"{available_cpus()} cpus, {torch.get_num_threads()} threads")
+            name = (
+                device_name(device)
+                if device == "cuda"
+                else f"{available_cpus()} cpus, {torch.get_num_threads()} threads"
+            )
             for stage, fn in (("forward", forward), ("forward_backward", forward_backward)):
                 stats = time_call(fn, reps, warm, device)  # CUDA events on the GPU
-                rows.append({
-                    "device": device,
-                    "device_name": name,
-                    "dtype": "float32", "stage": stage, "events_per_bin": per_bin,
-                    "num_events": int(args[0].shape[0]), "batch_size": 1, "num_bins": int(flows.shape[1]),
-                    "height": int(flows.shape[3]), "width": int(flows.shape[4]), "base": inputs.base,
-                    "median_ms": round(stats.median_ms, 4), "min_ms": round(stats.min_ms, 4),
-                    "repeats": reps, **machine,
-                })
+                rows.append(
+                    {
+                        "device": device,
+                        "device_name": name,
+                        "dtype": "float32",
+                        "stage": stage,
+                        "events_per_bin": per_bin,
+                        "num_events": int(args[0].shape[0]),
+                        "batch_size": 1,
+                        "num_bins": int(flows.shape[1]),
+                        "height": int(flows.shape[3]),
+                        "width": int(flows.shape[4]),
+                        "base": inputs.base,
+                        "median_ms": round(stats.median_ms, 4),
+                        "min_ms": round(stats.min_ms, 4),
+                        "repeats": reps,
+                        **machine,
+                    }
+                )
                 print(f"{device:4s} {stage:16s} {per_bin:>7d} ev/bin: median {rows[-1]['median_ms']:9.3f} ms")
     return rows
 
@@ -165,8 +203,11 @@ def main(argv: list[str] | None = None) -> int:
     from evdepth.bench.timing import stopwatch
 
     if not torch.cuda.is_available():
-        print(f"gpu_check: no CUDA device (torch {torch.__version__}, torch.version.cuda="
-              f"{torch.version.cuda}); nothing to check", file=sys.stderr)
+        print(
+            f"gpu_check: no CUDA device (torch {torch.__version__}, torch.version.cuda="
+            f"{torch.version.cuda}); nothing to check",
+            file=sys.stderr,
+        )
         return 2
     try:
         with stopwatch() as build:

@@ -1,4 +1,4 @@
-"""The kernel CM backend: the C++ (CPU) / CUDA op behind the common backend interface (DESIGN.md §3)."""
+"""The kernel CM backend: the C++ (CPU) / CUDA op behind the common backend interface (docs/design.md §3)."""
 
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ DEFAULT_GRAIN = 4096
 class KernelBackend(CMBackend):
     """``warp_splat`` by the compiled per-event op, with an analytic backward to ``flows``.
 
-    ``motion`` is "iterative" (DESIGN §3) or "linear" (flow of the event's own bin sampled once at the event).
-    ``grain`` (>= 1) is the fewest events per parallel CPU task; results are bit-identical whatever the grain
-    and the number of threads. The op is compiled on the first call, not here.
+    ``motion`` is "iterative" (docs/design.md §3) or "linear" (flow of the event's bin sampled once at the
+    event). ``grain`` (>= 1) is the fewest events per parallel CPU task; results are bit-identical whatever
+    the grain and the number of threads. The op is compiled on the first call, not here.
     """
 
     name = "kernel"

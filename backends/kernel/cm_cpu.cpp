@@ -502,7 +502,7 @@ struct AdjointInputs {
 };
 
 // d loss / d (position at reference r) of one sorted event at (qx, qy) with time z in plane `plane`: the
-// bilinear-splat gradient of d/d iwe + w_r(z) d/d iwt over its cell (DESIGN §3.5). Shared by both adjoint
+// bilinear-splat gradient of d/d iwe + w_r(z) d/d iwt over its cell (docs/design.md §3.5). Shared by both adjoint
 // loops; inlined there, so they still vectorise. ps: elements per (b, c) plane stack, ro: offset of reference r.
 template <typename S>
 inline void splat_position_gradient(const S* __restrict giwe, const S* __restrict giwt, const Dims& d, S qx, S qy,
@@ -840,7 +840,7 @@ bool events_valid(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& b
 }  // namespace
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
-  m.doc() = "evdepth CM warp-and-splat, C++ CPU op (DESIGN.md §3)";
+  m.doc() = "evdepth CM warp-and-splat, C++ CPU op (docs/design.md §3)";
   m.def("forward", &warp_splat_forward, "warp and splat: (iwe, iwt, positions, valid, order)");
   m.def("backward", &warp_splat_backward, "d loss / d flows");
   m.def("events_valid", &events_valid, "whether every event's values pass the checks of validate_cm_inputs");

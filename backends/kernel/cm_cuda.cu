@@ -172,7 +172,7 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
 }  // namespace
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
-  m.doc() = "evdepth CM warp-and-splat, CUDA op (DESIGN.md §3)";
+  m.doc() = "evdepth CM warp-and-splat, CUDA op (docs/design.md §3)";
   m.def("forward", &warp_splat_forward, "warp and splat: (iwe, iwt, positions, valid)");
   m.def("backward", &warp_splat_backward, "d loss / d flows");
 }

@@ -1,4 +1,4 @@
-// Per-event contrast-maximisation warp-and-splat (DESIGN.md §3), shared by the C++ CPU op
+// Per-event contrast-maximisation warp-and-splat (docs/design.md §3), shared by the C++ CPU op
 // (cm_cpu.cpp) and the CUDA op (cm_cuda.cu). Every arithmetic step of the op is written once here and
 // compiled for host and device; the drivers only decide the order in which events, steps and references
 // are visited, and how additions are made (plain adds on the CPU, atomicAdd on the GPU).
@@ -49,7 +49,7 @@ EVDEPTH_HD bool inside(S x, S y, const Dims& d) {
 // order (x0, y0), (x0+1, y0), (x0, y0+1), (x0+1, y0+1). The corner is clamped into [0, W-2] x [0, H-2]
 // (NaN goes to 0), so that any position, even a masked one, reads valid memory: the CPU op runs its loops
 // branch-free over masked events too (they are discarded afterwards). For an inside position the clamp
-// changes nothing: the cell is exactly that of DESIGN §3.
+// changes nothing: the cell is exactly that of docs/design.md §3.
 template <typename S>
 struct Cell {
   int32_t x0;

@@ -1,11 +1,11 @@
-"""torch custom ops ``evdepth::warp_splat`` and ``evdepth::warp_splat_backward`` (DESIGN.md §3).
+"""torch custom ops ``evdepth::warp_splat`` and ``evdepth::warp_splat_backward`` (docs/design.md §3).
 
 ``warp_splat(xy, z, bin, p, batch, flows, base, grain, linear) -> (iwe, iwt, positions, valid, order)``:
 
-- inputs as in DESIGN §3 (``xy`` (N, 2), ``z``/``p`` (N,) of flows' dtype, ``bin``/``batch`` (N,) int64,
-  ``flows`` (B, T, 2, H, W) float32/float64 in px/bin), ``base`` >= 1, ``grain`` the fewest events per CPU
-  task (it does not change the results, which are bit-identical for any grain and thread count), ``linear``
-  the motion model (False: iterative, True: linear);
+- inputs as in docs/design.md §3 (``xy`` (N, 2), ``z``/``p`` (N,) of flows' dtype, ``bin``/``batch`` (N,)
+  int64, ``flows`` (B, T, 2, H, W) float32/float64 in px/bin), ``base`` >= 1, ``grain`` the fewest events per
+  CPU task (it does not change the results, which are bit-identical for any grain and thread count),
+  ``linear`` the motion model (False: iterative, True: linear);
 - outputs ``iwe``, ``iwt`` (B, 2, T+1, H, W), differentiable w.r.t. ``flows``; ``positions`` ((T+1) * N * 2
   values, shape (T+1, N, 2)), ``valid`` (N,) bool (False: masked or starting outside) and ``order`` (int32)
   are saved for the analytic backward and are not differentiable. ``positions`` and ``order`` are each device
@@ -104,8 +104,9 @@ def warp_splat_backward(
 
 
 @warp_splat_backward.register_fake
-def _warp_splat_backward_fake(grad_iwe, grad_iwt, xy, z, bin, p, batch, flows, positions, valid, order, base,
-                              grain, linear):
+def _warp_splat_backward_fake(
+    grad_iwe, grad_iwt, xy, z, bin, p, batch, flows, positions, valid, order, base, grain, linear
+):
     return flows.new_empty(flows.shape)
 
 
@@ -130,7 +131,19 @@ def _backward(ctx, grad_iwe, grad_iwt, grad_positions, grad_valid, grad_order):
         if grad_iwt is None:
             grad_iwt = flows.new_zeros(image)
         grad_flows = warp_splat_backward(
-            grad_iwe, grad_iwt, xy, z, bin, p, batch, flows, positions, valid, order, ctx.base, ctx.grain,
+            grad_iwe,
+            grad_iwt,
+            xy,
+            z,
+            bin,
+            p,
+            batch,
+            flows,
+            positions,
+            valid,
+            order,
+            ctx.base,
+            ctx.grain,
             ctx.linear,
         )
     return None, None, None, None, None, grad_flows, None, None, None

@@ -1,4 +1,4 @@
-# The recurrent depth and ego-motion network of DESIGN.md §6 (430,416 parameters for 2 input channels).
+# The recurrent depth and ego-motion network of docs/design.md §6 (430,416 parameters for 2 input channels).
 _target_: evdepth.model.DepthPoseNet
 in_channels: 2              # (negative, positive) event count frame
 depth_scale: 1.0            # depth = depth_scale * softplus(head), scene units

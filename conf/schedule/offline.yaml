@@ -1,4 +1,4 @@
-# Offline schedule (DESIGN.md §7): dataset epochs, lockstep batches, one TBPTT step per loss window.
+# Offline schedule (docs/design.md §7): dataset epochs, lockstep batches, one TBPTT step per loss window.
 kind: offline
 lr: 1.0e-4              # Adam learning rate
 grad_clip: 1.0          # gradient-norm clip per learning step (null: none)

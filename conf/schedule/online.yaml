@@ -1,4 +1,4 @@
-# Online schedule (DESIGN.md §7): one continuous stream, batch 1, a learning step every `window` bins.
+# Online schedule (docs/design.md §7): one continuous stream, batch 1, a learning step every `window` bins.
 # A killed run resumes from its last checkpoint, at the next window of the stream, into the same MLflow run:
 #   evdepth-train schedule=online <the same overrides> resume=<its run dir>
 kind: online

@@ -2,7 +2,7 @@
 accelerator: cpu
 devices: 1
 strategy: auto
-max_epochs: 50          # DESIGN.md §7 paper scale
+max_epochs: 50          # docs/design.md §7 paper scale
 max_steps: -1           # learning steps (= loss windows); -1: no limit
 max_time: null          # wall-clock limit "DD:HH:MM:SS" (null: none)
 limit_train_batches: null

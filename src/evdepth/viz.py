@@ -86,8 +86,14 @@ def depth_rgb(
 
 def _colour_wheel() -> np.ndarray:
     """(55, 3) RGB in [0, 1]: the Middlebury wheel, red-yellow-green-cyan-blue-magenta-red."""
-    segments = [(15, (1, 0, 0), (0, 1, 0)), (6, (1, 1, 0), (-1, 0, 0)), (4, (0, 1, 0), (0, 0, 1)),
-                (11, (0, 1, 1), (0, -1, 0)), (13, (0, 0, 1), (1, 0, 0)), (6, (1, 0, 1), (0, 0, -1))]
+    segments = [
+        (15, (1, 0, 0), (0, 1, 0)),
+        (6, (1, 1, 0), (-1, 0, 0)),
+        (4, (0, 1, 0), (0, 0, 1)),
+        (11, (0, 1, 1), (0, -1, 0)),
+        (13, (0, 0, 1), (1, 0, 0)),
+        (6, (1, 0, 1), (0, 0, -1)),
+    ]
     rows = []
     for n, start, step in segments:
         k = np.arange(n)[:, None] / n

@@ -39,7 +39,7 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
 
 @dataclass
 class CMCase:
-    """Arguments of ``warp_splat`` (DESIGN §3) for one test case."""
+    """Arguments of ``warp_splat`` (docs/design.md §3) for one test case."""
 
     xy: torch.Tensor
     z: torch.Tensor
@@ -51,12 +51,20 @@ class CMCase:
 
     def args(self, flows: torch.Tensor | None = None, base: int | None = None) -> tuple:
         """``(xy, z, bin, p, batch, flows, base)``, optionally with other flows or base."""
-        return (self.xy, self.z, self.bin, self.p, self.batch,
-                self.flows if flows is None else flows, self.base if base is None else base)
+        return (
+            self.xy,
+            self.z,
+            self.bin,
+            self.p,
+            self.batch,
+            self.flows if flows is None else flows,
+            self.base if base is None else base,
+        )
 
     def to(self, dtype: torch.dtype) -> CMCase:
-        return replace(self, xy=self.xy.to(dtype), z=self.z.to(dtype), p=self.p.to(dtype),
-                       flows=self.flows.to(dtype))
+        return replace(
+            self, xy=self.xy.to(dtype), z=self.z.to(dtype), p=self.p.to(dtype), flows=self.flows.to(dtype)
+        )
 
     @property
     def num_events(self) -> int:
@@ -109,8 +117,14 @@ def make_random_case(
             bins += [i] * count
             ps += list(rng.choice([-1.0, 1.0], count))
             batches += [b] * count
-    border = [(0.0, 0.0), (width - 1.0, 2.5), (1.5, height - 1.0), (width - 1.0 - 1e-6, height - 1.0 - 1e-6),
-              (0.0, height / 2), (width / 2, 0.0)]
+    border = [
+        (0.0, 0.0),
+        (width - 1.0, 2.5),
+        (1.5, height - 1.0),
+        (width - 1.0 - 1e-6, height - 1.0 - 1e-6),
+        (0.0, height / 2),
+        (width / 2, 0.0),
+    ]
     filled = [(b, i) for b in range(batch_size) for i in range(num_bins) if b != 2 and (b, i) != (0, 0)]
     filled = filled or [(0, 0)]
     for x, y in border:
@@ -122,11 +136,16 @@ def make_random_case(
 
     gy, gx = np.meshgrid(np.linspace(0, 1, height), np.linspace(0, 1, width), indexing="ij")
     corners = rng.normal(0, flow_scale, (batch_size, num_bins, 2, 4))
-    smooth = (corners[..., 0, None, None] * (1 - gx) * (1 - gy) + corners[..., 1, None, None] * gx * (1 - gy)
-              + corners[..., 2, None, None] * (1 - gx) * gy + corners[..., 3, None, None] * gx * gy)
+    smooth = (
+        corners[..., 0, None, None] * (1 - gx) * (1 - gy)
+        + corners[..., 1, None, None] * gx * (1 - gy)
+        + corners[..., 2, None, None] * (1 - gx) * gy
+        + corners[..., 3, None, None] * gx * gy
+    )
     flows = smooth + rng.normal(0, 0.3 * flow_scale, smooth.shape)
-    return _case_from_lists(pick(xs), pick(ys), pick(zs), pick(bins), pick(ps), pick(batches), flows, base,
-                            dtype)
+    return _case_from_lists(
+        pick(xs), pick(ys), pick(zs), pick(bins), pick(ps), pick(batches), flows, base, dtype
+    )
 
 
 def _events_along(rng, tracks, num_bins: int, events_per_track: int, batch_index: int):
@@ -145,8 +164,14 @@ def _events_along(rng, tracks, num_bins: int, events_per_track: int, batch_index
         xs.append(x.ravel()), ys.append(y.ravel()), zs.append(np.broadcast_to(z, x.shape).ravel())
         bins.append(np.full(x.size, i)), ps.append(polarity.ravel())
     n = sum(a.size for a in xs)
-    return (np.concatenate(xs), np.concatenate(ys), np.concatenate(zs), np.concatenate(bins),
-            np.concatenate(ps), np.full(n, batch_index))
+    return (
+        np.concatenate(xs),
+        np.concatenate(ys),
+        np.concatenate(zs),
+        np.concatenate(bins),
+        np.concatenate(ps),
+        np.full(n, batch_index),
+    )
 
 
 def make_translation_case(
@@ -198,8 +223,9 @@ def make_diverging_case(
     x0 = cx + rng.uniform(-1, 1, num_points) * (cx - 1.5) * shrink
     y0 = cy + rng.uniform(-1, 1, num_points) * (cy - 1.5) * shrink
     grow = lambda z: np.exp(rate * z)  # noqa: E731
-    events = _events_along(rng, lambda z: (cx + (x0 - cx) * grow(z), cy + (y0 - cy) * grow(z)),
-                           num_bins, events_per_point, 0)
+    events = _events_along(
+        rng, lambda z: (cx + (x0 - cx) * grow(z), cy + (y0 - cy) * grow(z)), num_bins, events_per_point, 0
+    )
     gy, gx = np.meshgrid(np.arange(height, dtype=float), np.arange(width, dtype=float), indexing="ij")
     step = math.exp(rate) - 1
     true_flows = np.zeros((1, num_bins, 2, height, width))

@@ -34,8 +34,20 @@ def outputs(backend, case):
 @pytest.mark.parametrize("motion", ["iterative", "linear"])
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 @pytest.mark.parametrize("seed,batch_size,num_bins,height,width,base,max_per_bin", CASES)
-def test_backend_agrees_with_oracle(candidate_name, make_backend, random_case, motion, dtype,
-                                    seed, batch_size, num_bins, height, width, base, max_per_bin):
+def test_backend_agrees_with_oracle(
+    candidate_name,
+    make_backend,
+    random_case,
+    motion,
+    dtype,
+    seed,
+    batch_size,
+    num_bins,
+    height,
+    width,
+    base,
+    max_per_bin,
+):
     case = random_case(seed, batch_size, num_bins, height, width, base, max_per_bin).to(dtype)
     oracle = outputs(make_backend("naive", motion), case)
     candidate = outputs(make_backend(candidate_name, motion), case)

@@ -20,8 +20,9 @@ MARGIN = 1e-3
 def tiny_case(motion: str):
     generator = torch.Generator().manual_seed(7)
     num_bins, height, width = 3, 6, 7
-    xy = torch.tensor([[2.3, 2.6], [3.7, 1.4], [1.6, 3.3], [4.2, 2.2], [2.7, 3.8], [3.4, 2.9]],
-                      dtype=torch.float64)
+    xy = torch.tensor(
+        [[2.3, 2.6], [3.7, 1.4], [1.6, 3.3], [4.2, 2.2], [2.7, 3.8], [3.4, 2.9]], dtype=torch.float64
+    )
     z = torch.tensor([0.3, 0.8, 1.25, 1.6, 2.4, 2.9], dtype=torch.float64)
     bin = z.floor().long()
     p = torch.tensor([1.0, -1.0, 1.0, 1.0, -1.0, 1.0], dtype=torch.float64)
@@ -41,15 +42,17 @@ def test_batched_images_gradcheck(motion, fast_mode):
     """The full Jacobian of both images (iterative model); a random projection of it (linear model)."""
     backend, events, flows = tiny_case(motion)
     flows.requires_grad_(True)
-    assert torch.autograd.gradcheck(lambda f: backend.warp_splat(*events, f, 2), (flows,),
-                                    eps=1e-6, atol=1e-6, fast_mode=fast_mode)
+    assert torch.autograd.gradcheck(
+        lambda f: backend.warp_splat(*events, f, 2), (flows,), eps=1e-6, atol=1e-6, fast_mode=fast_mode
+    )
 
 
 def test_batched_loss_gradcheck():
     backend, events, flows = tiny_case("iterative")
     flows.requires_grad_(True)
-    assert torch.autograd.gradcheck(lambda f: cm_loss(*backend.warp_splat(*events, f, 3)), (flows,),
-                                    eps=1e-6, atol=1e-6)
+    assert torch.autograd.gradcheck(
+        lambda f: cm_loss(*backend.warp_splat(*events, f, 3)), (flows,), eps=1e-6, atol=1e-6
+    )
 
 
 def test_gradient_reaches_flows_only(backend_name, make_backend, random_case):

@@ -79,10 +79,12 @@ def test_unknown_backend_and_motion_are_clear_errors():
 
 
 def test_backends_import_without_hydra_mlflow_or_kernel_build():
-    code = ("import sys; import evdepth.backends, evdepth.loss; from evdepth.backends import get_backend; "
-            "get_backend('batched'); get_backend('naive'); "
-            "bad = [m for m in ('hydra', 'mlflow', 'evdepth.backends.kernel') if m in sys.modules]; "
-            "assert not bad, bad")
+    code = (
+        "import sys; import evdepth.backends, evdepth.loss; from evdepth.backends import get_backend; "
+        "get_backend('batched'); get_backend('naive'); "
+        "bad = [m for m in ('hydra', 'mlflow', 'evdepth.backends.kernel') if m in sys.modules]; "
+        "assert not bad, bad"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 

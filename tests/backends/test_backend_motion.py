@@ -1,4 +1,4 @@
-"""The linear motion model against the iterative one (DESIGN §3 and the cheaper variant)."""
+"""The linear motion model against the iterative one (docs/design.md §3 and the cheaper variant)."""
 
 from __future__ import annotations
 

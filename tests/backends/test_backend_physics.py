@@ -9,16 +9,23 @@ from evdepth.loss import cm_loss, rsat
 
 
 def losses(backend, case, candidates, base):
-    return {name: float(cm_loss(*backend.warp_splat(*case.args(flows=flows, base=base))))
-            for name, flows in candidates.items()}
+    return {
+        name: float(cm_loss(*backend.warp_splat(*case.args(flows=flows, base=base))))
+        for name, flows in candidates.items()
+    }
 
 
 @pytest.mark.parametrize("flow", [(1.5, -0.75), (-0.6, 1.2)])
 def test_translation_is_sharpest_at_the_true_flow(candidate_name, make_backend, translation_case, flow):
     case, true_flows = translation_case(41, flow=flow)
     backend = make_backend(candidate_name)
-    candidates = {"true": true_flows, "zero": torch.zeros_like(true_flows), "half": 0.5 * true_flows,
-                  "double": 2.0 * true_flows, "reversed": -true_flows}
+    candidates = {
+        "true": true_flows,
+        "zero": torch.zeros_like(true_flows),
+        "half": 0.5 * true_flows,
+        "double": 2.0 * true_flows,
+        "reversed": -true_flows,
+    }
     values = losses(backend, case, candidates, base=2)
     assert min(values, key=values.get) == "true", values
     ratios = {name: float(rsat(*case.args(flows=flows)[:-1], backend)) for name, flows in candidates.items()}
@@ -29,8 +36,13 @@ def test_translation_is_sharpest_at_the_true_flow(candidate_name, make_backend, 
 def test_divergence_is_sharpest_at_the_true_flow(candidate_name, make_backend, diverging_case):
     case, true_flows = diverging_case(42)
     backend = make_backend(candidate_name)
-    candidates = {"true": true_flows, "zero": torch.zeros_like(true_flows), "half": 0.5 * true_flows,
-                  "double": 2.0 * true_flows, "reversed": -true_flows}
+    candidates = {
+        "true": true_flows,
+        "zero": torch.zeros_like(true_flows),
+        "half": 0.5 * true_flows,
+        "double": 2.0 * true_flows,
+        "reversed": -true_flows,
+    }
     values = losses(backend, case, candidates, base=4)
     assert min(values, key=values.get) == "true", values
     assert float(rsat(*case.args(flows=true_flows)[:-1], backend)) < 0.9

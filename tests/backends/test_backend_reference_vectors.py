@@ -1,4 +1,4 @@
-"""Every backend reproduces the independent float64 reference vectors of ../shared/vectors (DESIGN §3-§4)."""
+"""Every backend reproduces the independent float64 reference vectors of ../shared/vectors (design §3-§4)."""
 
 from __future__ import annotations
 
@@ -32,8 +32,9 @@ def test_backend_reproduces_reference_vectors(vectors, case, backend_name, make_
     backend = make_backend(backend_name)
     get = lambda key: torch.from_numpy(vectors[f"case{case}_{key}"])  # noqa: E731
     flows = get("flows").clone().requires_grad_(True)
-    iwe, iwt = backend.warp_splat(get("xy"), get("z"), get("bin"), get("p"), get("batch"), flows,
-                                  int(vectors[f"case{case}_base"]))
+    iwe, iwt = backend.warp_splat(
+        get("xy"), get("z"), get("bin"), get("p"), get("batch"), flows, int(vectors[f"case{case}_base"])
+    )
     loss = cm_loss(iwe, iwt)
     loss.backward()
     assert iwe.dtype == torch.float64 and iwe.shape == get("iwe").shape

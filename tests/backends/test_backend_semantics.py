@@ -1,4 +1,4 @@
-"""Hand-computed cases of DESIGN §3: positions, bilinear splat, time weights, window, polarity and masking."""
+"""Hand-computed cases of docs/design.md §3: positions, bilinear splat, time weights, window, masking."""
 
 from __future__ import annotations
 
@@ -32,8 +32,12 @@ def hand_splat(x, y, value):
     """The 4-pixel bilinear splat of ``value`` at (x, y), as a dict {(row, col): weight}."""
     cx, cy = math.floor(x), math.floor(y)
     fx, fy = x - cx, y - cy
-    return {(cy, cx): value * (1 - fx) * (1 - fy), (cy, cx + 1): value * fx * (1 - fy),
-            (cy + 1, cx): value * (1 - fx) * fy, (cy + 1, cx + 1): value * fx * fy}
+    return {
+        (cy, cx): value * (1 - fx) * (1 - fy),
+        (cy, cx + 1): value * fx * (1 - fy),
+        (cy + 1, cx): value * (1 - fx) * fy,
+        (cy + 1, cx + 1): value * fx * fy,
+    }
 
 
 def test_single_event_positions_weights_and_polarity(backend_name, make_backend):
@@ -133,8 +137,15 @@ def test_event_order_does_not_matter(backend_name, make_backend, random_case):
     backend = make_backend(backend_name)
     iwe, iwt = backend.warp_splat(*case.args())
     order = torch.randperm(case.num_events, generator=torch.Generator().manual_seed(0))
-    shuffled = (case.xy[order], case.z[order], case.bin[order], case.p[order], case.batch[order],
-                case.flows, case.base)
+    shuffled = (
+        case.xy[order],
+        case.z[order],
+        case.bin[order],
+        case.p[order],
+        case.batch[order],
+        case.flows,
+        case.base,
+    )
     iwe_s, iwt_s = backend.warp_splat(*shuffled)
     torch.testing.assert_close(iwe_s, iwe, rtol=1e-12, atol=1e-12)
     torch.testing.assert_close(iwt_s, iwt, rtol=1e-12, atol=1e-12)

@@ -126,11 +126,23 @@ def test_cuda_source_compiles_with_nvcc(tmp_path):
     macros.parent.mkdir(parents=True)
     macros.write_text("#pragma once\n#define C10_CUDA_BUILD_SHARED_LIBS\n")
     cmd = [
-        nvcc, "-c", str(loader.SOURCE_DIR / "cm_cuda.cu"), "-o", str(tmp_path / "cm_cuda.o"),
-        "-std=c++20", *loader.CUDA_FLAGS, "-Xcompiler", "-fPIC",
-        "-D__CUDA_NO_HALF_OPERATORS__", "-D__CUDA_NO_HALF_CONVERSIONS__", "-D__CUDA_NO_HALF2_OPERATORS__",
-        "-DTORCH_API_INCLUDE_EXTENSION_H", f"-DTORCH_EXTENSION_NAME={loader.CUDA_NAME}",
-        *[f"-I{p}" for p in include_paths()], f"-I{shim}", f"-I{sysconfig.get_paths()['include']}",
+        nvcc,
+        "-c",
+        str(loader.SOURCE_DIR / "cm_cuda.cu"),
+        "-o",
+        str(tmp_path / "cm_cuda.o"),
+        "-std=c++20",
+        *loader.CUDA_FLAGS,
+        "-Xcompiler",
+        "-fPIC",
+        "-D__CUDA_NO_HALF_OPERATORS__",
+        "-D__CUDA_NO_HALF_CONVERSIONS__",
+        "-D__CUDA_NO_HALF2_OPERATORS__",
+        "-DTORCH_API_INCLUDE_EXTENSION_H",
+        f"-DTORCH_EXTENSION_NAME={loader.CUDA_NAME}",
+        *[f"-I{p}" for p in include_paths()],
+        f"-I{shim}",
+        f"-I{sysconfig.get_paths()['include']}",
         f"-I{loader.SOURCE_DIR}",
     ]
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)

@@ -31,13 +31,22 @@ def kernel() -> KernelBackend:
     return KernelBackend()
 
 
-def interior_case(seed: int, n: int = 12, num_windows: int = 2, num_bins: int = 3, height: int = 9,
-                  width: int = 11, flow_scale: float = 0.3, dtype: torch.dtype = torch.float64):
+def interior_case(
+    seed: int,
+    n: int = 12,
+    num_windows: int = 2,
+    num_bins: int = 3,
+    height: int = 9,
+    width: int = 11,
+    flow_scale: float = 0.3,
+    dtype: torch.dtype = torch.float64,
+):
     """Events well inside the image and small smooth flows, so that no event changes mask or bilinear cell
     under a finite-difference perturbation (x, y start at cell centres +- 0.2)."""
     g = torch.Generator().manual_seed(seed)
-    cells = torch.stack([torch.randint(2, width - 3, (n,), generator=g),
-                         torch.randint(2, height - 3, (n,), generator=g)], 1)
+    cells = torch.stack(
+        [torch.randint(2, width - 3, (n,), generator=g), torch.randint(2, height - 3, (n,), generator=g)], 1
+    )
     xy = cells.to(dtype) + 0.3 + 0.4 * torch.rand(n, 2, generator=g, dtype=dtype)
     bin = torch.randint(0, num_bins, (n,), generator=g)
     z = bin.to(dtype) + 0.1 + 0.8 * torch.rand(n, generator=g, dtype=dtype)
@@ -47,8 +56,14 @@ def interior_case(seed: int, n: int = 12, num_windows: int = 2, num_bins: int = 
     return xy, z, bin, p, batch, flows
 
 
-def dense_case(seed: int, per_bin: int, num_windows: int = 2, num_bins: int = 4, size: int = 48,
-               dtype: torch.dtype = torch.float64):
+def dense_case(
+    seed: int,
+    per_bin: int,
+    num_windows: int = 2,
+    num_bins: int = 4,
+    size: int = 48,
+    dtype: torch.dtype = torch.float64,
+):
     """Many events (some leaving the image) over a smooth expanding flow, bins and windows interleaved."""
     g = torch.Generator().manual_seed(seed)
     n = per_bin * num_bins * num_windows
@@ -136,8 +151,10 @@ def test_opcheck(kernel):
         fixed = flows.detach()
         iwe, iwt, *state = torch.ops.evdepth.warp_splat(xy, z, bin, p, batch, fixed, 2, 64, linear)
         grads = (torch.randn_like(iwe), torch.randn_like(iwt))
-        torch.library.opcheck(torch.ops.evdepth.warp_splat_backward.default,
-                              (*grads, xy, z, bin, p, batch, fixed, *state, 2, 64, linear))
+        torch.library.opcheck(
+            torch.ops.evdepth.warp_splat_backward.default,
+            (*grads, xy, z, bin, p, batch, fixed, *state, 2, 64, linear),
+        )
 
 
 def test_saved_positions_and_mask(kernel):
@@ -223,8 +240,13 @@ def test_one_pass_value_check_flags_each_bad_value(kernel, dtype):
     edge = z.clone()
     edge[0], edge[1] = float(bin[0]), float(bin[1] + 1)  # both ends of [bin, bin + 1] are valid
     assert check(xy, edge, bin, p, batch)
-    bad = {"xy": (xy, 3, float("inf")), "z": (z, 4, float("nan")), "p": (p, 2, 0.0), "bin": (bin, 7, -1),
-           "batch": (batch, 9, flows.shape[0])}
+    bad = {
+        "xy": (xy, 3, float("inf")),
+        "z": (z, 4, float("nan")),
+        "p": (p, 2, 0.0),
+        "bin": (bin, 7, -1),
+        "batch": (batch, 9, flows.shape[0]),
+    }
     for name, (tensor, index, value) in bad.items():
         changed = tensor.clone()
         changed.view(-1)[index] = value

@@ -109,7 +109,9 @@ def test_write_table_dataclasses_and_mappings(tmp_path):
     with pytest.raises(EvdepthInputError, match="dataclass instances or mappings"):
         write_table([("a", 1)], tmp_path / "tuple.csv")
     assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == [
-        "empty.csv", "map.csv", "rows.csv"
+        "empty.csv",
+        "map.csv",
+        "rows.csv",
     ]  # nothing half-written, no temporary files left behind
 
 

@@ -10,8 +10,15 @@ from evdepth.events.sequence import Sequence
 from evdepth.events.types import Events
 
 
-def tiny_sequence(n_bins: int = 12, height: int = 16, width: int = 20, per_bin: int = 30, gt: bool = True,
-                  seed: int = 0, bin_duration: float = 0.01) -> Sequence:
+def tiny_sequence(
+    n_bins: int = 12,
+    height: int = 16,
+    width: int = 20,
+    per_bin: int = 30,
+    gt: bool = True,
+    seed: int = 0,
+    bin_duration: float = 0.01,
+) -> Sequence:
     """Random events (``per_bin`` per bin on average), fixed-time bins and random but valid GT."""
     rng = np.random.default_rng(seed)
     n = n_bins * per_bin
@@ -34,8 +41,15 @@ def tiny_sequence(n_bins: int = 12, height: int = 16, width: int = 20, per_bin: 
             flow=rng.normal(0.0, 1.0, (m, 2, height, width)).astype(np.float32),
             flow_bwd=rng.normal(0.0, 1.0, (m, 2, height, width)).astype(np.float32),
         )
-    return Sequence(events=events, bins=bins, K=K, height=height, width=width,
-                    attrs={"source": "tiny", "seed": seed, "nested": {"a": [1, 2]}}, **fields)
+    return Sequence(
+        events=events,
+        bins=bins,
+        K=K,
+        height=height,
+        width=width,
+        attrs={"source": "tiny", "seed": seed, "nested": {"a": [1, 2]}},
+        **fields,
+    )
 
 
 @pytest.fixture

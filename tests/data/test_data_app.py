@@ -51,9 +51,18 @@ def test_png_round_trip(tmp_path):
 
 
 TINY = [
-    "dataset.height=32", "dataset.width=40", "dataset.sequence_duration=0.1", "dataset.bin_duration=0.01",
-    "dataset.splits.train=2", "dataset.splits.val=0", "dataset.splits.test=0",
-    "num_workers=0", "progress=false", "preview.bins=2", "preview.sequences=1", "preview.scale=1",
+    "dataset.height=32",
+    "dataset.width=40",
+    "dataset.sequence_duration=0.1",
+    "dataset.bin_duration=0.01",
+    "dataset.splits.train=2",
+    "dataset.splits.val=0",
+    "dataset.splits.test=0",
+    "num_workers=0",
+    "progress=false",
+    "preview.bins=2",
+    "preview.sequences=1",
+    "preview.scale=1",
 ]
 
 
@@ -69,8 +78,10 @@ def test_app_generates_and_previews(tmp_path):
     cached, written = run(cfg, tmp_path / "run")
     assert cached.generated == 2 and len(cached.files["train"]) == 2
     names = sorted(p.name for p in written)
-    assert names == sorted(["train_seq0000.png"] + [f"train_seq0000_bin{j:04d}_{k}.png" for j in (0, 9)
-                                                    for k in ("events", "depth", "flow")])
+    assert names == sorted(
+        ["train_seq0000.png"]
+        + [f"train_seq0000_bin{j:04d}_{k}.png" for j in (0, 9) for k in ("events", "depth", "flow")]
+    )
     with SequenceFile(cached.files["train"][0]) as f:
         ev = f.read_bins(9, 10)[0]
     events_png = cv2.imread(str(tmp_path / "run/preview/train_seq0000_bin0009_events.png"))
@@ -90,11 +101,23 @@ def test_console_script(tmp_path):
     help_run = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=120)
     assert help_run.returncode == 0 and "dataset" in help_run.stdout, help_run.stderr
     env = {**os.environ, "EVDEPTH_DATA_DIR": str(tmp_path / "cache")}
-    done = subprocess.run([exe, *TINY, f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True,
-                          timeout=300, env=env, cwd=tmp_path)
+    done = subprocess.run(
+        [exe, *TINY, f"hydra.run.dir={tmp_path / 'run'}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     assert str(tmp_path / "cache") in done.stdout and "preview" in done.stdout
     assert (tmp_path / "run/preview/train_seq0000.png").is_file()
-    bad = subprocess.run([exe, "dataset.bin_duration=-1", f"hydra.run.dir={tmp_path / 'bad'}"],
-                         capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+    bad = subprocess.run(
+        [exe, "dataset.bin_duration=-1", f"hydra.run.dir={tmp_path / 'bad'}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=tmp_path,
+    )
     assert bad.returncode != 0 and "dataset.bin_duration" in bad.stderr

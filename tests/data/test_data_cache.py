@@ -40,9 +40,17 @@ def failing_generator(cfg: dict, seed: int) -> Sequence:
 
 def config(**changes) -> dict:
     cfg = {
-        "kind": "synthetic", "name": "toy", "height": 8, "width": 10, "bin_duration": 0.01, "bin_cap": None,
-        "min_events_per_bin": 10, "sequence_duration": 0.1, "splits": {"train": 3, "val": 1, "test": 1},
-        "seed": 7, "sim": {"scene": "room_noise"},
+        "kind": "synthetic",
+        "name": "toy",
+        "height": 8,
+        "width": 10,
+        "bin_duration": 0.01,
+        "bin_cap": None,
+        "min_events_per_bin": 10,
+        "sequence_duration": 0.1,
+        "splits": {"train": 3, "val": 1, "test": 1},
+        "seed": 7,
+        "sim": {"scene": "room_noise"},
     }
     cfg.update(changes)
     return cfg
@@ -93,8 +101,9 @@ def test_generate_then_reuse(tmp_path):
     assert cached.root == tmp_path / f"toy-{cached.key}" and cached.generated == 5
     assert [len(cached.files[s]) for s in ("train", "val", "test")] == [3, 1, 1]
     assert [p.name for p in cached.files["train"]] == ["seq_0000.h5", "seq_0001.h5", "seq_0002.h5"]
-    assert gen.seeds == [sequence_seed(7, s, i) for s, n in (("train", 3), ("val", 1), ("test", 1))
-                         for i in range(n)]
+    assert gen.seeds == [
+        sequence_seed(7, s, i) for s, n in (("train", 3), ("val", 1), ("test", 1)) for i in range(n)
+    ]
     manifest = json.loads((cached.root / "manifest.json").read_text())
     assert manifest["key"] == cached.key and manifest["config"]["name"] == "toy"
     assert manifest["splits"]["train"][1]["seed"] == sequence_seed(7, "train", 1)
@@ -109,8 +118,9 @@ def test_generate_then_reuse(tmp_path):
     assert [p.stat().st_mtime_ns for s in again.files.values() for p in s] == mtimes
     assert load_dataset(cached.root).files == cached.files
 
-    fewer = ensure_dataset(config(splits={"train": 2}), tmp_path, num_workers=0, generator=never,
-                           progress=False)
+    fewer = ensure_dataset(
+        config(splits={"train": 2}), tmp_path, num_workers=0, generator=never, progress=False
+    )
     assert fewer.files["train"] == cached.files["train"][:2] and fewer.files["val"] == []
 
 
@@ -123,8 +133,13 @@ def test_resume_and_grow_generate_only_what_is_missing(tmp_path):
     assert gen.seeds == [sequence_seed(7, "train", 1)] and resumed.generated == 1
 
     gen = Recorder()
-    grown = ensure_dataset(config(splits={"train": 5, "val": 1, "test": 1}), tmp_path, num_workers=0,
-                           generator=gen, progress=False)
+    grown = ensure_dataset(
+        config(splits={"train": 5, "val": 1, "test": 1}),
+        tmp_path,
+        num_workers=0,
+        generator=gen,
+        progress=False,
+    )
     assert gen.seeds == [sequence_seed(7, "train", 3), sequence_seed(7, "train", 4)]
     assert grown.root == cached.root and len(grown.files["train"]) == 5
 

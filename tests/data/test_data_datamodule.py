@@ -20,8 +20,10 @@ H, W = 16, 20
 @pytest.fixture
 def files(tmp_path, make_sequence):
     """Three sequences of 24, 24 and 31 bins (with GT), ~30 events per bin."""
-    return [write_sequence(tmp_path / f"s{i}.h5", make_sequence(n_bins=n, seed=i))
-            for i, n in enumerate((24, 24, 31))]
+    return [
+        write_sequence(tmp_path / f"s{i}.h5", make_sequence(n_bins=n, seed=i))
+        for i, n in enumerate((24, 24, 31))
+    ]
 
 
 def test_eval_slices_are_deterministic_and_cover_each_file(files, make_sequence):
@@ -97,8 +99,9 @@ def test_collate_errors(files):
 
 
 def test_datamodule_lockstep_batches_with_workers(files):
-    dm = EventDataModule({"train": files, "val": files[:1]}, slice_len=10, window=5, batch_size=2,
-                         num_workers=2, seed=3)
+    dm = EventDataModule(
+        {"train": files, "val": files[:1]}, slice_len=10, window=5, batch_size=2, num_workers=2, seed=3
+    )
     dm.setup("fit")
     batches = list(dm.train_dataloader())
     assert len(batches) == 7 // 2  # 7 slices, incomplete last batch dropped
@@ -137,8 +140,15 @@ def test_datamodule_from_dataset_config(tmp_path, monkeypatch):
 
     monkeypatch.setitem(cache.GENERATORS, "synthetic", toy_generator)
     cfg = config(splits={"train": 2, "val": 1, "test": 1}, sequence_duration=0.2)
-    dm = EventDataModule(dataset=cfg, cache_root=tmp_path, slice_len=10, window=10, batch_size=2,
-                         num_workers=0, generate_workers=0)
+    dm = EventDataModule(
+        dataset=cfg,
+        cache_root=tmp_path,
+        slice_len=10,
+        window=10,
+        batch_size=2,
+        num_workers=0,
+        generate_workers=0,
+    )
     dm.prepare_data()
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
@@ -155,10 +165,26 @@ def test_datamodule_on_the_simulator(tmp_path):
     import evdepth.conf
 
     base = OmegaConf.load(f"{evdepth.conf.__path__[0]}/dataset/synthetic.yaml")
-    cfg = OmegaConf.merge(base, {"height": 32, "width": 40, "sequence_duration": 0.2, "bin_duration": 0.01,
-                                 "splits": {"train": 2, "val": 1, "test": 0}})
-    dm = EventDataModule(dataset=cfg, cache_root=tmp_path, slice_len=10, window=5, batch_size=2,
-                         num_workers=0, generate_workers=0, augment=False)
+    cfg = OmegaConf.merge(
+        base,
+        {
+            "height": 32,
+            "width": 40,
+            "sequence_duration": 0.2,
+            "bin_duration": 0.01,
+            "splits": {"train": 2, "val": 1, "test": 0},
+        },
+    )
+    dm = EventDataModule(
+        dataset=cfg,
+        cache_root=tmp_path,
+        slice_len=10,
+        window=5,
+        batch_size=2,
+        num_workers=0,
+        generate_workers=0,
+        augment=False,
+    )
     dm.prepare_data()
     dm.setup("fit")
     assert len(dm.datasets["train"]) == 4 and len(dm.datasets["val"]) == 2

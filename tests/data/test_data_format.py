@@ -148,20 +148,35 @@ BROKEN = {
     "missing calib": (lambda f: f.__delitem__("calib"), "calib/K", "missing group"),
     "missing attribute": (lambda f: f.attrs.__delitem__("height"), "attrs/height", "missing attribute"),
     "missing version": (lambda f: f.attrs.__delitem__("format_version"), "attrs/format_version", "missing"),
-    "unknown version": (lambda f: f.attrs.__setitem__("format_version", 99), "attrs/format_version",
-                        f"format version {FORMAT_VERSION}"),
+    "unknown version": (
+        lambda f: f.attrs.__setitem__("format_version", 99),
+        "attrs/format_version",
+        f"format version {FORMAT_VERSION}",
+    ),
     "bad width": (lambda f: f.attrs.__setitem__("width", 0), "attrs/width", "positive integer"),
     "bad provenance": (lambda f: f.attrs.__setitem__("provenance", "{oops"), "attrs/provenance", "JSON"),
-    "wrong dtype": (lambda f: _replace(f, "events/x", f["events/x"][()].astype(np.float64)), "events/x",
-                    "dtype float32"),
-    "wrong polarity dtype": (lambda f: _replace(f, "events/p", f["events/p"][()].astype(np.float32)),
-                             "events/p", "dtype int8"),
+    "wrong dtype": (
+        lambda f: _replace(f, "events/x", f["events/x"][()].astype(np.float64)),
+        "events/x",
+        "dtype float32",
+    ),
+    "wrong polarity dtype": (
+        lambda f: _replace(f, "events/p", f["events/p"][()].astype(np.float32)),
+        "events/p",
+        "dtype int8",
+    ),
     "wrong shape": (lambda f: _replace(f, "events/y", f["events/y"][:-1]), "events/y", "shape"),
     "wrong K shape": (lambda f: _replace(f, "calib/K", np.eye(4)), "calib/K", "shape (3, 3)"),
-    "wrong gt shape": (lambda f: _replace(f, "gt/depth", f["gt/depth"][:-1]), "gt/depth",
-                       "shape (13, 16, 20)"),
-    "wrong gt dtype": (lambda f: _replace(f, "gt/rel_pose", f["gt/rel_pose"][()].astype(np.float64)),
-                       "gt/rel_pose", "dtype float32"),
+    "wrong gt shape": (
+        lambda f: _replace(f, "gt/depth", f["gt/depth"][:-1]),
+        "gt/depth",
+        "shape (13, 16, 20)",
+    ),
+    "wrong gt dtype": (
+        lambda f: _replace(f, "gt/rel_pose", f["gt/rel_pose"][()].astype(np.float64)),
+        "gt/rel_pose",
+        "dtype float32",
+    ),
     "unsorted timestamps": (_swap_times, "events/t", "sorted"),
     "event outside its bin": (_event_outside_its_bin, "events/t", "events of bin 3"),
     "nan timestamp": (lambda f: f["events/t"].__setitem__(5, np.nan), "events/t", "finite"),
@@ -170,15 +185,30 @@ BROKEN = {
     "x outside sensor": (lambda f: f["events/x"].__setitem__(7, 20.0), "events/x", "[0, 20)"),
     "y negative": (lambda f: f["events/y"].__setitem__(0, -0.5), "events/y", "[0, 16)"),
     "polarity zero": (lambda f: f["events/p"].__setitem__(4, 0), "events/p", "-1 or +1"),
-    "offsets not monotone": (lambda f: f["bins/offsets"].__setitem__(2, f["bins/offsets"][4] + 1),
-                             "bins/offsets", "non-decreasing"),
-    "offsets miss events": (lambda f: f["bins/offsets"].__setitem__(-1, f["bins/offsets"][-1] - 1),
-                            "bins/offsets", "number of events"),
+    "offsets not monotone": (
+        lambda f: f["bins/offsets"].__setitem__(2, f["bins/offsets"][4] + 1),
+        "bins/offsets",
+        "non-decreasing",
+    ),
+    "offsets miss events": (
+        lambda f: f["bins/offsets"].__setitem__(-1, f["bins/offsets"][-1] - 1),
+        "bins/offsets",
+        "number of events",
+    ),
     "unsorted edges": (lambda f: f["bins/t_edges"].__setitem__(5, 1.0), "bins/t_edges", "non-decreasing"),
-    "zero bins": (lambda f: (_replace(f, "bins/offsets", np.zeros(1, np.int64)),
-                             _replace(f, "bins/t_edges", np.zeros(1))), "bins/offsets", "non-empty"),
-    "zero events": (lambda f: [_replace(f, f"events/{k}", f[f"events/{k}"][:0]) for k in "txyp"],
-                    "events/t", "at least one event"),
+    "zero bins": (
+        lambda f: (
+            _replace(f, "bins/offsets", np.zeros(1, np.int64)),
+            _replace(f, "bins/t_edges", np.zeros(1)),
+        ),
+        "bins/offsets",
+        "non-empty",
+    ),
+    "zero events": (
+        lambda f: [_replace(f, f"events/{k}", f[f"events/{k}"][:0]) for k in "txyp"],
+        "events/t",
+        "at least one event",
+    ),
 }
 
 
@@ -234,8 +264,12 @@ def test_non_finite_gt_is_reported_on_read(tmp_path, make_sequence):
 
 def test_remove_temp_files_of_given_processes_only(tmp_path):
     (tmp_path / "train").mkdir()
-    for name in (".seq_0001.h5.123.abc.tmp", ".seq_0002.h5.456.def.tmp", "seq_0003.h5",
-                 ".manifest.json.123.x.tmp"):
+    for name in (
+        ".seq_0001.h5.123.abc.tmp",
+        ".seq_0002.h5.456.def.tmp",
+        "seq_0003.h5",
+        ".manifest.json.123.x.tmp",
+    ):
         (tmp_path / "train" / name).write_text("x")
     removed = remove_temp_files(tmp_path, {123})
     assert sorted(p.name for p in removed) == [".manifest.json.123.x.tmp", ".seq_0001.h5.123.abc.tmp"]

@@ -2,7 +2,7 @@
 
 Every file has H x W = 40 x 48 (the network's minimum is 40), 12 bins of 10 ms with random events away from
 the borders, GT depth per edge (a slanted plane whose offset changes per edge, so a one-edge misalignment
-shows), small GT poses and the GT flow they induce (:func:`flow_from_depth_pose`, DESIGN §5).
+shows), small GT poses and the GT flow they induce (:func:`flow_from_depth_pose`, docs/design.md §5).
 """
 
 from __future__ import annotations

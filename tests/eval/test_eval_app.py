@@ -18,8 +18,18 @@ from evdepth.eval.report import format_table
 from evdepth.model import DepthPoseNet
 
 # Plain-PyTorch backend (no compiler needed), one sequence, a 5-bin window of its first 5 bins, its pictures.
-FAST = ["backend=batched", "device=cpu", "progress=false", "window=5", "backend.base=2", "max_bins=5",
-        "images.every=1", "images.max_windows=1", "images.scale=1", "max_sequences=1"]
+FAST = [
+    "backend=batched",
+    "device=cpu",
+    "progress=false",
+    "window=5",
+    "backend.base=2",
+    "max_bins=5",
+    "images.every=1",
+    "images.max_windows=1",
+    "images.scale=1",
+    "max_sequences=1",
+]
 
 
 def _cfg(overrides: list[str]):
@@ -127,9 +137,18 @@ def test_mlflow_run_round_trip(tmp_path, data_dir, ckpt, monkeypatch):
 
 @pytest.mark.slow
 def test_default_synthetic_test_split(tmp_path, ckpt):
-    overrides = [f"ckpt={ckpt}", f"cache_root={tmp_path / 'cache'}", "num_workers=0", "dataset.height=40",
-                 "dataset.width=48", "dataset.sequence_duration=0.1", "dataset.splits.train=0",
-                 "dataset.splits.val=0", "dataset.splits.test=1", *FAST]
+    overrides = [
+        f"ckpt={ckpt}",
+        f"cache_root={tmp_path / 'cache'}",
+        "num_workers=0",
+        "dataset.height=40",
+        "dataset.width=48",
+        "dataset.sequence_duration=0.1",
+        "dataset.splits.train=0",
+        "dataset.splits.val=0",
+        "dataset.splits.test=1",
+        *FAST,
+    ]
     result, doc = run(_cfg(overrides), tmp_path / "run")
     assert "(test)" in doc["data"] and len(doc["sequences"]) == 1
     assert result.n_frames == 5 and all(v == v for v in result.metrics.values())

@@ -48,8 +48,17 @@ class OracleNet(nn.Module):
 
 def test_oracle_network_scores_zero_error_and_gt_flow_figures(eval_files, eval_case):
     # Depth (and translation) predicted at 1/3 of the true scale: median scaling must undo it.
-    r = evaluate_sequences(OracleNet(eval_case, depth_scale=1 / 3), eval_files, "batched", window=5, base=2,
-                           image_every=4, max_image_windows=5, focal_baseline=20.0, progress=False)
+    r = evaluate_sequences(
+        OracleNet(eval_case, depth_scale=1 / 3),
+        eval_files,
+        "batched",
+        window=5,
+        base=2,
+        image_every=4,
+        max_image_windows=5,
+        focal_baseline=20.0,
+        progress=False,
+    )
     # 12 frames per file; edge 7 of file a has no GT (frame of bin 6).
     assert (r.n_frames, r.n_skipped) == (23, 1)
     assert r.n_windows == 4  # two complete windows of 5 bins per file, the last 2 bins are depth-only
@@ -79,8 +88,9 @@ def test_oracle_network_scores_zero_error_and_gt_flow_figures(eval_files, eval_c
 
 def test_constant_network_equals_constant_baseline(eval_files, eval_case):
     net = OracleNet(eval_case, constant=True)
-    r = evaluate_sequences(net, eval_files, "batched", window=5, base=2, max_bins=5, image_every=None,
-                           progress=False)
+    r = evaluate_sequences(
+        net, eval_files, "batched", window=5, base=2, max_bins=5, image_every=None, progress=False
+    )
     assert r.n_frames == 10 and r.n_windows == 2
     for key, value in r.baseline.items():
         if key not in ("cm_loss", "rsat"):
@@ -97,8 +107,9 @@ def test_depth_pose_net_end_to_end_finite_metrics_and_images(eval_files, eval_ca
     net(torch.rand(1, 2, H, W))  # mid-TBPTT: a hidden state that carries an autograd graph
     hidden = net.hidden
     assert hidden.requires_grad and not hidden.is_leaf
-    r = evaluate_sequences(net, eval_files[1:], "batched", window=5, base=2, max_bins=5, image_every=1,
-                           progress=False)
+    r = evaluate_sequences(
+        net, eval_files[1:], "batched", window=5, base=2, max_bins=5, image_every=1, progress=False
+    )
     assert net.hidden is hidden and net.training  # the caller's network is untouched
     assert r.n_frames == 5 and r.n_windows == 1
     assert set(depth_metric_keys()) | {"cm_loss", "rsat"} == set(r.metrics)
@@ -119,7 +130,13 @@ def test_bad_arguments(eval_files, eval_case, tmp_path):
     with pytest.raises(EvdepthInputError, match="window"):
         evaluate_sequences(OracleNet(eval_case), eval_files, "batched", window=0, progress=False)
     with pytest.raises(EvdepthInputError, match="disparity_ratio"):
-        evaluate_sequences(OracleNet(eval_case), eval_files, "batched", focal_baseline=10.0,
-                           disparity_scales=("approx",), progress=False)
+        evaluate_sequences(
+            OracleNet(eval_case),
+            eval_files,
+            "batched",
+            focal_baseline=10.0,
+            disparity_scales=("approx",),
+            progress=False,
+        )
     with pytest.raises(EvdepthInputError, match="files"):
         evaluate_sequences(OracleNet(eval_case), [], "batched", progress=False)

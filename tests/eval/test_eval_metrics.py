@@ -166,10 +166,15 @@ def test_depth_prediction_scored_as_disparity():
     # approx ratio 2: disparity 2, 1 -> errors 2, 1.
     assert m["disp_approx_mae"] == pytest.approx(1.5) and m["disp_approx_1pe"] == pytest.approx(50.0)
     # The constant baseline predicts median disparity 3 everywhere: errors 1, 1; no approx, no scale keys.
-    b = depth_disparity_metrics(np.array([[1.0, 2.0, 7.0]]), gt, 8.0, scales=("median", "approx"), ratio=2.0,
-                                constant=True)
-    assert b == {"disp_median_mae": 1.0, "disp_median_rmse": 1.0, "disp_median_1pe": 0.0,
-                 "disp_median_2pe": 0.0}
+    b = depth_disparity_metrics(
+        np.array([[1.0, 2.0, 7.0]]), gt, 8.0, scales=("median", "approx"), ratio=2.0, constant=True
+    )
+    assert b == {
+        "disp_median_mae": 1.0,
+        "disp_median_rmse": 1.0,
+        "disp_median_1pe": 0.0,
+        "disp_median_2pe": 0.0,
+    }
     with pytest.raises(EvdepthInputError, match="positive depth"):
         depth_disparity_metrics(np.array([[0.0, 2.0, 7.0]]), gt, 8.0)
 

@@ -13,8 +13,9 @@ from evdepth.model import DepthPoseNet
 def _lightning_checkpoint(net: torch.nn.Module, path, step: int = 7) -> None:
     # The layout Lightning writes for a module holding the network as ``self.net``.
     state = {f"net.{k}": v for k, v in net.state_dict().items()}
-    torch.save({"state_dict": state, "global_step": step, "epoch": 1, "pytorch-lightning_version": "2.6"},
-               path)
+    torch.save(
+        {"state_dict": state, "global_step": step, "epoch": 1, "pytorch-lightning_version": "2.6"}, path
+    )
 
 
 def _same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:

@@ -27,6 +27,7 @@ K = np.array([[20.0, 0.0, 7.2], [0.0, 21.0, 5.9], [0.0, 0.0, 1.0]])
 
 # --- a tiny analytic scene: a slanted plane seen by a moving camera (numpy reference geometry) ---
 
+
 def _grid():
     u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
     return np.stack([u, v], axis=-1)  # (H, W, 2)
@@ -55,7 +56,7 @@ def forward_flow(depth_a, pose, K):
 
 
 def backward_flow(depth_b, pose, K):
-    """(2, H, W) flow on the grid at end edge b, back to start edge a (DESIGN.md §5 geometry)."""
+    """(2, H, W) flow on the grid at end edge b, back to start edge a (docs/design.md §5 geometry)."""
     R, t = _rot(pose[:3]), np.asarray(pose[3:], dtype=np.float64)
     X_a = _backproject(K, depth_b) @ R.T + t
     return (_project(K, X_a) - _grid()).transpose(2, 0, 1)
@@ -122,13 +123,16 @@ def assert_clips_close(a: Clip, b: Clip, t_atol=0.0, x_atol=0.0, pose_atol=0.0):
 
 
 def _recount(clip: Clip) -> np.ndarray:
-    return np.stack([
-        np.zeros((2, H, W), np.float32) if is_empty_bin(ev.t) else count_frame(ev.x, ev.y, ev.p, H, W)
-        for ev in clip.events
-    ])
+    return np.stack(
+        [
+            np.zeros((2, H, W), np.float32) if is_empty_bin(ev.t) else count_frame(ev.x, ev.y, ev.p, H, W)
+            for ev in clip.events
+        ]
+    )
 
 
 # --- polarity ---
+
 
 def test_polarity_flip():
     clip = make_test_clip()
@@ -141,6 +145,7 @@ def test_polarity_flip():
 
 
 # --- left-right ---
+
 
 def test_left_right_involution():
     clip = make_test_clip(integer=True)
@@ -192,6 +197,7 @@ def test_left_right_gt_flow_equals_flow_of_flipped_gt():
 
 
 # --- time reversal ---
+
 
 @pytest.mark.parametrize("with_edges", [True, False])
 def test_time_reversal_involution(with_edges):
@@ -281,6 +287,7 @@ def test_transforms_do_not_modify_inputs():
 
 
 # --- random augmentation ---
+
 
 def test_augment_probabilities():
     clip = make_test_clip()

@@ -18,8 +18,11 @@ def test_layout_and_values():
     rng = np.random.default_rng(0)
     windows = [
         [_bin(rng, 0.0, 30), _bin(rng, 0.01, 4), _bin(rng, 0.02, 50)],  # bin 1 empty (< 10)
-        [Events(np.full(20, 0.5), np.ones(20), np.ones(20), np.ones(20)),  # t_last == t_first: empty
-         _bin(rng, 0.51, 10), _bin(rng, 0.52, 11)],
+        [
+            Events(np.full(20, 0.5), np.ones(20), np.ones(20), np.ones(20)),  # t_last == t_first: empty
+            _bin(rng, 0.51, 10),
+            _bin(rng, 0.52, 11),
+        ],
     ]
     batch = collate_events(windows)
     assert batch.B == 2 and batch.T == 3 and len(batch) == 30 + 50 + 10 + 11

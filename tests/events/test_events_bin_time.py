@@ -1,4 +1,4 @@
-"""Empty-bin rule and normalised time tau (DESIGN.md §2)."""
+"""Empty-bin rule and normalised time tau (docs/design.md §2)."""
 
 import numpy as np
 import pytest

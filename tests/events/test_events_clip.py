@@ -31,8 +31,15 @@ def test_frames_and_empty_bins():
 
 def test_gt_shapes_are_checked_by_name():
     bins = [_bin(0.0, 12), _bin(0.01, 12)]
-    clip = make_clip(bins, K, H, W, depth=np.ones((3, H, W)), rel_pose=np.zeros((2, 6)),
-                     t_edges=np.array([0.0, 0.01, 0.02]))
+    clip = make_clip(
+        bins,
+        K,
+        H,
+        W,
+        depth=np.ones((3, H, W)),
+        rel_pose=np.zeros((2, 6)),
+        t_edges=np.array([0.0, 0.01, 0.02]),
+    )
     assert clip.depth.dtype == np.float32 and clip.rel_pose.dtype == np.float32
     with pytest.raises(EvdepthInputError, match="'depth'"):
         make_clip(bins, K, H, W, depth=np.ones((2, H, W)))

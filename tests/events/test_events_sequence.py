@@ -31,6 +31,12 @@ def test_gt_values_lists_only_what_is_set():
     events = Events(np.array([0.0, 0.01]), np.zeros(2), np.zeros(2), np.ones(2))
     seq = Sequence(events, BinIndex([0, 2], [0.0, 0.01]), np.eye(3), 1, 1, depth=np.ones((2, 1, 1)))
     assert list(gt_values(seq)) == ["depth"]
-    clip = Clip(events=[events], frames=np.zeros((1, 2, 1, 1)), K=np.eye(3), height=1, width=1,
-                rel_pose=np.zeros((1, 6)))
+    clip = Clip(
+        events=[events],
+        frames=np.zeros((1, 2, 1, 1)),
+        K=np.eye(3),
+        height=1,
+        width=1,
+        rel_pose=np.zeros((1, 6)),
+    )
     assert list(gt_values(clip)) == ["rel_pose"] and clip.rel_pose.dtype == GT_SPECS["rel_pose"].dtype

@@ -1,4 +1,4 @@
-"""Geometric consistency loss (Bian et al. 2019; DESIGN.md §5) on analytic plane scenes."""
+"""Geometric consistency loss (Bian et al. 2019; docs/design.md §5) on analytic plane scenes."""
 
 import numpy as np
 import pytest

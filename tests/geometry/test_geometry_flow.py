@@ -1,4 +1,4 @@
-"""flow_from_depth_pose (DESIGN.md §5) against per-pixel references and the motion-field structure."""
+"""flow_from_depth_pose (docs/design.md §5) against per-pixel references and the motion-field structure."""
 
 import cv2
 import numpy as np

@@ -1,6 +1,6 @@
 """flow_from_depth_pose and the consistency loss against the synthetic world's ground truth.
 
-The simulator's ``flow_bwd`` is exactly what DESIGN.md §5 defines (back-project the depth at edge j + 1,
+The simulator's ``flow_bwd`` is exactly what docs/design.md §5 defines (back-project the depth at edge j + 1,
 map with the relative pose, project), negated, so the two must agree to float error. Its forward
 ``flow`` is the true displacement from edge j to j + 1 sampled on the grid at edge j, whereas the
 depth-pose flow lives on the grid at edge j + 1: they agree to first order in the motion only. The

@@ -1,4 +1,4 @@
-"""The CM loss and RSAT (DESIGN §4) against hand computations."""
+"""The CM loss and RSAT (docs/design.md §4) against hand computations."""
 
 from __future__ import annotations
 
@@ -25,8 +25,9 @@ def hand_images():
 
 def test_cm_loss_matches_hand_computation():
     iwe, iwt = hand_images()
-    sum_squares = ((0.5 / (1 + EPS)) ** 2 + (0.25 / (0.5 + EPS)) ** 2
-                   + (1.0 / (2 + EPS)) ** 2 + (0.1 / (0.5 + EPS)) ** 2)
+    sum_squares = (
+        (0.5 / (1 + EPS)) ** 2 + (0.25 / (0.5 + EPS)) ** 2 + (1.0 / (2 + EPS)) ** 2 + (0.1 / (0.5 + EPS)) ** 2
+    )
     expected_r0 = sum_squares / (3 + EPS)  # three pixels have events (the third in both polarities)
     per_reference = cm_loss_per_reference(iwe, iwt)
     assert per_reference.shape == (1, 2)
@@ -50,9 +51,9 @@ def test_cm_loss_gradient_treats_the_pixel_count_as_constant():
 
 
 def test_cm_loss_gradient_matches_autograd_of_the_formula_and_gradcheck():
-    """The hand-written backward against autograd through the plain formula of DESIGN §4 (an independent
-    reference) and a float64 gradcheck, on random images with empty pixels and per-reference weights; a
-    second derivative is refused rather than silently wrong."""
+    """The hand-written backward against autograd through the plain formula of docs/design.md §4 (an
+    independent reference) and a float64 gradcheck, on random images with empty pixels and per-reference
+    weights; a second derivative is refused rather than silently wrong."""
     g = torch.Generator().manual_seed(3)
     shape = (2, 2, 4, 5, 6)
     iwe = torch.rand(shape, generator=g, dtype=torch.float64) * (torch.rand(shape, generator=g) > 0.3)

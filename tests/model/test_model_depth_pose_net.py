@@ -1,4 +1,4 @@
-"""DepthPoseNet (DESIGN.md §6): parameter budget, shapes, recurrent state semantics, input checks."""
+"""DepthPoseNet (docs/design.md §6): parameter budget, shapes, recurrent state semantics, input checks."""
 
 from pathlib import Path
 
@@ -163,7 +163,7 @@ def test_hidden_state_is_not_in_the_state_dict(net):
 def test_convgru_matches_torch_grucell_per_pixel():
     """With only the centre tap of the 3x3 kernels set, the ConvGRU is nn.GRUCell applied per pixel.
 
-    DESIGN.md §6 writes h' = (1 − z) h + z n, whereas nn.GRUCell uses h' = (1 − z) n + z h; the two
+    docs/design.md §6 writes h' = (1 − z) h + z n, whereas nn.GRUCell uses h' = (1 − z) n + z h; the two
     agree when the z-gate pre-activations are negated (σ(−a) = 1 − σ(a)).
     """
     torch.manual_seed(1)

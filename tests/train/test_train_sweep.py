@@ -58,7 +58,9 @@ def test_joblib_multirun_creates_a_parent_run_with_one_child_per_job(cache_root,
     script = Path(__file__).resolve().parents[2] / "jobs" / "ablation_summary.py"
     done = subprocess.run(
         [sys.executable, str(script), str(sweep_dir), "--out", str(summary), "--history", str(history)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert done.returncode == 0, done.stderr[-3000:]
     with open(summary, newline="") as f:

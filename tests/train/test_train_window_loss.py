@@ -11,8 +11,8 @@ from evdepth.backends import get_backend
 from evdepth.events.batch import EventBatch
 from evdepth.geometry import flow_from_depth_pose, make_intrinsics
 from evdepth.loss import cm_loss
-from evdepth.model import DepthPoseNet
 from evdepth.loss.window import window_loss, window_rsat
+from evdepth.model import DepthPoseNet
 
 H, W, T = 40, 48, 4
 FX = 40.0
@@ -63,7 +63,7 @@ def test_cm_term_equals_an_independent_composition_per_bin():
     poses = 0.02 * torch.randn(2, T, 6, generator=gen)
     K = _K(2)
     terms = window_loss(depths, poses, K, events, get_backend("batched"), base=2, geo_weight=0.0)
-    # Independent: one flow per (window, bin) with a (3, 3) K, the naive oracle backend, the DESIGN §4 loss.
+    # Independent: one flow per (window, bin) with a (3, 3) K, the naive oracle backend, the §4 loss.
     flows = torch.stack(
         [
             torch.stack(

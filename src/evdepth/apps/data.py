@@ -31,8 +31,9 @@ from evdepth.events.frames import count_frame
 from evdepth.viz import depth_rgb, events_rgb, flow_rgb, grid, save_png
 
 
-def preview_sequence(sf: SequenceFile, bins: int, min_events: int, out_dir: Path, stem: str,
-                     scale: int) -> list[Path]:
+def preview_sequence(
+    sf: SequenceFile, bins: int, min_events: int, out_dir: Path, stem: str, scale: int
+) -> list[Path]:
     """Write the preview PNGs of one sequence file; returns the paths written (grid last)."""
     chosen = np.unique(np.linspace(0, sf.n_bins - 1, num=min(bins, sf.n_bins)).round().astype(int))
     frames, depths, flows = [], [], []
@@ -76,8 +77,9 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[CachedDataset, list[Path]]:
     written = []
     for i, path in enumerate(cached.files[p.split][: p.sequences]):
         with SequenceFile(path) as sf:
-            written += preview_sequence(sf, p.bins, cfg.dataset.min_events_per_bin, out_dir,
-                                        f"{p.split}_seq{i:04d}", p.scale)
+            written += preview_sequence(
+                sf, p.bins, cfg.dataset.min_events_per_bin, out_dir, f"{p.split}_seq{i:04d}", p.scale
+            )
     return cached, written
 
 

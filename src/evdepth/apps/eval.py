@@ -1,4 +1,4 @@
-"""``evdepth-eval``: evaluate a trained network on held-out sequences (DESIGN.md §8).
+"""``evdepth-eval``: evaluate a trained network on held-out sequences (docs/design.md §8).
 
 Examples::
 
@@ -63,12 +63,14 @@ def held_out_files(cfg: DictConfig) -> tuple[list[Path], str]:
                 expected = f"a folder with *.h5 sequence files (or a {cfg.split}/ subfolder)"
                 raise input_error("data_path", "data_path", expected, f"no sequence file in '{path}'")
         else:
-            raise input_error("data_path", "data_path", "an existing sequence file or folder",
-                              f"'{path}' does not exist")
+            raise input_error(
+                "data_path", "data_path", "an existing sequence file or folder", f"'{path}' does not exist"
+            )
         source = str(path)
     else:
-        cached = ensure_dataset(cfg.dataset, cfg.cache_root, num_workers=cfg.num_workers,
-                                progress=cfg.progress)
+        cached = ensure_dataset(
+            cfg.dataset, cfg.cache_root, num_workers=cfg.num_workers, progress=cfg.progress
+        )
         if cfg.split not in cached.files:
             raise input_error("split", "split", f"one of {sorted(cached.files)}", repr(cfg.split))
         files = cached.files[cfg.split]
@@ -99,8 +101,12 @@ def checkpoint_run(ckpt: Path) -> tuple[str, str] | None:
 def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
     """Evaluate as configured; returns the result and the JSON document written to ``run_dir``."""
     if (cfg.ckpt is None) == (cfg.run_id is None):
-        raise input_error("evdepth-eval", "ckpt / run_id", "exactly one of ckpt=<file> or run_id=<run id>",
-                          f"ckpt={cfg.ckpt!r}, run_id={cfg.run_id!r}")
+        raise input_error(
+            "evdepth-eval",
+            "ckpt / run_id",
+            "exactly one of ckpt=<file> or run_id=<run id>",
+            f"ckpt={cfg.ckpt!r}, run_id={cfg.run_id!r}",
+        )
     tracking_uri, run_id = None, None
     if cfg.run_id is not None:
         from evdepth.eval.runs import download_run_checkpoint, resolve_tracking_uri
@@ -125,27 +131,48 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
     files, source = held_out_files(cfg)
     backend = build_backend(cfg.backend)
     result = evaluate_sequences(
-        net, files, backend, window=cfg.window, base=cfg.backend.base, max_bins=cfg.max_bins,
-        device=resolve_device(str(cfg.device)), image_every=cfg.images.every,
-        max_image_windows=cfg.images.max_windows, min_events=cfg.dataset.min_events_per_bin,
-        cutoffs=tuple(float(c) for c in cfg.cutoffs), max_depth=cfg.max_depth,
-        focal_baseline=cfg.disparity.focal_baseline, disparity_scales=tuple(cfg.disparity.scales),
-        disparity_ratio=cfg.disparity.approx_ratio, progress=cfg.progress,
+        net,
+        files,
+        backend,
+        window=cfg.window,
+        base=cfg.backend.base,
+        max_bins=cfg.max_bins,
+        device=resolve_device(str(cfg.device)),
+        image_every=cfg.images.every,
+        max_image_windows=cfg.images.max_windows,
+        min_events=cfg.dataset.min_events_per_bin,
+        cutoffs=tuple(float(c) for c in cfg.cutoffs),
+        max_depth=cfg.max_depth,
+        focal_baseline=cfg.disparity.focal_baseline,
+        disparity_scales=tuple(cfg.disparity.scales),
+        disparity_ratio=cfg.disparity.approx_ratio,
+        progress=cfg.progress,
     )
     image_dir = run_dir / IMAGE_DIR
     for name, img in result.images.items():
         save_png(image_dir / f"{name}.png", img, scale=cfg.images.scale)
     document = result_document(
-        result, checkpoint=str(ckpt), run_id=run_id, global_step=stored.global_step, data=source,
-        sequences=[str(f) for f in files], backend=cfg.backend.name,
+        result,
+        checkpoint=str(ckpt),
+        run_id=run_id,
+        global_step=stored.global_step,
+        data=source,
+        sequences=[str(f) for f in files],
+        backend=cfg.backend.name,
         config=OmegaConf.to_container(cfg, resolve=True),
     )
     json_path = write_json(run_dir / RESULT_FILE, document)
     if run_id is not None and cfg.log_to_run:
         from evdepth.eval.runs import log_evaluation
 
-        log_evaluation(run_id, tracking_uri, result, json_path, image_dir if result.images else None,
-                       step=stored.global_step or 0)
+        log_evaluation(
+            run_id,
+            tracking_uri,
+            result,
+            json_path,
+            image_dir if result.images else None,
+            step=stored.global_step or 0,
+        )
     return result, document
 
 
@@ -153,8 +180,10 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     result, document = run(cfg, run_dir)
-    print(f"checkpoint: {document['checkpoint']}" + (f" (MLflow run {document['run_id']})"
-                                                      if document["run_id"] else ""))
+    print(
+        f"checkpoint: {document['checkpoint']}"
+        + (f" (MLflow run {document['run_id']})" if document["run_id"] else "")
+    )
     print(f"data: {document['data']}, {len(document['sequences'])} sequences")
     print(format_table(result))
     print(f"results: {run_dir / RESULT_FILE}" + (f"; images: {run_dir / IMAGE_DIR}" if result.images else ""))

@@ -60,7 +60,7 @@ class CMStudyConfig:
 
 @dataclass(frozen=True)
 class PipelineConfig:
-    """One online learning step (DESIGN §7): T network forwards, flows, CM + geometric loss, backward, Adam.
+    """One online learning step (docs/design.md §7): T forwards, flows, CM + geometric loss, backward, Adam.
 
     ``focal_px`` None means ``0.75 * width`` (a plausible rectified focal length; the timing does not
     depend on it). Events are real events only by default (``padding_fraction`` 0): a stream has no
@@ -107,8 +107,9 @@ class StudyConfig:
     def __post_init__(self) -> None:
         for backend, values in self.backend_timing.items():
             if not isinstance(values, Mapping):
-                raise input_error(f"bench.backend_timing.{backend}", backend, "a mapping of timing fields",
-                                  repr(values))
+                raise input_error(
+                    f"bench.backend_timing.{backend}", backend, "a mapping of timing fields", repr(values)
+                )
             self.timing_for(backend)  # unknown keys or bad values fail here, not in the middle of a study
 
     def timing_for(self, backend: str) -> TimingPolicy:

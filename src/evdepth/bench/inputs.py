@@ -1,14 +1,14 @@
-"""Synthetic, seeded inputs of the CM op for the speed study (DESIGN.md §3, the paper's Figure 2 protocol).
+"""Seeded synthetic inputs of the CM op for the speed study (docs/design.md §3, the paper's Figure 2).
 
 Every (window b, bin i) holds exactly ``events_per_bin`` event slots, in the flat ragged layout of
 :class:`~evdepth.events.batch.EventBatch` (ordered by window, then bin, then bin time):
 
 - the first ``events_per_bin - num_padding`` slots are real events, uniform over the image
-  (``x ~ U[0, W-1)``, ``y ~ U[0, H-1)``, strictly inside in the sense of DESIGN §3.1), bin time
+  (``x ~ U[0, W-1)``, ``y ~ U[0, H-1)``, strictly inside in the sense of docs/design.md §3.1), bin time
   ``z = i + tau`` with ``tau ~ U[0, 1]`` sorted, polarity ±1 with probability 1/2;
 - the last ``num_padding = floor(padding_fraction * events_per_bin)`` slots are **padding**: events at
-  ``(-1, -1)``, outside the image from the start, so by DESIGN §3.1 they contribute nothing. This is the
-  paper's "10% of each bin is padding": a fixed-size per-bin buffer that is not full. The batched backend
+  ``(-1, -1)``, outside the image from the start, so by docs/design.md §3.1 they contribute nothing. This is
+  the paper's "10% of each bin is padding": a fixed-size per-bin buffer that is not full. The batched backend
   warps and splats these lanes like every other lane (it pays for them); the kernel tests ``inside`` once
   per event and skips them.
 
@@ -28,7 +28,7 @@ import torch.nn.functional as F
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
 
-#: Position of padding events: one pixel outside the image in x and y (not inside, DESIGN §3.1).
+#: Position of padding events: one pixel outside the image in x and y (not inside, docs/design.md §3.1).
 PADDING_POSITION = -1.0
 
 

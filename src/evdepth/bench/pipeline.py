@@ -1,17 +1,17 @@
-"""Where the time of one online learning step goes (DESIGN §7, §12): the whole-pipeline view.
+"""Where the time of one online learning step goes (docs/design.md §7, §12): the whole-pipeline view.
 
 One learning step on a window of T bins, as the online schedule runs it (batch B, typically 1):
 
 - ``net_forward``: T recurrent forwards of :class:`~evdepth.model.DepthPoseNet` with gradients;
 - ``flow``: T flow maps from depth and pose (:func:`~evdepth.geometry.flow_from_depth_pose`);
-- ``cm_loss``: the CM op of the chosen backend and the CM loss (DESIGN §4), forward only;
+- ``cm_loss``: the CM op of the chosen backend and the CM loss (docs/design.md §4), forward only;
 - ``geo_loss``: the geometric consistency loss over the window's consecutive depth maps;
 - ``backward``: ``(L_CM + λ·L_geo).backward()`` through loss, CM op, geometry and T network steps;
 - ``optimizer``: gradient-norm clipping and one Adam step;
 - ``step``: the whole step, timed on its own (not the sum of the parts, which add synchronisation).
 
-The hidden state is detached at the start of every step (truncated BPTT, DESIGN §6); the frames and events
-are the same every step (their content does not change the cost).
+The hidden state is detached at the start of every step (truncated BPTT, docs/design.md §6); the frames and
+events are the same every step (their content does not change the cost).
 """
 
 from __future__ import annotations

@@ -66,8 +66,13 @@ def generate_synthetic(cfg: dict, seed: int) -> Sequence:
 
     sim_cfg = SimConfig.from_mapping(cfg.get("sim") or {}, source="dataset.sim")
     return simulate_sequence(
-        sim_cfg, height=cfg["height"], width=cfg["width"], duration=cfg["sequence_duration"],
-        bin_duration=cfg["bin_duration"], bin_cap=cfg["bin_cap"], seed=seed,
+        sim_cfg,
+        height=cfg["height"],
+        width=cfg["width"],
+        duration=cfg["sequence_duration"],
+        bin_duration=cfg["bin_duration"],
+        bin_cap=cfg["bin_cap"],
+        seed=seed,
     )
 
 
@@ -138,8 +143,9 @@ def source_digest(package: str) -> str:
     """SHA-256 (16 hex digits) of the Python sources of ``package``: changes with any edit of its code."""
     spec = importlib.util.find_spec(package)
     if spec is None or not spec.submodule_search_locations:
-        raise input_error("dataset.kind", "generator", f"an importable generator package '{package}'",
-                          "no such package")
+        raise input_error(
+            "dataset.kind", "generator", f"an importable generator package '{package}'", "no such package"
+        )
     root = Path(next(iter(spec.submodule_search_locations)))
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
@@ -184,16 +190,24 @@ def default_cache_root() -> Path:
     return Path(os.environ.get("EVDEPTH_DATA_DIR", "data_cache"))
 
 
-def _generate_one(generator: Generator, cfg: dict, split: str, index: int, seed: int, path: str,
-                  key: str) -> tuple[str, int, dict]:
+def _generate_one(
+    generator: Generator, cfg: dict, split: str, index: int, seed: int, path: str, key: str
+) -> tuple[str, int, dict]:
     """Worker: generate one sequence, stamp its provenance, write it atomically; return its summary."""
     seq = generator(cfg, seed)
     if not isinstance(seq, Sequence):
         raise input_error(f"dataset.kind={cfg['kind']}", "generator", "a Sequence", type(seq).__name__)
     seq.attrs = {
         **seq.attrs,
-        "dataset": {"name": cfg["name"], "key": key, "kind": cfg["kind"], "split": split, "index": index,
-                    "seed": seed, "evdepth_version": evdepth.__version__},
+        "dataset": {
+            "name": cfg["name"],
+            "key": key,
+            "kind": cfg["kind"],
+            "split": split,
+            "index": index,
+            "seed": seed,
+            "evdepth_version": evdepth.__version__,
+        },
     }
     write_sequence(path, seq)
     return split, index, {"n_bins": seq.n_bins, "n_events": len(seq.events)}
@@ -285,8 +299,11 @@ def ensure_dataset(
     def record(result: tuple[str, int, dict]) -> None:
         split, index, summary = result
         path = sequence_path(root, split, index)
-        entries[split][index] = {"file": str(path.relative_to(root)),
-                                 "seed": sequence_seed(cfg["seed"], split, index), **summary}
+        entries[split][index] = {
+            "file": str(path.relative_to(root)),
+            "seed": sequence_seed(cfg["seed"], split, index),
+            **summary,
+        }
         bar.update(1)
 
     try:
@@ -299,10 +316,14 @@ def ensure_dataset(
         bar.close()
 
     manifest = {
-        "name": cfg["name"], "key": key, "format_version": FORMAT_VERSION,
-        "evdepth_version": evdepth.__version__, "config": cfg,
-        "splits": {s: [entries[s][i] for i in sorted(entries[s]) if _contiguous(entries[s], i)]
-                   for s in SPLITS},
+        "name": cfg["name"],
+        "key": key,
+        "format_version": FORMAT_VERSION,
+        "evdepth_version": evdepth.__version__,
+        "config": cfg,
+        "splits": {
+            s: [entries[s][i] for i in sorted(entries[s]) if _contiguous(entries[s], i)] for s in SPLITS
+        },
     }
     with atomic_path(manifest_path) as tmp:
         tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True))
@@ -324,8 +345,15 @@ def _generate_task(args: tuple) -> tuple[str, int, dict]:
     return _generate_one(*args)
 
 
-def _run_pool(generator: Generator, cfg: dict, key: str, todo: list, num_workers: int, root: Path,
-              record: Callable[[tuple[str, int, dict]], None]) -> None:
+def _run_pool(
+    generator: Generator,
+    cfg: dict,
+    key: str,
+    todo: list,
+    num_workers: int,
+    root: Path,
+    record: Callable[[tuple[str, int, dict]], None],
+) -> None:
     # spawn: the parent may hold threads (tqdm, torch), which fork would copy in an undefined state.
     ctx = worker_context("spawn")
     pool = ctx.Pool(processes=min(num_workers, len(todo)), initializer=_worker_init)
@@ -357,7 +385,11 @@ def load_dataset(root: str | os.PathLike) -> CachedDataset:
     root = Path(root)
     manifest = _read_manifest(root / MANIFEST)
     if manifest is None:
-        raise input_error(str(root / MANIFEST), "manifest", "a readable JSON manifest of a generated dataset",
-                          "missing or invalid")
+        raise input_error(
+            str(root / MANIFEST),
+            "manifest",
+            "a readable JSON manifest of a generated dataset",
+            "missing or invalid",
+        )
     files = {s: [root / e["file"] for e in manifest.get("splits", {}).get(s, [])] for s in SPLITS}
     return CachedDataset(root, manifest.get("key", ""), files, manifest, generated=0)

@@ -3,10 +3,10 @@
 A training *slice* is L consecutive bins of one sequence (a :class:`~evdepth.events.clip.Clip`). A
 batch stacks B slices of equal L; the training loop steps through their bins together (lockstep),
 one loss window of ``window`` (T) bins at a time, so ``L`` must be a multiple of T. The hidden state
-of the recurrent network is reset between batches (DESIGN.md §6, §7).
+of the recurrent network is reset between batches (docs/design.md §6, §7).
 
 - Training slices start at a uniformly random bin (each draw from a per-worker generator) and are
-  augmented (DESIGN.md §2); an epoch holds ``sum(n_bins // L)`` slices over the split's files.
+  augmented (docs/design.md §2); an epoch holds ``sum(n_bins // L)`` slices over the split's files.
 - Validation / test slices are deterministic and non-overlapping: bins ``[k L, (k + 1) L)`` of every
   file; the last ``n_bins % L`` bins of each file are not part of any evaluation slice.
 
@@ -39,17 +39,26 @@ from evdepth.events.clip import CLIP_EXTRA_FIELDS, Clip
 from evdepth.events.sequence import CLIP_GT_FIELDS, ClipGroundTruth
 
 
-def check_gt_fields(source: str, fields: Sequence[str] | None, augment_cfg: AugmentConfig | None
-                    ) -> tuple[str, ...]:
+def check_gt_fields(
+    source: str, fields: Sequence[str] | None, augment_cfg: AugmentConfig | None
+) -> tuple[str, ...]:
     """Validate a selection of GT fields (None = all of ``CLIP_GT_FIELDS``)."""
     fields = CLIP_GT_FIELDS if fields is None else tuple(fields)
     unknown = sorted(set(fields) - set(CLIP_GT_FIELDS))
     if unknown:
         raise input_error(source, "gt_fields", f"fields among {list(CLIP_GT_FIELDS)}", unknown)
-    if augment_cfg is not None and augment_cfg.time_reversal > 0 and ("flow" in fields) != (
-            "flow_bwd" in fields):
-        raise input_error(source, "gt_fields", "both or neither of flow and flow_bwd when time reversal "
-                          "augmentation is on (reversing GT flow swaps them)", list(fields))
+    if (
+        augment_cfg is not None
+        and augment_cfg.time_reversal > 0
+        and ("flow" in fields) != ("flow_bwd" in fields)
+    ):
+        raise input_error(
+            source,
+            "gt_fields",
+            "both or neither of flow and flow_bwd when time reversal "
+            "augmentation is on (reversing GT flow swaps them)",
+            list(fields),
+        )
     return fields
 
 
@@ -115,9 +124,12 @@ def collate_clips(clips: Sequence[Clip], window: int, min_events: int = MIN_EVEN
     check_slicing(first.n_bins, window, "collate_clips")
     for b, c in enumerate(clips):
         if (c.n_bins, c.height, c.width) != (first.n_bins, first.height, first.width):
-            raise input_error("collate_clips", f"clips[{b}]",
-                              f"L={first.n_bins} bins of {first.height}x{first.width} like clips[0]",
-                              f"L={c.n_bins} bins of {c.height}x{c.width}")
+            raise input_error(
+                "collate_clips",
+                f"clips[{b}]",
+                f"L={first.n_bins} bins of {first.height}x{first.width} like clips[0]",
+                f"L={c.n_bins} bins of {c.height}x{c.width}",
+            )
     out = {
         "frames": torch.from_numpy(np.stack([c.frames for c in clips])),
         "K": torch.from_numpy(np.stack([c.K for c in clips]).astype(np.float32)),
@@ -207,8 +219,9 @@ class ClipDataset(Dataset):
 
     def __getitem__(self, index: int) -> Clip:
         f, start = self.slice_start(index)
-        clip = read_clip(self.files[f], start, start + self.slice_len, gt_fields=self.gt_fields,
-                         min_events=self.min_events)
+        clip = read_clip(
+            self.files[f], start, start + self.slice_len, gt_fields=self.gt_fields, min_events=self.min_events
+        )
         if self.augment_cfg is not None:
             clip = augment(clip, self.augment_cfg, self.rng())
         return clip
@@ -240,7 +253,7 @@ class EventDataModule(L.LightningDataModule):
         files_by_split: sequence files of each split.
         dataset: dataset config (the ``dataset`` Hydra group).
         cache_root: dataset cache folder (default ``$EVDEPTH_DATA_DIR`` or ``data_cache``).
-        slice_len: L, bins per slice (default 100, DESIGN.md §7).
+        slice_len: L, bins per slice (default 100, docs/design.md §7).
         window: T, bins per loss window (default 10); ``slice_len`` must be a multiple of it.
         batch_size: B, slices per training batch (training drops the last incomplete batch).
         eval_batch_size: slices per validation / test batch (default ``batch_size``).
@@ -277,8 +290,9 @@ class EventDataModule(L.LightningDataModule):
     ) -> None:
         super().__init__()
         if (files_by_split is None) == (dataset is None):
-            raise input_error("EventDataModule", "files_by_split/dataset", "exactly one of the two",
-                              "both or none")
+            raise input_error(
+                "EventDataModule", "files_by_split/dataset", "exactly one of the two", "both or none"
+            )
         self.slice_len, self.window = check_slicing(slice_len, window, "data")
         self.batch_size = check_int("data", "batch_size", batch_size, low=1)
         self.eval_batch_size = check_int(
@@ -301,8 +315,9 @@ class EventDataModule(L.LightningDataModule):
         if files_by_split is not None:
             unknown = set(files_by_split) - {"train", "val", "test"}
             if unknown:
-                raise input_error("EventDataModule", "files_by_split", "keys among train, val, test",
-                                  sorted(unknown))
+                raise input_error(
+                    "EventDataModule", "files_by_split", "keys among train, val, test", sorted(unknown)
+                )
             self.files_by_split = {s: list(files_by_split.get(s, [])) for s in ("train", "val", "test")}
         self.datasets: dict[str, ClipDataset] = {}
 
@@ -319,9 +334,13 @@ class EventDataModule(L.LightningDataModule):
         for split in wanted.get(stage, ("train", "val", "test")):
             if split not in self.datasets and self.files_by_split[split]:
                 self.datasets[split] = ClipDataset(
-                    self.files_by_split[split], self.slice_len, random_slices=split == "train",
+                    self.files_by_split[split],
+                    self.slice_len,
+                    random_slices=split == "train",
                     augment_cfg=self.augment_cfg if split == "train" else None,
-                    min_events=self.min_events, seed=self.seed, check=self.check,
+                    min_events=self.min_events,
+                    seed=self.seed,
+                    check=self.check,
                     gt_fields=self.train_gt if split == "train" else self.eval_gt,
                 )
 
@@ -336,7 +355,11 @@ class EventDataModule(L.LightningDataModule):
             expected = f"at most the {len(ds)} training slices of L={self.slice_len} bins"
             raise input_error("data", "batch_size", expected, batch)
         return DataLoader(
-            ds, batch_size=batch, shuffle=train, drop_last=train, num_workers=self.num_workers,
+            ds,
+            batch_size=batch,
+            shuffle=train,
+            drop_last=train,
+            num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
             multiprocessing_context=worker_context() if self.num_workers > 0 else None,
             collate_fn=functools.partial(collate_clips, window=self.window, min_events=self.min_events),

@@ -1,7 +1,7 @@
 """The on-disk sequence format of evdepth (HDF5): writer, validating reader with O(1) window access.
 
 Every data source (the synthetic world, MVSEC, DSEC, UZH-FPV, AEDAT4) is converted once into this
-layout and read by one datamodule (DESIGN.md §9).
+layout and read by one datamodule (docs/design.md §9).
 
 Layout (format version ``FORMAT_VERSION`` = 1; n = number of bins, N = number of events, H x W = sensor):
 
@@ -79,8 +79,12 @@ _INHERITED_HANDLES: list[h5py.File] = []
 
 def _check_index(source: str, offsets: np.ndarray, t_edges: np.ndarray, n_events: int) -> None:
     if offsets.ndim != 1 or offsets.shape[0] < 2:
-        raise input_error(source, "bins/offsets", "shape (n_bins + 1,) with n_bins >= 1 (non-empty sequence)",
-                          f"shape {offsets.shape}")
+        raise input_error(
+            source,
+            "bins/offsets",
+            "shape (n_bins + 1,) with n_bins >= 1 (non-empty sequence)",
+            f"shape {offsets.shape}",
+        )
     if t_edges.shape != offsets.shape:
         raise input_error(source, "bins/t_edges", f"shape {offsets.shape} like bins/offsets", t_edges.shape)
     if n_events == 0:
@@ -88,23 +92,43 @@ def _check_index(source: str, offsets: np.ndarray, t_edges: np.ndarray, n_events
     if offsets[0] != 0:
         raise input_error(source, "bins/offsets", "offsets[0] == 0", f"offsets[0]={int(offsets[0])}")
     if offsets[-1] != n_events:
-        raise input_error(source, "bins/offsets", f"offsets[-1] == number of events ({n_events})",
-                          f"offsets[-1]={int(offsets[-1])}")
+        raise input_error(
+            source,
+            "bins/offsets",
+            f"offsets[-1] == number of events ({n_events})",
+            f"offsets[-1]={int(offsets[-1])}",
+        )
     steps = np.diff(offsets)
     if np.any(steps < 0):
         i = int(np.argmax(steps < 0))
-        raise input_error(source, "bins/offsets", "non-decreasing offsets",
-                          f"offsets[{i}]={int(offsets[i])} > offsets[{i + 1}]={int(offsets[i + 1])}")
+        raise input_error(
+            source,
+            "bins/offsets",
+            "non-decreasing offsets",
+            f"offsets[{i}]={int(offsets[i])} > offsets[{i + 1}]={int(offsets[i + 1])}",
+        )
     if not np.all(np.isfinite(t_edges)):
         raise input_error(source, "bins/t_edges", "finite bin edges [s]", "NaN or inf")
     if np.any(np.diff(t_edges) < 0):
         i = int(np.argmax(np.diff(t_edges) < 0))
-        raise input_error(source, "bins/t_edges", "non-decreasing bin edges",
-                          f"t_edges[{i}]={float(t_edges[i])!r} > t_edges[{i + 1}]={float(t_edges[i + 1])!r}")
+        raise input_error(
+            source,
+            "bins/t_edges",
+            "non-decreasing bin edges",
+            f"t_edges[{i}]={float(t_edges[i])!r} > t_edges[{i + 1}]={float(t_edges[i + 1])!r}",
+        )
 
 
 def _scan_events(
-    source: str, t, x, y, p, offsets: np.ndarray, t_edges: np.ndarray, height: int, width: int,
+    source: str,
+    t,
+    x,
+    y,
+    p,
+    offsets: np.ndarray,
+    t_edges: np.ndarray,
+    height: int,
+    width: int,
     chunk: int = SCAN_CHUNK,
 ) -> None:
     """Full-array event checks, chunk by chunk (works on numpy arrays and h5py datasets alike)."""
@@ -123,8 +147,12 @@ def _scan_events(
                 raise input_error(source, "events/t", "finite timestamps", f"t[{i}]={float(t[i])!r}")
             d = np.diff(np.concatenate([[prev_t], tc]))
             i = a - 1 + int(np.argmax(d < 0))
-            raise input_error(source, "events/t", "timestamps sorted non-decreasing",
-                              f"t[{i}]={float(t[i])!r} > t[{i + 1}]={float(t[i + 1])!r}")
+            raise input_error(
+                source,
+                "events/t",
+                "timestamps sorted non-decreasing",
+                f"t[{i}]={float(t[i])!r} > t[{i + 1}]={float(t[i + 1])!r}",
+            )
         prev_t = tc[-1]
         # Events of bin i must lie inside [t_edges[i], t_edges[i + 1]]: check each bin's first and last.
         for idx, edge, ok, rel in (
@@ -138,15 +166,23 @@ def _scan_events(
                     k = int(np.flatnonzero(sel)[np.argmax(bad)])
                     i, bin_i = int(idx[k]), int(nonempty[k])
                     side = "t_edges[bin]" if rel == ">=" else "t_edges[bin + 1]"
-                    raise input_error(source, "events/t", f"events of bin {bin_i} at t {rel} {side}",
-                                      f"t[{i}]={float(t[i])!r} vs edge {float(edge[k])!r}")
+                    raise input_error(
+                        source,
+                        "events/t",
+                        f"events of bin {bin_i} at t {rel} {side}",
+                        f"t[{i}]={float(t[i])!r} vs edge {float(edge[k])!r}",
+                    )
         for name, arr, size in (("x", x, width), ("y", y, height)):
             vc = np.asarray(arr[a:b])
             if not (vc.min() >= 0 and vc.max() < size):  # NaN fails both
                 bad = ~((vc >= 0) & (vc < size))
                 i = a + int(np.argmax(bad))
-                raise input_error(source, f"events/{name}", f"coordinates in [0, {size})",
-                                  f"{name}[{i}]={float(vc[i - a])!r}")
+                raise input_error(
+                    source,
+                    f"events/{name}",
+                    f"coordinates in [0, {size})",
+                    f"{name}[{i}]={float(vc[i - a])!r}",
+                )
         pc = np.asarray(p[a:b])
         bad = (pc != 1) & (pc != -1)
         if np.any(bad):
@@ -165,8 +201,10 @@ def _check_gt_values(source: str, name: str, values: np.ndarray, first: int) -> 
 
 def _check_size(source: str, height: object, width: object, prefix: str = "") -> tuple[int, int]:
     expected = "a positive integer number of pixels"
-    return (check_int(source, prefix + "height", height, low=1, expected=expected),
-            check_int(source, prefix + "width", width, low=1, expected=expected))
+    return (
+        check_int(source, prefix + "height", height, low=1, expected=expected),
+        check_int(source, prefix + "width", width, low=1, expected=expected),
+    )
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -285,8 +323,12 @@ class SequenceFile:
         source = str(self.path)
         group = name.rsplit("/", 1)[0]
         if not isinstance(f.get(group), h5py.Group):
-            raise input_error(source, name, f"a dataset of dtype {np.dtype(dtype).name} in group '/{group}'",
-                              f"missing group '/{group}'")
+            raise input_error(
+                source,
+                name,
+                f"a dataset of dtype {np.dtype(dtype).name} in group '/{group}'",
+                f"missing group '/{group}'",
+            )
         obj = f[group].get(name.rsplit("/", 1)[1])
         if not isinstance(obj, h5py.Dataset):
             raise input_error(source, name, f"a dataset of dtype {np.dtype(dtype).name}", "missing dataset")
@@ -309,10 +351,15 @@ class SequenceFile:
         try:
             version = self._attr(f, "format_version")
             if isinstance(version, bool) or version != FORMAT_VERSION:
-                raise input_error(source, "attrs/format_version", f"format version {FORMAT_VERSION}",
-                                  f"{version!r} (unknown format version)")
-            self.height, self.width = _check_size(source, self._attr(f, "height"), self._attr(f, "width"),
-                                                     "attrs/")
+                raise input_error(
+                    source,
+                    "attrs/format_version",
+                    f"format version {FORMAT_VERSION}",
+                    f"{version!r} (unknown format version)",
+                )
+            self.height, self.width = _check_size(
+                source, self._attr(f, "height"), self._attr(f, "width"), "attrs/"
+            )
             raw = self._attr(f, "provenance")
             try:
                 self.attrs = json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
@@ -336,8 +383,17 @@ class SequenceFile:
                 self._dataset(f, f"gt/{k}", spec.dtype, spec.shape(self.n_bins, self.height, self.width))
             self.gt_fields: tuple[str, ...] = tuple(present)
             if check == "full":
-                _scan_events(source, ev["t"], ev["x"], ev["y"], ev["p"], self.offsets, self.t_edges,
-                             self.height, self.width)
+                _scan_events(
+                    source,
+                    ev["t"],
+                    ev["x"],
+                    ev["y"],
+                    ev["p"],
+                    self.offsets,
+                    self.t_edges,
+                    self.height,
+                    self.width,
+                )
             ok = True
         except OSError as e:  # a read failing inside HDF5 (corrupt chunk, truncated data)
             raise input_error(source, "file", "a readable, complete HDF5 file", f"unreadable ({e})") from e
@@ -385,10 +441,17 @@ class SequenceFile:
         return BinIndex(self.offsets, self.t_edges)
 
     def _range(self, start: int, stop: int) -> tuple[int, int]:
-        if not (isinstance(start, int | np.integer) and isinstance(stop, int | np.integer)
-                and 0 <= start <= stop <= self.n_bins):
-            raise input_error(str(self.path), "bins", f"0 <= start <= stop <= n_bins={self.n_bins}",
-                              f"start={start!r}, stop={stop!r}")
+        if not (
+            isinstance(start, int | np.integer)
+            and isinstance(stop, int | np.integer)
+            and 0 <= start <= stop <= self.n_bins
+        ):
+            raise input_error(
+                str(self.path),
+                "bins",
+                f"0 <= start <= stop <= n_bins={self.n_bins}",
+                f"start={start!r}, stop={stop!r}",
+            )
         return int(start), int(stop)
 
     # -- reads ---------------------------------------------------------------------------------------------
@@ -438,10 +501,17 @@ class SequenceFile:
         ev = self._read_events(0, self.n_events)
         gt = self.read_gt(0, self.n_bins)
         return Sequence(
-            events=Events(**ev), bins=self.bins, K=self.K.copy(), height=self.height,
-            width=self.width, attrs=dict(self.attrs), **gt,
+            events=Events(**ev),
+            bins=self.bins,
+            K=self.K.copy(),
+            height=self.height,
+            width=self.width,
+            attrs=dict(self.attrs),
+            **gt,
         )
 
     def __repr__(self) -> str:
-        return (f"SequenceFile({str(self.path)!r}, n_bins={self.n_bins}, n_events={self.n_events}, "
-                f"{self.height}x{self.width}, gt={list(self.gt_fields)})")
+        return (
+            f"SequenceFile({str(self.path)!r}, n_bins={self.n_bins}, n_events={self.n_events}, "
+            f"{self.height}x{self.width}, gt={list(self.gt_fields)})"
+        )

@@ -1,4 +1,4 @@
-"""Evaluation (DESIGN.md §8): depth / disparity metrics, the evaluation loop over held-out sequences.
+"""Evaluation (docs/design.md §8): depth / disparity metrics, the evaluation loop over held-out sequences.
 
 - :mod:`evdepth.eval.metrics`: per-frame depth and disparity metrics, the constant-depth baseline, the
   per-dataset accumulator (numpy only);

@@ -1,4 +1,4 @@
-"""Evaluate the recurrent depth/pose network on held-out sequence files (DESIGN.md §8).
+"""Evaluate the recurrent depth/pose network on held-out sequence files (docs/design.md §8).
 
 For every sequence the network runs bin by bin from a zero state (no gradients), exactly as it would online:
 
@@ -8,8 +8,8 @@ For every sequence the network runs bin by bin from a zero state (no gradients),
   (:func:`~evdepth.eval.metrics.constant_depth_baseline`) on the same frames.
 - **CM loss and RSAT** per loss window of ``window`` consecutive bins (windows tile the sequence from bin 0;
   a trailing partial window is used for depth only, since both figures depend on T): the flow of each bin is
-  ``flow_from_depth_pose(depth, pose, K)`` (DESIGN §5), events are warped with ``backend`` (DESIGN §3),
-  ``cm_loss`` with the given ``base`` and ``rsat`` (base = T, DESIGN §4). The baseline is the same with zero
+  ``flow_from_depth_pose(depth, pose, K)`` (docs/design.md §5), events are warped with ``backend`` (§3),
+  ``cm_loss`` with the given ``base`` and ``rsat`` (base = T, §4). The baseline is the same with zero
   flow (RSAT 1 by definition); where the file has GT flow, the same figures with the GT flow are reported as
   ``reference`` (what a perfect motion estimate scores). Windows without events are skipped.
 
@@ -73,8 +73,9 @@ class EvalResult:
     counts: dict[str, int] = field(default_factory=dict)
 
 
-def _window_motion_figures(backend: CMBackend, events: EventBatch, flows: torch.Tensor, base: int
-                           ) -> dict[str, float]:
+def _window_motion_figures(
+    backend: CMBackend, events: EventBatch, flows: torch.Tensor, base: int
+) -> dict[str, float]:
     """CM loss (with ``base``) and RSAT (base = T) of one window's flows (1, T, 2, H, W)."""
     return {
         "cm_loss": float(window_cm(flows, events, backend, base)),
@@ -82,9 +83,15 @@ def _window_motion_figures(backend: CMBackend, events: EventBatch, flows: torch.
     }
 
 
-def _window_pictures(backend: object, events: EventBatch, frames: np.ndarray, flows: torch.Tensor,
-                     gt_flows: torch.Tensor | None, depth: np.ndarray, gt_depth: np.ndarray | None
-                     ) -> dict[str, np.ndarray]:
+def _window_pictures(
+    backend: object,
+    events: EventBatch,
+    frames: np.ndarray,
+    flows: torch.Tensor,
+    gt_flows: torch.Tensor | None,
+    depth: np.ndarray,
+    gt_depth: np.ndarray | None,
+) -> dict[str, np.ndarray]:
     """Images of one window: IWEs at the middle reference, with base = T so every event contributes."""
     T = int(flows.shape[1])
     ref = T // 2
@@ -96,9 +103,12 @@ def _window_pictures(backend: object, events: EventBatch, frames: np.ndarray, fl
         valid = gt_depth > 0
         depth = depth * median_scale(depth, gt_depth, valid)
     pictures = WindowPictures(
-        events=frames.sum(axis=0), iwe_pred=iwe(flows), depth_pred=depth,
+        events=frames.sum(axis=0),
+        iwe_pred=iwe(flows),
+        depth_pred=depth,
         flow_pred=flows[0, -1].cpu().numpy(),
-        iwe_gt=None if gt_flows is None else iwe(gt_flows), depth_gt=gt_depth,
+        iwe_gt=None if gt_flows is None else iwe(gt_flows),
+        depth_gt=gt_depth,
         flow_gt=None if gt_flows is None else gt_flows[0, -1].cpu().numpy(),
     )
     return pictures.render()
@@ -108,12 +118,14 @@ def _check_disparity(focal_baseline: object, scales: Sequence[str], ratio: objec
     source = "evaluate_sequences"
     number = isinstance(focal_baseline, int | float) and not isinstance(focal_baseline, bool)
     if not (number and focal_baseline > 0):
-        raise input_error(source, "focal_baseline", "a positive focal length x baseline [px m]",
-                          repr(focal_baseline))
+        raise input_error(
+            source, "focal_baseline", "a positive focal length x baseline [px m]", repr(focal_baseline)
+        )
     bad = [s for s in scales if s not in DISPARITY_SCALES]
     if bad or not scales:
-        raise input_error(source, "disparity_scales", f"a non-empty list among {list(DISPARITY_SCALES)}",
-                          repr(list(scales)))
+        raise input_error(
+            source, "disparity_scales", f"a non-empty list among {list(DISPARITY_SCALES)}", repr(list(scales))
+        )
     if "approx" in scales and not (isinstance(ratio, int | float) and ratio > 0):
         raise input_error(source, "disparity_ratio", "a positive ratio for the 'approx' scale", repr(ratio))
 
@@ -139,8 +151,12 @@ def _resolve_backend(backend: object) -> object:
 
         return get_backend(backend)
     if not hasattr(backend, "warp_splat"):
-        raise input_error("evaluate_sequences", "backend", "a CM backend (with warp_splat) or its name",
-                          type(backend).__name__)
+        raise input_error(
+            "evaluate_sequences",
+            "backend",
+            "a CM backend (with warp_splat) or its name",
+            type(backend).__name__,
+        )
     return backend
 
 
@@ -172,13 +188,13 @@ def evaluate_sequences(
         files: sequence files (:mod:`evdepth.data.format`); all are opened and validated before any work.
         backend: a CM backend object or its name (``naive``, ``batched``, ``kernel``).
         window: T, bins per loss window (CM loss, RSAT).
-        base: CM loss base (half-width in bins of an event's references, DESIGN §3).
+        base: CM loss base (half-width in bins of an event's references, docs/design.md §3).
         max_bins: evaluate only the first ``max_bins`` bins of each sequence (None = all).
         device: where the network and the CM op run.
         image_every: images for windows k // 2, k // 2 + k, ... of each sequence, k = ``image_every`` (the
             last complete window if a sequence has fewer than k // 2 + 1; None = no images) ...
         max_image_windows: ... for at most this many windows in all.
-        min_events: empty-bin threshold (DESIGN §2).
+        min_events: empty-bin threshold (docs/design.md §2).
         cutoffs, max_depth: see :func:`~evdepth.eval.metrics.depth_metrics`.
         focal_baseline: focal length [px] x stereo baseline [m]; if given, every depth frame is also scored in
             the disparity domain (:func:`~evdepth.eval.metrics.depth_disparity_metrics`, keys ``disp_*``) with
@@ -242,8 +258,9 @@ def evaluate_sequences(
                         if focal_baseline is not None and scores:
                             stereo = (focal_baseline, disparity_scales, disparity_ratio)
                             scores.update(depth_disparity_metrics(depth_np[j], gt_depth, *stereo))
-                            reference.update(depth_disparity_metrics(depth_np[j], gt_depth, *stereo,
-                                                                     constant=True))
+                            reference.update(
+                                depth_disparity_metrics(depth_np[j], gt_depth, *stereo, constant=True)
+                            )
                         depth_acc.add(scores)
                         depth_base.add(reference)
                 bar.update(stop - start)
@@ -262,8 +279,9 @@ def evaluate_sequences(
                 if picked and image_windows < max_image_windows:
                     image_windows += 1
                     gt_depth = None if clip.depth is None else clip.depth[-1].astype(np.float64)
-                    pictures = _window_pictures(backend, batch, frames, flows, gt_flows, depth_np[-1],
-                                                gt_depth)
+                    pictures = _window_pictures(
+                        backend, batch, frames, flows, gt_flows, depth_np[-1], gt_depth
+                    )
                     for kind, img in pictures.items():
                         images[f"seq{k:03d}_w{w:04d}_{kind}"] = img
             net.reset()

@@ -55,8 +55,10 @@ class WindowPictures:
         flows = [np.hypot(*a) for a in (self.flow_pred, self.flow_gt) if a is not None]
         max_flow = _percentile_of_positive(flows, _SCALE_PERCENTILE)
 
-        out = {"events": events_rgb(self.events, max_count=max_count),
-               "iwe_pred": events_rgb(self.iwe_pred, max_count=max_count)}
+        out = {
+            "events": events_rgb(self.events, max_count=max_count),
+            "iwe_pred": events_rgb(self.iwe_pred, max_count=max_count),
+        }
         if self.iwe_gt is not None:
             out["iwe_gt"] = events_rgb(self.iwe_gt, max_count=max_count)
         out["depth_pred"] = depth_rgb(self.depth_pred, min_depth=near)

@@ -1,4 +1,4 @@
-"""Depth and disparity metrics of scale-ambiguous monocular predictions (DESIGN.md §8).
+"""Depth and disparity metrics of scale-ambiguous monocular predictions (docs/design.md §8).
 
 Pure numpy (torch tensors are accepted and converted); no hydra, no mlflow.
 
@@ -32,7 +32,7 @@ import numpy as np
 
 from evdepth.errors import input_error
 
-#: Depth cutoffs [m] of DESIGN §8.
+#: Depth cutoffs [m] of docs/design.md §8.
 DEFAULT_CUTOFFS: tuple[float, ...] = (10.0, 20.0, 30.0)
 #: Error thresholds [px] of the nPE disparity metrics.
 PE_THRESHOLDS: tuple[float, ...] = (1.0, 2.0)
@@ -61,8 +61,12 @@ def _event_mask(event_mask: object, shape: tuple[int, int], source: str) -> np.n
     if m.ndim == 3 and m.shape[0] == 2:
         m = m.sum(axis=0)
     if m.shape != shape:
-        raise input_error(source, "event_mask", f"shape {shape} (or (2, {shape[0]}, {shape[1]}) counts)",
-                          f"shape {np.asarray(event_mask).shape}")
+        raise input_error(
+            source,
+            "event_mask",
+            f"shape {shape} (or (2, {shape[0]}, {shape[1]}) counts)",
+            f"shape {np.asarray(event_mask).shape}",
+        )
     return np.asarray(m > 0)
 
 
@@ -84,7 +88,7 @@ def depth_metric_keys(cutoffs: Sequence[float] = DEFAULT_CUTOFFS) -> list[str]:
 
 
 def median_scale(pred: object, gt: object, valid: object) -> float:
-    """``median(gt[valid]) / median(pred[valid])``, the per-frame scale of DESIGN §8.
+    """``median(gt[valid]) / median(pred[valid])``, the per-frame scale of docs/design.md §8.
 
     Args:
         pred, gt: arrays of one shape (depth in metres or disparity in pixels).
@@ -98,8 +102,9 @@ def median_scale(pred: object, gt: object, valid: object) -> float:
     gt = np.asarray(gt.detach().cpu() if hasattr(gt, "detach") else gt, dtype=np.float64)
     valid = np.asarray(valid.detach().cpu() if hasattr(valid, "detach") else valid, dtype=bool)
     if not (pred.shape == gt.shape == valid.shape):
-        raise input_error("median_scale", "pred/gt/valid", "arrays of one shape",
-                          f"{pred.shape}, {gt.shape}, {valid.shape}")
+        raise input_error(
+            "median_scale", "pred/gt/valid", "arrays of one shape", f"{pred.shape}, {gt.shape}, {valid.shape}"
+        )
     if not np.any(valid):
         raise input_error("median_scale", "valid", "at least one valid pixel", "none")
     p = pred[valid]
@@ -198,8 +203,12 @@ def grid_search_scale(pred: object, gt: object, valid: object, grid: Iterable[fl
     p, g = pred[valid], gt[valid]
     # Chunks of the grid bound the (chunk, N) error matrix.
     chunk = max(1, (1 << 22) // max(1, p.size))
-    mae = np.concatenate([np.abs(grid[i:i + chunk, None] * p[None] - g[None]).mean(axis=1)
-                          for i in range(0, grid.size, chunk)])
+    mae = np.concatenate(
+        [
+            np.abs(grid[i : i + chunk, None] * p[None] - g[None]).mean(axis=1)
+            for i in range(0, grid.size, chunk)
+        ]
+    )
     return float(grid[int(np.argmin(mae))])
 
 
@@ -268,8 +277,9 @@ def disparity_from_depth(depth: object, focal_baseline: float) -> np.ndarray:
     ``focal_baseline`` = focal length [px] x stereo baseline [m] of the rectified pair (DSEC: ``fx * b``).
     """
     if not (isinstance(focal_baseline, int | float) and np.isfinite(focal_baseline) and focal_baseline > 0):
-        raise input_error("disparity_from_depth", "focal_baseline", "a positive focal x baseline [px m]",
-                          focal_baseline)
+        raise input_error(
+            "disparity_from_depth", "focal_baseline", "a positive focal x baseline [px m]", focal_baseline
+        )
     depth = _array(depth, "depth", "disparity_from_depth")
     out = np.zeros_like(depth)
     valid = np.isfinite(depth) & (depth > 0)
@@ -300,8 +310,9 @@ def depth_disparity_metrics(
     else:
         inverse = np.zeros_like(pred)
         if np.any(valid & ~(pred > 0)):
-            raise input_error("depth_disparity_metrics", "pred_depth", "positive depth on valid pixels",
-                              "depth <= 0 or NaN")
+            raise input_error(
+                "depth_disparity_metrics", "pred_depth", "positive depth on valid pixels", "depth <= 0 or NaN"
+            )
         inverse[valid] = 1.0 / pred[valid]
     out: dict[str, float] = {}
     for scale in scales:

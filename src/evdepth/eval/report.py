@@ -40,10 +40,13 @@ def format_table(result: EvalResult) -> str:
     for k in keys:
         row = f"{k:<16} {_unit(k):>4} {cell(result.metrics, k)} {cell(result.baseline, k)}"
         lines.append(row + (f" {cell(result.reference, k)}" if has_ref else ""))
-    lines.append(f"frames with GT depth: {result.n_frames} (without: {result.n_skipped}); "
-                 f"CM/RSAT windows: {result.n_windows}")
-    lines.append("baseline: constant depth (median-scaled) and zero flow (RSAT 1 by definition); "
-                 "lower is better")
+    lines.append(
+        f"frames with GT depth: {result.n_frames} (without: {result.n_skipped}); "
+        f"CM/RSAT windows: {result.n_windows}"
+    )
+    lines.append(
+        "baseline: constant depth (median-scaled) and zero flow (RSAT 1 by definition); lower is better"
+    )
     return "\n".join(lines)
 
 

@@ -37,8 +37,12 @@ def get_run(run_id: str, tracking_uri: str) -> mlflow.entities.Run:
     try:
         return MlflowClient(tracking_uri).get_run(run_id)
     except MlflowException as e:
-        raise input_error("run_id", "run_id", f"an existing run in the MLflow store {tracking_uri}",
-                          f"{run_id!r} ({e.message.splitlines()[0] if e.message else e})") from e
+        raise input_error(
+            "run_id",
+            "run_id",
+            f"an existing run in the MLflow store {tracking_uri}",
+            f"{run_id!r} ({e.message.splitlines()[0] if e.message else e})",
+        ) from e
 
 
 def _checkpoint_artifacts(client: MlflowClient, run_id: str, path: str | None = None) -> list[str]:
@@ -51,8 +55,9 @@ def _checkpoint_artifacts(client: MlflowClient, run_id: str, path: str | None = 
     return found
 
 
-def download_run_checkpoint(run_id: str, tracking_uri: str, dst: str | os.PathLike,
-                            artifact_path: str | None = None) -> Path:
+def download_run_checkpoint(
+    run_id: str, tracking_uri: str, dst: str | os.PathLike, artifact_path: str | None = None
+) -> Path:
     """Download a checkpoint artifact of run ``run_id`` into ``dst``; returns the local file.
 
     ``artifact_path`` picks one; by default the run's ``last.ckpt`` if it has one, else the last ``*.ckpt``
@@ -63,22 +68,34 @@ def download_run_checkpoint(run_id: str, tracking_uri: str, dst: str | os.PathLi
     if artifact_path is None:
         found = _checkpoint_artifacts(client, run_id)
         if not found:
-            raise input_error(f"run {run_id}", "artifacts", f"a checkpoint artifact (*{CHECKPOINT_SUFFIX})",
-                              "none logged")
+            raise input_error(
+                f"run {run_id}", "artifacts", f"a checkpoint artifact (*{CHECKPOINT_SUFFIX})", "none logged"
+            )
         preferred = [p for p in found if Path(p).name == PREFERRED_CHECKPOINT]
         artifact_path = preferred[0] if preferred else sorted(found)[-1]
     Path(dst).mkdir(parents=True, exist_ok=True)
     try:
-        local = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path=artifact_path,
-                                                    dst_path=str(dst), tracking_uri=tracking_uri)
+        local = mlflow.artifacts.download_artifacts(
+            run_id=run_id, artifact_path=artifact_path, dst_path=str(dst), tracking_uri=tracking_uri
+        )
     except MlflowException as e:
-        raise input_error(f"run {run_id}", "ckpt_artifact", "an artifact of the run",
-                          f"{artifact_path!r} ({e.message.splitlines()[0] if e.message else e})") from e
+        raise input_error(
+            f"run {run_id}",
+            "ckpt_artifact",
+            "an artifact of the run",
+            f"{artifact_path!r} ({e.message.splitlines()[0] if e.message else e})",
+        ) from e
     return Path(local)
 
 
-def log_evaluation(run_id: str, tracking_uri: str, result: EvalResult, json_path: str | os.PathLike,
-                   image_dir: str | os.PathLike | None, step: int = 0) -> None:
+def log_evaluation(
+    run_id: str,
+    tracking_uri: str,
+    result: EvalResult,
+    json_path: str | os.PathLike,
+    image_dir: str | os.PathLike | None,
+    step: int = 0,
+) -> None:
     """Log ``result`` into run ``run_id`` (module docstring for the key layout) at ``step``."""
     client = MlflowClient(tracking_uri)
     now = int(time.time() * 1000)

@@ -44,30 +44,38 @@ def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> Stored
     path = Path(path).expanduser()
     source = str(path)
     if not path.is_file():
-        raise input_error(source, "ckpt", "an existing checkpoint file (.ckpt or state_dict .pt)",
-                          "no such file")
+        raise input_error(
+            source, "ckpt", "an existing checkpoint file (.ckpt or state_dict .pt)", "no such file"
+        )
     try:
         obj = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:  # torch raises many exception types for a corrupt or foreign file
-        raise input_error(source, "ckpt", "a checkpoint written by torch.save",
-                          f"unreadable ({type(e).__name__}: {e})") from e
+        raise input_error(
+            source, "ckpt", "a checkpoint written by torch.save", f"unreadable ({type(e).__name__}: {e})"
+        ) from e
     if isinstance(obj, Mapping) and isinstance(obj.get("state_dict"), Mapping):
         state = obj["state_dict"]
-        weights = {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
+        weights = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
         if not weights:
-            raise input_error(source, "state_dict", f"network weights under the prefix '{prefix}'",
-                              f"keys {sorted(state)[:5]}")
+            raise input_error(
+                source,
+                "state_dict",
+                f"network weights under the prefix '{prefix}'",
+                f"keys {sorted(state)[:5]}",
+            )
         step, epoch = obj.get("global_step"), obj.get("epoch")
-        return StoredWeights(weights, None if step is None else int(step),
-                             None if epoch is None else int(epoch))
+        return StoredWeights(
+            weights, None if step is None else int(step), None if epoch is None else int(epoch)
+        )
     elif isinstance(obj, Mapping) and obj and all(isinstance(v, torch.Tensor) for v in obj.values()):
         weights = dict(obj)
         if all(k.startswith(prefix) for k in weights):  # a schedule's state_dict saved on its own
-            weights = {k[len(prefix):]: v for k, v in weights.items()}
+            weights = {k[len(prefix) :]: v for k, v in weights.items()}
     else:
         found = f"keys {sorted(map(str, obj))[:5]}" if isinstance(obj, Mapping) else type(obj).__name__
-        raise input_error(source, "ckpt", "a Lightning checkpoint (with 'state_dict') or a plain state_dict",
-                          found)
+        raise input_error(
+            source, "ckpt", "a Lightning checkpoint (with 'state_dict') or a plain state_dict", found
+        )
     return StoredWeights(weights)
 
 
@@ -84,15 +92,23 @@ def load_weights(net: nn.Module, path: str | os.PathLike, prefix: str = NET_PREF
     expected = net.state_dict()
     for key, value in expected.items():
         if key not in weights:
-            raise input_error(source, key, f"a tensor of shape {tuple(value.shape)} for {type(net).__name__}",
-                              "missing from the checkpoint")
+            raise input_error(
+                source,
+                key,
+                f"a tensor of shape {tuple(value.shape)} for {type(net).__name__}",
+                "missing from the checkpoint",
+            )
         if tuple(weights[key].shape) != tuple(value.shape):
             expected_shape = f"shape {tuple(value.shape)} (the configured {type(net).__name__})"
             found_shape = f"shape {tuple(weights[key].shape)} in the checkpoint"
             raise input_error(source, key, expected_shape, found_shape)
     extra = [k for k in weights if k not in expected]
     if extra:
-        raise input_error(source, extra[0], f"only keys of {type(net).__name__}",
-                          f"unexpected key (and {len(extra) - 1} more)")
+        raise input_error(
+            source,
+            extra[0],
+            f"only keys of {type(net).__name__}",
+            f"unexpected key (and {len(extra) - 1} more)",
+        )
     net.load_state_dict(weights)
     return stored

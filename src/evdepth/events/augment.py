@@ -1,4 +1,4 @@
-"""Exact clip augmentations: polarity flip, left-right flip, time reversal (DESIGN.md §2, §5).
+"""Exact clip augmentations: polarity flip, left-right flip, time reversal (docs/design.md §2, §5).
 
 Each transform returns a new :class:`Clip` (the input is never modified) that is consistent across
 events, count frames, intrinsics K and every ground-truth field, so that GT flow computed from the
@@ -71,7 +71,9 @@ def flip_left_right(clip: Clip) -> Clip:
         frames=clip.frames[..., ::-1].copy(),
         K=K,
         depth=None if clip.depth is None else clip.depth[..., ::-1].copy(),
-        rel_pose=rel_pose, flow=_mirror_flow(clip.flow), flow_bwd=_mirror_flow(clip.flow_bwd),
+        rel_pose=rel_pose,
+        flow=_mirror_flow(clip.flow),
+        flow_bwd=_mirror_flow(clip.flow_bwd),
     )
 
 
@@ -155,9 +157,7 @@ def reverse_time(clip: Clip) -> Clip:
     """
     if (clip.flow is None) != (clip.flow_bwd is None):
         missing = "flow_bwd" if clip.flow_bwd is None else "flow"
-        raise input_error(
-            "reverse_time", missing, "both flow and flow_bwd to time-reverse GT flow", "None"
-        )
+        raise input_error("reverse_time", missing, "both flow and flow_bwd to time-reverse GT flow", "None")
     E = _time_pivot(clip)
     events = [
         Events((E - ev.t)[::-1].copy(), ev.x[::-1].copy(), ev.y[::-1].copy(), -ev.p[::-1])
@@ -166,7 +166,9 @@ def reverse_time(clip: Clip) -> Clip:
     return Clip(
         events=events,
         frames=clip.frames[::-1, ::-1].copy(),
-        K=clip.K.copy(), height=clip.height, width=clip.width,
+        K=clip.K.copy(),
+        height=clip.height,
+        width=clip.width,
         depth=None if clip.depth is None else clip.depth[::-1].copy(),
         rel_pose=None if clip.rel_pose is None else invert_pose(clip.rel_pose)[::-1].astype(np.float32),
         flow=None if clip.flow_bwd is None else clip.flow_bwd[::-1].copy(),
@@ -177,7 +179,7 @@ def reverse_time(clip: Clip) -> Clip:
 
 @dataclass
 class AugmentConfig:
-    """Probabilities (in [0, 1]) of each augmentation, drawn once per clip (DESIGN.md §2)."""
+    """Probabilities (in [0, 1]) of each augmentation, drawn once per clip (docs/design.md §2)."""
 
     polarity: float = 0.5
     left_right: float = 0.5

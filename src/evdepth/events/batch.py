@@ -1,4 +1,4 @@
-"""Collate loss windows of binned events into the flat ragged layout of the CM op (DESIGN.md §3)."""
+"""Collate loss windows of binned events into the flat ragged layout of the CM op (docs/design.md §3)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from evdepth.events.types import Events
 
 @dataclass
 class EventBatch:
-    """The events of B loss windows of T bins each, flat and unpadded (DESIGN.md §3).
+    """The events of B loss windows of T bins each, flat and unpadded (docs/design.md §3).
 
     N is the total number of kept events (events of empty bins are excluded):
 
@@ -53,13 +53,18 @@ class EventBatch:
     def to(self, device: torch.device | str) -> EventBatch:
         """A copy with every tensor on ``device``."""
         return EventBatch(
-            xy=self.xy.to(device), z=self.z.to(device), bin=self.bin.to(device), p=self.p.to(device),
-            batch=self.batch.to(device), B=self.B, T=self.T,
+            xy=self.xy.to(device),
+            z=self.z.to(device),
+            bin=self.bin.to(device),
+            p=self.p.to(device),
+            batch=self.batch.to(device),
+            B=self.B,
+            T=self.T,
         )
 
     def cm_args(self, dtype: torch.dtype | None = None) -> tuple[torch.Tensor, ...]:
-        """``(xy, z, bin, p, batch)``, the event arguments of ``warp_splat`` / ``rsat`` (DESIGN §3), with the
-        float tensors cast to ``dtype`` (that of the flows) when given."""
+        """``(xy, z, bin, p, batch)``, the event arguments of ``warp_splat`` / ``rsat`` (docs/design.md §3),
+        with float tensors cast to ``dtype`` (that of the flows) when given."""
         if dtype is None:
             return self.xy, self.z, self.bin, self.p, self.batch
         return self.xy.to(dtype), self.z.to(dtype), self.bin, self.p.to(dtype), self.batch
@@ -81,7 +86,7 @@ def collate_events(
         windows: ``windows[b][i]`` is the raw events of bin i of window b (t in seconds, sorted);
             every window has the same number of bins T >= 1.
         min_events: empty-bin threshold; the events of empty bins (:func:`is_empty_bin`) are
-            excluded (DESIGN.md §2). Every event of every other bin is kept, with no padding.
+            excluded (docs/design.md §2). Every event of every other bin is kept, with no padding.
         dtype: floating dtype of ``xy``, ``z`` and ``p``. ``z`` is computed in float64 first.
 
     Raises:
@@ -109,13 +114,18 @@ def collate_events(
             n = len(ev)
             for name in ("x", "y", "p"):
                 if getattr(ev, name).shape != (n,):
-                    raise input_error("collate_events", f"{field}.{name}", f"shape ({n},) like 't'",
-                                      getattr(ev, name).shape)
+                    raise input_error(
+                        "collate_events", f"{field}.{name}", f"shape ({n},) like 't'", getattr(ev, name).shape
+                    )
             if is_empty_bin(ev.t, min_events):
                 continue
             if not np.all(np.abs(ev.p) == 1):
-                raise input_error("collate_events", f"{field}.p", "polarity -1 or +1",
-                                  f"value {int(ev.p[np.abs(ev.p) != 1][0])}")
+                raise input_error(
+                    "collate_events",
+                    f"{field}.p",
+                    "polarity -1 or +1",
+                    f"value {int(ev.p[np.abs(ev.p) != 1][0])}",
+                )
             xy.append(np.stack([ev.x, ev.y], axis=1))
             z.append(i + normalised_time(ev.t))
             p.append(ev.p)
@@ -123,9 +133,13 @@ def collate_events(
             batch.append(np.full(n, b, dtype=np.int64))
     if not z:
         return EventBatch(
-            xy=torch.zeros(0, 2, dtype=dtype), z=torch.zeros(0, dtype=dtype),
-            bin=torch.zeros(0, dtype=torch.int64), p=torch.zeros(0, dtype=dtype),
-            batch=torch.zeros(0, dtype=torch.int64), B=len(windows), T=T,
+            xy=torch.zeros(0, 2, dtype=dtype),
+            z=torch.zeros(0, dtype=dtype),
+            bin=torch.zeros(0, dtype=torch.int64),
+            p=torch.zeros(0, dtype=dtype),
+            batch=torch.zeros(0, dtype=torch.int64),
+            B=len(windows),
+            T=T,
         )
     return EventBatch(
         xy=_as_tensor(np.concatenate(xy), dtype),
@@ -133,7 +147,8 @@ def collate_events(
         bin=torch.from_numpy(np.concatenate(bins)),
         p=_as_tensor(np.concatenate(p), dtype),
         batch=torch.from_numpy(np.concatenate(batch)),
-        B=len(windows), T=T,
+        B=len(windows),
+        T=T,
     )
 
 

@@ -1,4 +1,4 @@
-"""Time inside a bin: the empty-bin rule and the normalised time tau (DESIGN.md §2).
+"""Time inside a bin: the empty-bin rule and the normalised time tau (docs/design.md §2).
 
 Inside a bin, time is normalised by the bin's first and last event,
 ``tau = (t - t_first) / (t_last - t_first)`` in [0, 1], and an event of bin i has bin time
@@ -17,7 +17,7 @@ MIN_EVENTS_PER_BIN = 10
 
 
 def is_empty_bin(t: np.ndarray, min_events: int = MIN_EVENTS_PER_BIN) -> bool:
-    """Whether a bin with timestamps ``t`` is empty under the rule of DESIGN.md §2.
+    """Whether a bin with timestamps ``t`` is empty under the rule of docs/design.md §2.
 
     Args:
         t: (N,) timestamps of the bin's events in seconds, sorted non-decreasing.
@@ -61,7 +61,9 @@ def normalised_time(t: np.ndarray) -> np.ndarray:
     span = t[-1] - t[0]
     if not span > 0:
         raise input_error(
-            "bin", "t", "t_last > t_first (a bin with t_last == t_first is empty)",
+            "bin",
+            "t",
+            "t_last > t_first (a bin with t_last == t_first is empty)",
             f"all {t.shape[0]} events at t={t[0]!r}",
         )
     # Correctly rounded division of (t - t0) <= span never exceeds 1, so no clipping is needed.

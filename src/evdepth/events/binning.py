@@ -16,7 +16,7 @@ def bin_events(
     t_end: float | None = None,
     source: str = "events",
 ) -> BinIndex:
-    """Cut events into consecutive bins of ``bin_duration`` seconds (DESIGN.md §2).
+    """Cut events into consecutive bins of ``bin_duration`` seconds (docs/design.md §2).
 
     Args:
         t: (N,) float64 timestamps in seconds, sorted non-decreasing.

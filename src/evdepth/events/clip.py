@@ -105,7 +105,9 @@ def _check_bin_events(j: int, ev: Events, previous_last: float | None, t_edges: 
         raise input_error(source, "t", expected, ev.t[0])
     if t_edges is not None and (ev.t[0] < t_edges[j] or ev.t[-1] > t_edges[j + 1]):
         raise input_error(
-            source, "t", f"times within t_edges [{t_edges[j]!r}, {t_edges[j + 1]!r}]",
+            source,
+            "t",
+            f"times within t_edges [{t_edges[j]!r}, {t_edges[j + 1]!r}]",
             f"[{ev.t[0]!r}, {ev.t[-1]!r}]",
         )
 

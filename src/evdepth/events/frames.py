@@ -1,4 +1,4 @@
-"""The network's input per bin: a 2-channel event count frame (negative, positive), DESIGN.md §2."""
+"""The network's input per bin: a 2-channel event count frame (negative, positive), docs/design.md §2."""
 
 from __future__ import annotations
 
@@ -72,9 +72,7 @@ def count_frame(
     n = x.shape[0]
     for name, arr in (("y", y), ("p", p)):
         if arr.ndim != 1 or arr.shape[0] != n:
-            raise input_error(
-                source, name, f"a 1-D array of length {n} like 'x'", f"shape {arr.shape}"
-            )
+            raise input_error(source, name, f"a 1-D array of length {n} like 'x'", f"shape {arr.shape}")
     p64 = p.astype(np.float64)
     bad_p = ~((p64 < 0) | (p64 > 0))
     if np.any(bad_p):

@@ -94,9 +94,7 @@ class GroundTruth(ClipGroundTruth):
 
 def gt_specs(container: type | object = GroundTruth) -> tuple[GTSpec, ...]:
     """The :class:`GTSpec` of every GT field of a container class or instance, in declaration order."""
-    return tuple(
-        GTSpec(f.name, *f.metadata["gt"]) for f in fields(container) if "gt" in f.metadata
-    )
+    return tuple(GTSpec(f.name, *f.metadata["gt"]) for f in fields(container) if "gt" in f.metadata)
 
 
 def gt_names(container: type | object = GroundTruth) -> tuple[str, ...]:

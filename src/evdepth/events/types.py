@@ -1,6 +1,6 @@
 """Structured event values shared by the whole framework.
 
-Conventions (DESIGN.md §2):
+Conventions (docs/design.md §2):
 - ``t`` is in seconds (float64), sorted non-decreasing;
 - ``x``, ``y`` are pixel coordinates (float32, column and row; float after rectification);
 - ``p`` is the polarity in {-1, +1} (int8). Datasets that store 0/1 are converted at the reader.
@@ -68,7 +68,9 @@ class Events:
         if np.any(np.diff(self.t) < 0):
             i = int(np.argmax(np.diff(self.t) < 0))
             raise input_error(
-                source, "t", "timestamps sorted non-decreasing",
+                source,
+                "t",
+                "timestamps sorted non-decreasing",
                 f"t[{i}]={self.t[i]!r} > t[{i + 1}]={self.t[i + 1]!r}",
             )
         bad_p = ~np.isin(self.p, (-1, 1))

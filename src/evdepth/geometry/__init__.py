@@ -1,6 +1,6 @@
 """Camera geometry: rotations, pinhole projection, depth+pose -> flow, geometric consistency, intrinsics.
 
-Conventions (DESIGN.md §5): pixel centres at integer coordinates (x = column, y = row); K rectified
+Conventions (docs/design.md §5): pixel centres at integer coordinates (x = column, y = row); K rectified
 pinhole; a bin's depth is at its end edge j + 1 and its pose (ω, t) maps the camera frame at edge
 j + 1 into the frame at edge j; flow is in pixels per bin.
 """

@@ -1,4 +1,4 @@
-"""Geometric consistency between consecutive depth maps (Bian et al., NeurIPS 2019; DESIGN.md §5)."""
+"""Geometric consistency between consecutive depth maps (Bian et al., NeurIPS 2019; docs/design.md §5)."""
 
 from __future__ import annotations
 

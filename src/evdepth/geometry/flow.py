@@ -1,4 +1,4 @@
-"""Optical flow induced by depth and ego-motion (DESIGN.md §5)."""
+"""Optical flow induced by depth and ego-motion (docs/design.md §5)."""
 
 from __future__ import annotations
 

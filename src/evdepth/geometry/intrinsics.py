@@ -1,4 +1,4 @@
-"""Intrinsics bookkeeping for image crops, resampling and flips (DESIGN.md §5).
+"""Intrinsics bookkeeping for image crops, resampling and flips (docs/design.md §5).
 
 All functions take K (3, 3) or (B, 3, 3) as a numpy array or a torch tensor and return a new matrix of
 the same kind (integer input becomes floating point). Pixel centres lie at integer coordinates.
@@ -72,7 +72,7 @@ def flip_intrinsics(K: Intrinsics, *, width: int | None = None, height: int | No
     ``cx -> W − 1 − cx``), up-down if ``height`` is given (``cy -> H − 1 − cy``), or both.
 
     The mirrored image is the image of the mirrored scene (X -> −X for left-right), so a geometric
-    quantity in camera coordinates flips with it (DESIGN.md §2: x-translation and y/z-rotation negate).
+    quantity in camera coordinates flips with it (docs/design.md §2: x-translation and y/z-rotation negate).
     """
     if width is None and height is None:
         raise input_error("flip_intrinsics", "width/height", "at least one image size to flip along", None)

@@ -1,4 +1,4 @@
-"""The contrast-maximization loss on images of warped events and timestamps, and RSAT (DESIGN.md §4).
+"""The contrast-maximization loss on images of warped events and timestamps, and RSAT (docs/design.md §4).
 
 ``iwe[b, c, r]`` is the (bilinearly splatted) count of events of polarity c warped to reference r and
 ``iwt[b, c, r]`` the same with each event weighted by ``1 - |r - z| / base``. Their ratio is the per-pixel
@@ -12,8 +12,8 @@ import torch
 
 from evdepth.errors import input_error
 
-#: Default numerical guard of DESIGN §4 (added to iwe per pixel, to the active-pixel count and to the RSAT
-#: denominator).
+#: Default numerical guard of docs/design.md §4 (added to iwe per pixel, to the active-pixel count and the
+#: RSAT denominator).
 DEFAULT_EPS = 1e-9
 
 
@@ -57,7 +57,7 @@ class _SquaredAverageTimestamps(torch.autograd.Function):
 
 
 def cm_loss_per_reference(iwe: torch.Tensor, iwt: torch.Tensor, eps: float = DEFAULT_EPS) -> torch.Tensor:
-    """``L[b, r]`` of DESIGN §4, shape (B, T+1), from ``iwe``, ``iwt`` (B, 2, T+1, H, W).
+    """``L[b, r]`` of docs/design.md §4, shape (B, T+1), from ``iwe``, ``iwt`` (B, 2, T+1, H, W).
 
     ``avg_c = iwt_c / (iwe_c + eps)``; ``n`` = number of pixels with ``iwe_0 + iwe_1 > 0`` (a constant for
     autograd); ``L = (Σ avg_0² + Σ avg_1²) / (n + eps)``. Differentiable w.r.t. ``iwe`` and ``iwt`` (first
@@ -86,7 +86,7 @@ def rsat(
 
     RSAT[b] = L[b, T] with ``flows`` / (L[b, T] with zero flow + eps), both computed with ``base = T`` (every
     event of the window contributes to the last reference r = T), T = ``flows.shape[1]``. Inputs are those
-    of ``warp_splat`` (DESIGN §3). ``backend`` is a backend object or a name for
+    of ``warp_splat`` (docs/design.md §3). ``backend`` is a backend object or a name for
     :func:`evdepth.backends.get_backend`. Take ``.mean()`` for a dataset figure; wrap the call in
     ``torch.no_grad()`` when it is only evaluated (otherwise it is differentiable w.r.t. ``flows``).
     A window without any event inside the image has RSAT 0.

@@ -22,7 +22,7 @@ from evdepth.events.batch import EventBatch
 from evdepth.geometry import flow_from_depth_pose, window_geometric_consistency
 from evdepth.loss.cm import cm_loss, rsat
 
-#: λ of DESIGN.md §4: the weight of the geometric consistency term.
+#: λ of docs/design.md §4: the weight of the geometric consistency term.
 DEFAULT_GEO_WEIGHT = 0.05
 
 
@@ -32,7 +32,7 @@ class WindowLoss:
 
     Attributes:
         total: scalar ``cm + geo_weight * geo`` (differentiable w.r.t. depths and poses).
-        cm: scalar CM loss (mean over windows and references of DESIGN §4's ``L[b, r]``).
+        cm: scalar CM loss (mean over windows and references of docs/design.md §4's ``L[b, r]``).
         geo: scalar geometric consistency loss (0 when ``geo_weight`` is 0 or T < 2).
         flows: (B, T, 2, H, W) flow maps [px/bin] the events were warped through.
         iwe, iwt: (B, 2, T+1, H, W) images of warped events / timestamps.
@@ -76,7 +76,7 @@ def window_loss(
         K: (B, 3, 3) intrinsics [px].
         events: the window's events (``events.B == B``, ``events.T == T``, bin index relative to the window).
         backend: CM warp-and-splat backend.
-        base: half-width in bins of the references an event contributes to (DESIGN §3.5).
+        base: half-width in bins of the references an event contributes to (docs/design.md §3.5).
         geo_weight: λ, the weight of the geometric consistency term (0 disables it).
     """
     if (events.B, events.T) != tuple(depths.shape[:2]):
@@ -108,5 +108,5 @@ def window_cm(flows: Tensor, events: EventBatch, backend: CMBackend, base: int) 
 
 @torch.no_grad()
 def window_rsat(flows: Tensor, events: EventBatch, backend: CMBackend) -> Tensor:
-    """RSAT per window (B,) of the window's events under ``flows`` (B, T, 2, H, W) (DESIGN §4)."""
+    """RSAT per window (B,) of the window's events under ``flows`` (B, T, 2, H, W) (docs/design.md §4)."""
     return rsat(*events.cm_args(flows.dtype), flows, backend)

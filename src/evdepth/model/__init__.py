@@ -1,4 +1,4 @@
-"""The recurrent depth and ego-motion network (DESIGN.md §6)."""
+"""The recurrent depth and ego-motion network (docs/design.md §6)."""
 
 from evdepth.model.convgru import ConvGRUCell
 from evdepth.model.depth_pose_net import DepthPoseNet

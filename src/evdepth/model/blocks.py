@@ -1,4 +1,4 @@
-"""Convolutional building blocks of the depth/pose network (DESIGN.md §6).
+"""Convolutional building blocks of the depth/pose network (docs/design.md §6).
 
 All convolutions use reflect padding ("same" size for stride 1, halving for stride 2) and biases
 unless stated otherwise; the activation is ELU.

@@ -1,4 +1,4 @@
-"""The recurrent depth and ego-motion network of DESIGN.md §6 (430,416 parameters for 2 input channels)."""
+"""The recurrent depth and ego-motion network of docs/design.md §6 (430,416 parameters for 2 channels)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from evdepth.checks import check_number, check_positive
 from evdepth.errors import input_error
 from evdepth.model.blocks import ConvELU, ResidualDown, conv
 from evdepth.model.convgru import ConvGRUCell
@@ -26,7 +27,7 @@ class DepthPoseNet(nn.Module):
     depth head (conv + ELU, conv without bias -> Softplus -> bilinear x8 upsampling) and
     pose head (two stride-2 convs + ELU, conv without bias to 6 channels, global average pooling).
 
-    Conventions (DESIGN.md §5): for bin j the depth is the z-depth at the bin's end edge j + 1
+    Conventions (docs/design.md §5): for bin j the depth is the z-depth at the bin's end edge j + 1
     (scene units, > 0) and the pose is the 6-vector (axis-angle ω [rad], translation t [scene units])
     of the rigid motion mapping a point in the camera frame at edge j + 1 into the frame at edge j.
 
@@ -39,6 +40,9 @@ class DepthPoseNet(nn.Module):
         in_channels: channels of the input frame (2 = (negative, positive) counts).
         depth_scale: multiplies the Softplus output (sets the initial depth range).
         pose_scale: multiplies the raw pose output (keeps the initial motion small).
+        min_depth: added to the depth (scene units, >= 0): a floor that keeps the Softplus out of its
+            saturated zero end, where the flow of any translation grows without bound while no gradient
+            reaches the depth head (the warp-out collapse, docs/design.md §4.1); 0 = the paper's output.
         encoder_channels: output channels of the stem conv and of the two residual blocks.
         hidden_channels: channels of the ConvGRU hidden state.
         head_channels: channels of the hidden convolutions of the depth and pose heads.
@@ -49,6 +53,7 @@ class DepthPoseNet(nn.Module):
         in_channels: int = 2,
         depth_scale: float = 1.0,
         pose_scale: float = 0.01,
+        min_depth: float = 0.0,
         encoder_channels: Sequence[int] = (16, 32, 64),
         hidden_channels: int = 64,
         head_channels: int = 64,
@@ -57,12 +62,11 @@ class DepthPoseNet(nn.Module):
         encoder_channels = tuple(int(c) for c in encoder_channels)
         if len(encoder_channels) != 3:
             raise input_error("DepthPoseNet", "encoder_channels", "3 channel counts", encoder_channels)
-        if depth_scale <= 0:
-            raise input_error("DepthPoseNet", "depth_scale", "a positive float", depth_scale)
         c1, c2, c3 = encoder_channels
         self.in_channels = int(in_channels)
-        self.depth_scale = float(depth_scale)
-        self.pose_scale = float(pose_scale)
+        self.depth_scale = check_positive("DepthPoseNet", "depth_scale", depth_scale)
+        self.pose_scale = check_positive("DepthPoseNet", "pose_scale", pose_scale)
+        self.min_depth = check_number("DepthPoseNet", "min_depth", min_depth, low=0)
         self.hidden_channels = int(hidden_channels)
 
         self.encoder = nn.Sequential(
@@ -148,7 +152,7 @@ class DepthPoseNet(nn.Module):
             frame: (B, in_channels, H, W) event count frame; H, W divisible by 8 and >= 40.
 
         Returns:
-            depth: (B, 1, H, W) z-depth at the end of the bin, > 0.
+            depth: (B, 1, H, W) z-depth at the end of the bin, > ``min_depth``.
             pose: (B, 6) relative pose (ω, t) of the bin (edge j + 1 -> edge j).
         """
         self._check_frame(frame)
@@ -156,4 +160,4 @@ class DepthPoseNet(nn.Module):
         depth = self.depth_head(self._hidden)
         depth = F.interpolate(depth, scale_factor=DOWNSAMPLING, mode="bilinear", align_corners=False)
         pose = self.pose_head(self._hidden).mean(dim=(2, 3))
-        return depth * self.depth_scale, pose * self.pose_scale
+        return depth * self.depth_scale + self.min_depth, pose * self.pose_scale

@@ -1,4 +1,4 @@
-"""Experiment tracking: the MLflow store (embedded SQLite by default), experiments and runs (DESIGN.md §10).
+"""Experiment tracking: the MLflow store (embedded SQLite by default), experiments, runs (docs/design.md §10).
 
 - :mod:`~evdepth.tracking.mlflow_store`: where the store is, experiments, :func:`tracked_run` (exported here);
 - :mod:`~evdepth.tracking.training_run`: :class:`TrainingRun`, one MLflow run of a training job;

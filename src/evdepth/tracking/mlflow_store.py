@@ -1,4 +1,4 @@
-"""The MLflow tracking store of evdepth runs (DESIGN.md §10): where it is, the experiment, one run.
+"""The MLflow tracking store of evdepth runs (docs/design.md §10): where it is, the experiment, one run.
 
 Store resolution (:func:`resolve_tracking_uri`): an explicit ``tracking_uri`` argument, else the environment
 variable ``MLFLOW_TRACKING_URI`` (any MLflow URI: ``sqlite:///…``, ``http://host:5000``, ``databricks``…),

@@ -1,4 +1,4 @@
-"""One MLflow run of a training job: params, tags, metrics, artifacts, parent/child runs (DESIGN.md §10).
+"""One MLflow run of a training job: params, tags, metrics, artifacts, parent/child runs (docs/design.md §10).
 
 The store (tracking URI, default SQLite store, race-safe experiment creation) comes from
 :mod:`evdepth.tracking.mlflow_store`; when a job starts, reopens and finishes its run is

@@ -1,4 +1,4 @@
-"""The offline schedule (DESIGN.md §7): dataset epochs of lockstep batches, TBPTT over loss windows.
+"""The offline schedule (docs/design.md §7): dataset epochs of lockstep batches, TBPTT over loss windows.
 
 Each training batch is a :class:`~evdepth.data.datamodule.ClipBatch` of B slices of L bins (new
 sequences, so the recurrent state is reset first). The net steps through the bins; after every
@@ -8,7 +8,7 @@ per window, so Lightning's ``global_step`` counts learning steps. ``train/steps_
 windows of a batch without a learning step (no gradient path; under DDP: on no rank).
 
 Validation: the same forward over the val slices without learning; logs ``val/loss``, ``val/cm``,
-``val/geo`` and ``val/rsat`` (mean RSAT of the windows, DESIGN §4).
+``val/geo`` and ``val/rsat`` (mean RSAT of the windows, docs/design.md §4).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import torch
 
 from evdepth.data.datamodule import ClipBatch
 from evdepth.errors import input_error
-from evdepth.train.recurrent import RecurrentSchedule
 from evdepth.loss.window import window_rsat
+from evdepth.train.recurrent import RecurrentSchedule
 
 
 class OfflineSchedule(RecurrentSchedule):

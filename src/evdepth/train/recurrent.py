@@ -1,6 +1,6 @@
 """What every training schedule shares: a recurrent network stepped bin by bin, TBPTT learning steps.
 
-DESIGN.md §6: the network keeps its hidden state across bins; after every loss window of T bins there
+docs/design.md §6: the network keeps its hidden state across bins; after every loss window of T bins there
 is one backward pass and one optimiser step, then the state is detached (not reset); it is reset at
 the start of every new sequence. Schedules use Lightning's manual optimisation
 (``automatic_optimization = False``) so that one training batch can hold several TBPTT steps.

@@ -1,4 +1,4 @@
-"""The pretrain -> online transfer study: schedule ``pretrain_online`` (DESIGN.md §7).
+"""The pretrain -> online transfer study: schedule ``pretrain_online`` (docs/design.md §7).
 
 Pretrain offline on dataset A (the ``dataset`` group), then learn online on stream B
 (``schedule.stream_dataset``) in each variant of ``schedule.variants``: PT (the pretrained net, frozen),
