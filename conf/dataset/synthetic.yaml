@@ -15,18 +15,43 @@ sim:
   room_length: 8.0  # m, extent along world x
   room_width: 6.0  # m, extent along world y
   room_height: 3.0  # m, extent along world z
-  n_boxes: 4  # textured boxes standing on the floor (room layouts)
+  n_boxes: 4  # textured boxes standing on the floor (room and flight layouts)
   box_size_min: 0.4  # m, horizontal edge length range of a box
   box_size_max: 1.2
   box_height_min: 0.4  # m, height range of a box
   box_height_max: 1.8
-  n_poles: 3  # floor-to-ceiling vertical cylinders (room layouts)
+  n_poles: 3  # floor-to-ceiling vertical cylinders (room and flight layouts)
   forest_poles: 24  # poles in forest layouts (which have no boxes)
   pole_radius_min: 0.06  # m
   pole_radius_max: 0.25  # m
   obstacle_clearance: 0.6  # m, minimum distance between the camera path and any obstacle
   wall_margin: 0.6  # m, minimum distance between the camera path and walls, floor, ceiling
   placement_attempts: 200  # random tries per obstacle before it is left out (reported in attrs)
+  max_unplaced_fraction: 0.5  # flight, street: leaving out more of a kind's obstacles is an error
+  flight_panels: 4  # free-standing panels (thin boxes standing on the floor, random yaw)
+  panel_width_min: 0.8  # m, horizontal extent range of a panel
+  panel_width_max: 2.0
+  panel_height_min: 1.0  # m, height range of a panel
+  panel_height_max: 2.5
+  panel_thickness: 0.05  # m
+  obstacle_distance_max: 8.0  # m, the farthest an obstacle may be from the camera path
+  street_width: 18.0  # m, building line to building line across the street
+  sidewalk_width: 3.0  # m, building line to curb
+  lane_offset: -1.75  # m, camera lane centre from the street axis (< 0: right of travel)
+  building_length_min: 8.0  # m, extent along the street
+  building_length_max: 30.0
+  building_height_min: 6.0  # m
+  building_height_max: 20.0
+  building_gap_max: 6.0  # m, gap between neighbouring buildings, uniform in [0, max]
+  building_setback_max: 2.0  # m, facade behind the building line, uniform in [0, max]
+  street_cars: 16  # cars parked against both curbs (boxes aligned with the street)
+  car_length: 4.5  # m
+  car_width: 1.8  # m
+  car_height: 1.5  # m
+  car_gap_min: 1.0  # m, bumper to bumper, at least, between cars parked on one side
+  street_poles: 20  # lamp posts and tree trunks along the middle of both sidewalks
+  street_pole_height_min: 3.0  # m, height range of a street pole (above the camera)
+  street_pole_height_max: 8.0
   texel: 0.01  # m, size of one texel of the finest mip level
   texture_size: 1024  # texels per side of the tileable texture (power of two)
   log_contrast: 1.2  # log-intensity range of a texture: I = albedo exp(-log_contrast (1 - texture))
@@ -49,8 +74,8 @@ sim:
   motion: random6dof  # one of MOTIONS
   linear_speed: 1.5  # m/s, RMS camera speed of random6dof motion
   angular_speed: 1.2  # rad/s, RMS angular speed of random6dof motion
-  motion_components: 3  # sinusoids per degree of freedom (random6dof)
-  motion_freq_min: 0.15  # Hz, frequency range of those sinusoids
+  motion_components: 3  # sinusoids per degree of freedom (random6dof, forward)
+  motion_freq_min: 0.15  # Hz, frequency range of those sinusoids (forward: lateral path, wobble)
   motion_freq_max: 0.6  # Hz
   max_pitch_deg: 20.0  # bound on |pitch| (random6dof)
   max_roll_deg: 15.0  # bound on |roll| (random6dof)
@@ -59,6 +84,14 @@ sim:
   drone_pitch_deg: 0.0  # camera tilt, positive looks down
   drone_wobble: 0.2  # relative amplitude of the loop's harmonics (0 = ellipse), < 0.35
   drone_bank_gain: 1.0  # roll = gain * coordinated-turn bank angle (0 = level camera)
+  forward_speed_min: 0.5  # m/s, along-track speed range of forward motion, drawn per sequence
+  forward_speed_max: 3.0
+  forward_height: 1.3  # m above the floor, constant (forward)
+  forward_yaw_rate_max: 0.5  # rad/s, bound on |yaw rate| (forward)
+  forward_lateral_max: 1.5  # m, bound on the sideways excursion from a straight line (forward)
+  forward_pitch_deg: 0.0  # camera tilt, positive looks down (forward)
+  forward_bank_gain: 1.0  # roll = gain * coordinated-turn bank angle (forward)
+  forward_wobble_deg: 0.5  # bound on extra pitch and on extra roll oscillations (forward)
   contrast_pos: 0.2  # mean positive log-intensity threshold C+
   contrast_neg: 0.2  # mean negative log-intensity threshold C-
   contrast_sigma: 0.03  # per-pixel Gaussian spread of both thresholds

@@ -11,8 +11,19 @@ from evdepth.errors import EvdepthInputError
 from evdepth.sim.config import SCENE_FAMILIES, SimConfig
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "dataset"
-TOP_KEYS = {"kind", "name", "height", "width", "bin_duration", "bin_cap", "min_events_per_bin",
-            "sequence_duration", "splits", "seed", "sim"}
+TOP_KEYS = {
+    "kind",
+    "name",
+    "height",
+    "width",
+    "bin_duration",
+    "bin_cap",
+    "min_events_per_bin",
+    "sequence_duration",
+    "splits",
+    "seed",
+    "sim",
+}
 
 
 def test_defaults_are_valid_and_documented_families_exist():

@@ -70,8 +70,10 @@ def test_events_integrate_to_the_log_intensity_change(world):
     duration = 0.1
     events, stats = simulate_events(renderer, trajectory, cfg, duration, np.random.default_rng(0))
     assert stats.n_forced_steps == 0 and stats.n_refractory_suppressed == 0
-    change = (renderer.render(trajectory.pose(duration)).log_intensity
-              - renderer.render(trajectory.pose(0.0)).log_intensity)
+    change = (
+        renderer.render(trajectory.pose(duration)).log_intensity
+        - renderer.render(trajectory.pose(0.0)).log_intensity
+    )
     pix = events.y.astype(int) * W + events.x.astype(int)
     signed = np.bincount(pix, weights=events.p.astype(float), minlength=H * W).reshape(H, W)
     signed *= cfg.contrast_pos

@@ -199,8 +199,12 @@ def test_gt_flow_moves_the_rendered_texture():
     assert np.median(err_warped) < 0.2 * np.median(err_static)
     # The GT flow beats slightly wrong flows: it is the texture's displacement, not just close to it.
     for scale in (0.9, 1.1):
-        wrong = cv2.remap(f1.log_intensity.astype(np.float32), cols + scale * flow[0], rows + scale * flow[1],
-                          cv2.INTER_LINEAR)
+        wrong = cv2.remap(
+            f1.log_intensity.astype(np.float32),
+            cols + scale * flow[0],
+            rows + scale * flow[1],
+            cv2.INTER_LINEAR,
+        )
         assert np.median(err_warped) < 0.7 * np.median(np.abs(wrong - f0.log_intensity)[mask])
 
 

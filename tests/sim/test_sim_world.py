@@ -8,7 +8,7 @@ import torch
 
 from evdepth.errors import EvdepthInputError
 from evdepth.geometry.rotation import axis_angle_to_matrix
-from evdepth.sim.config import SCENE_FAMILIES, SimConfig
+from evdepth.sim.config import FORWARD_LAYOUTS, SCENE_FAMILIES, SimConfig
 from evdepth.sim.rigid import invert_pose
 from evdepth.sim.scene import _distance_to_box
 from evdepth.sim.world import build_world, simulate_sequence
@@ -130,8 +130,13 @@ def test_pose_is_a_continuous_function_of_time():
 
 @pytest.mark.parametrize(
     ("kwargs", "field"),
-    [({"height": 0}, "height"), ({"width": 3.5}, "width"), ({"duration": -1.0}, "duration"),
-     ({"seed": -2}, "seed"), ({"bin_duration": 0.0}, "bin_duration")],
+    [
+        ({"height": 0}, "height"),
+        ({"width": 3.5}, "width"),
+        ({"duration": -1.0}, "duration"),
+        ({"seed": -2}, "seed"),
+        ({"bin_duration": 0.0}, "bin_duration"),
+    ],
 )
 def test_bad_arguments_name_the_field(kwargs, field):
     args = dict(KW, bin_cap=None, seed=0, duration=0.01)
@@ -140,10 +145,19 @@ def test_bad_arguments_name_the_field(kwargs, field):
         simulate_sequence(SimConfig(), **args)
 
 
-@pytest.mark.parametrize("scene", sorted(SCENE_FAMILIES))
+@pytest.mark.parametrize(
+    "scene", sorted(s for s, (_, layout) in SCENE_FAMILIES.items() if layout not in FORWARD_LAYOUTS)
+)  # those: test_sim_forward_worlds
 def test_every_scene_family_simulates(scene):
     motion = "drone" if scene.startswith("forest") else "random6dof"
-    seq = simulate_sequence(SimConfig(scene=scene, motion=motion), height=24, width=32, duration=0.02,
-                            bin_duration=0.01, bin_cap=None, seed=1)
+    seq = simulate_sequence(
+        SimConfig(scene=scene, motion=motion),
+        height=24,
+        width=32,
+        duration=0.02,
+        bin_duration=0.01,
+        bin_cap=None,
+        seed=1,
+    )
     assert seq.n_bins == 2 and np.all(seq.depth > 0) and len(seq.events) > 0
     seq.events.validate(24, 32)

@@ -2,6 +2,8 @@
 
 World frame: x along the room's length, y along its width, z up (metres); the room is the box
 [0, room_length] x [0, room_width] x [0, room_height]. Camera frame: x right, y down, z forward (OpenCV).
+The room is a closed room (room layouts), the ground of a forest, a flight arena (flight layouts) or a
+long street along x whose ceiling is an untextured sky (street layouts).
 """
 
 from __future__ import annotations
@@ -19,8 +21,16 @@ SCENE_FAMILIES: dict[str, tuple[str, str]] = {
     "room_blobs": ("blobs", "room"),
     "forest_noise": ("noise", "forest"),
     "forest_blobs": ("blobs", "forest"),
+    "flight_noise": ("noise", "flight"),
+    "flight_blobs": ("blobs", "flight"),
+    "flight_checker": ("checker", "flight"),
+    "street_noise": ("noise", "street"),
+    "street_blobs": ("blobs", "street"),
+    "street_checker": ("checker", "street"),
 }
-MOTIONS = ("random6dof", "drone")
+MOTIONS = ("random6dof", "drone", "forward")
+# Layouts that place their obstacles around a forward path and need that motion.
+FORWARD_LAYOUTS = ("flight", "street")
 
 _SOURCE = "SimConfig"
 
@@ -34,18 +44,45 @@ class SimConfig:
     room_length: float = 8.0  # m, extent along world x
     room_width: float = 6.0  # m, extent along world y
     room_height: float = 3.0  # m, extent along world z
-    n_boxes: int = 4  # textured boxes standing on the floor (room layouts)
+    n_boxes: int = 4  # textured boxes standing on the floor (room and flight layouts)
     box_size_min: float = 0.4  # m, horizontal edge length range of a box
     box_size_max: float = 1.2
     box_height_min: float = 0.4  # m, height range of a box
     box_height_max: float = 1.8
-    n_poles: int = 3  # floor-to-ceiling vertical cylinders (room layouts)
+    n_poles: int = 3  # floor-to-ceiling vertical cylinders (room and flight layouts)
     forest_poles: int = 24  # poles in forest layouts (which have no boxes)
     pole_radius_min: float = 0.06  # m
     pole_radius_max: float = 0.25  # m
     obstacle_clearance: float = 0.6  # m, minimum distance between the camera path and any obstacle
     wall_margin: float = 0.6  # m, minimum distance between the camera path and walls, floor, ceiling
     placement_attempts: int = 200  # random tries per obstacle before it is left out (reported in attrs)
+    max_unplaced_fraction: float = 0.5  # flight, street: leaving out more of a kind's obstacles is an error
+    # --- flight arena (flight layouts): boxes, poles and panels around the forward path ------------
+    flight_panels: int = 4  # free-standing panels (thin boxes standing on the floor, random yaw)
+    panel_width_min: float = 0.8  # m, horizontal extent range of a panel
+    panel_width_max: float = 2.0
+    panel_height_min: float = 1.0  # m, height range of a panel
+    panel_height_max: float = 2.5
+    panel_thickness: float = 0.05  # m
+    obstacle_distance_max: float = 8.0  # m, the farthest an obstacle may be from the camera path
+    # --- street (street layouts): along world x, axis at y = room_width / 2, ceiling = sky --------
+    street_width: float = 18.0  # m, building line to building line across the street
+    sidewalk_width: float = 3.0  # m, building line to curb
+    lane_offset: float = -1.75  # m, camera lane centre from the street axis (< 0: right of travel)
+    building_length_min: float = 8.0  # m, extent along the street
+    building_length_max: float = 30.0
+    building_height_min: float = 6.0  # m
+    building_height_max: float = 20.0
+    building_gap_max: float = 6.0  # m, gap between neighbouring buildings, uniform in [0, max]
+    building_setback_max: float = 2.0  # m, facade behind the building line, uniform in [0, max]
+    street_cars: int = 16  # cars parked against both curbs (boxes aligned with the street)
+    car_length: float = 4.5  # m
+    car_width: float = 1.8  # m
+    car_height: float = 1.5  # m
+    car_gap_min: float = 1.0  # m, bumper to bumper, at least, between cars parked on one side
+    street_poles: int = 20  # lamp posts and tree trunks along the middle of both sidewalks
+    street_pole_height_min: float = 3.0  # m, height range of a street pole (above the camera)
+    street_pole_height_max: float = 8.0
     # --- textures (defined on the surfaces in metres, so they move with the geometry) ---------
     texel: float = 0.01  # m, size of one texel of the finest mip level
     texture_size: int = 1024  # texels per side of the tileable texture (power of two)
@@ -70,8 +107,8 @@ class SimConfig:
     motion: str = "random6dof"  # one of MOTIONS
     linear_speed: float = 1.5  # m/s, RMS camera speed of random6dof motion
     angular_speed: float = 1.2  # rad/s, RMS angular speed of random6dof motion
-    motion_components: int = 3  # sinusoids per degree of freedom (random6dof)
-    motion_freq_min: float = 0.15  # Hz, frequency range of those sinusoids
+    motion_components: int = 3  # sinusoids per degree of freedom (random6dof, forward)
+    motion_freq_min: float = 0.15  # Hz, frequency range of those sinusoids (forward: lateral path, wobble)
     motion_freq_max: float = 0.6  # Hz
     max_pitch_deg: float = 20.0  # bound on |pitch| (random6dof)
     max_roll_deg: float = 15.0  # bound on |roll| (random6dof)
@@ -80,6 +117,14 @@ class SimConfig:
     drone_pitch_deg: float = 0.0  # camera tilt, positive looks down
     drone_wobble: float = 0.2  # relative amplitude of the loop's harmonics (0 = ellipse), < 0.35
     drone_bank_gain: float = 1.0  # roll = gain * coordinated-turn bank angle (0 = level camera)
+    forward_speed_min: float = 0.5  # m/s, along-track speed range of forward motion, drawn per sequence
+    forward_speed_max: float = 3.0
+    forward_height: float = 1.3  # m above the floor, constant (forward)
+    forward_yaw_rate_max: float = 0.5  # rad/s, bound on |yaw rate| (forward)
+    forward_lateral_max: float = 1.5  # m, bound on the sideways excursion from a straight line (forward)
+    forward_pitch_deg: float = 0.0  # camera tilt, positive looks down (forward)
+    forward_bank_gain: float = 1.0  # roll = gain * coordinated-turn bank angle (forward)
+    forward_wobble_deg: float = 0.5  # bound on extra pitch and on extra roll oscillations (forward)
     # --- event generation (ESIM) -------------------------------------------------------------
     contrast_pos: float = 0.2  # mean positive log-intensity threshold C+
     contrast_neg: float = 0.2  # mean negative log-intensity threshold C-
@@ -110,34 +155,104 @@ class SimConfig:
             elif f.type in ("bool", bool) and not isinstance(value, bool):
                 raise input_error(_SOURCE, f.name, "true or false", repr(value))
         positive = (
-            "room_length", "room_width", "room_height", "box_size_min", "box_height_min", "pole_radius_min",
-            "texel", "noise_min_wavelength", "edge_width", "checker_size", "stripe_period", "blob_radius_min",
-            "min_cos_incidence", "fov_deg", "motion_freq_min", "contrast_pos", "contrast_neg",
-            "contrast_min", "log_eps", "max_px_step", "max_log_step", "min_time_step",
+            "room_length",
+            "room_width",
+            "room_height",
+            "box_size_min",
+            "box_height_min",
+            "pole_radius_min",
+            "texel",
+            "noise_min_wavelength",
+            "edge_width",
+            "checker_size",
+            "stripe_period",
+            "blob_radius_min",
+            "min_cos_incidence",
+            "fov_deg",
+            "motion_freq_min",
+            "contrast_pos",
+            "contrast_neg",
+            "contrast_min",
+            "log_eps",
+            "max_px_step",
+            "max_log_step",
+            "min_time_step",
+            "panel_width_min",
+            "panel_height_min",
+            "panel_thickness",
+            "obstacle_distance_max",
+            "street_width",
+            "sidewalk_width",
+            "building_length_min",
+            "building_height_min",
+            "car_length",
+            "car_width",
+            "car_height",
+            "street_pole_height_min",
+            "forward_speed_min",
         )
         for name in positive:
             if not getattr(self, name) > 0:
                 raise input_error(_SOURCE, name, "a positive number", getattr(self, name))
         non_negative = (
-            "obstacle_clearance", "wall_margin", "log_contrast", "noise_beta", "blob_density",
-            "mip_bias", "linear_speed", "angular_speed", "max_pitch_deg", "max_roll_deg", "drone_speed",
-            "drone_pitch_deg", "drone_wobble", "drone_bank_gain", "contrast_sigma", "refractory",
-            "noise_rate", "n_boxes", "n_poles", "forest_poles",
+            "obstacle_clearance",
+            "wall_margin",
+            "log_contrast",
+            "noise_beta",
+            "blob_density",
+            "mip_bias",
+            "linear_speed",
+            "angular_speed",
+            "max_pitch_deg",
+            "max_roll_deg",
+            "drone_speed",
+            "drone_pitch_deg",
+            "drone_wobble",
+            "drone_bank_gain",
+            "contrast_sigma",
+            "refractory",
+            "noise_rate",
+            "n_boxes",
+            "n_poles",
+            "forest_poles",
+            "max_unplaced_fraction",
+            "flight_panels",
+            "building_gap_max",
+            "building_setback_max",
+            "street_cars",
+            "car_gap_min",
+            "street_poles",
+            "forward_yaw_rate_max",
+            "forward_lateral_max",
+            "forward_pitch_deg",
+            "forward_bank_gain",
+            "forward_wobble_deg",
         )
         for name in non_negative:
             if getattr(self, name) < 0:
                 raise input_error(_SOURCE, name, "a non-negative value", getattr(self, name))
         for low, high in (
-            ("box_size_min", "box_size_max"), ("box_height_min", "box_height_max"),
-            ("pole_radius_min", "pole_radius_max"), ("albedo_min", "albedo_max"),
-            ("noise_min_wavelength", "noise_max_wavelength"), ("blob_radius_min", "blob_radius_max"),
-            ("motion_freq_min", "motion_freq_max"), ("min_time_step", "max_time_step"),
+            ("box_size_min", "box_size_max"),
+            ("box_height_min", "box_height_max"),
+            ("pole_radius_min", "pole_radius_max"),
+            ("albedo_min", "albedo_max"),
+            ("noise_min_wavelength", "noise_max_wavelength"),
+            ("blob_radius_min", "blob_radius_max"),
+            ("motion_freq_min", "motion_freq_max"),
+            ("min_time_step", "max_time_step"),
+            ("panel_width_min", "panel_width_max"),
+            ("panel_height_min", "panel_height_max"),
+            ("building_length_min", "building_length_max"),
+            ("building_height_min", "building_height_max"),
+            ("street_pole_height_min", "street_pole_height_max"),
+            ("forward_speed_min", "forward_speed_max"),
         ):
             if getattr(self, high) < getattr(self, low):
                 raise input_error(_SOURCE, high, f">= {low} = {getattr(self, low)}", getattr(self, high))
         if not (0 < self.albedo_min and self.albedo_max <= 1):
-            raise input_error(_SOURCE, "albedo_min", "0 < albedo_min <= albedo_max <= 1",
-                              (self.albedo_min, self.albedo_max))
+            raise input_error(
+                _SOURCE, "albedo_min", "0 < albedo_min <= albedo_max <= 1", (self.albedo_min, self.albedo_max)
+            )
         if self.texture_size < 16 or self.texture_size & (self.texture_size - 1):
             raise input_error(_SOURCE, "texture_size", "a power of two >= 16", self.texture_size)
         if self.supersample < 1:
@@ -155,17 +270,99 @@ class SimConfig:
         if self.contrast_min > min(self.contrast_pos, self.contrast_neg):
             raise input_error(_SOURCE, "contrast_min", "<= contrast_pos and contrast_neg", self.contrast_min)
         if self.max_pitch_deg >= 80 or self.max_roll_deg >= 80:
-            raise input_error(_SOURCE, "max_pitch_deg", "pitch and roll bounds below 80 degrees",
-                              (self.max_pitch_deg, self.max_roll_deg))
+            raise input_error(
+                _SOURCE,
+                "max_pitch_deg",
+                "pitch and roll bounds below 80 degrees",
+                (self.max_pitch_deg, self.max_roll_deg),
+            )
         free = min(self.room_length, self.room_width, self.room_height) - 2 * self.wall_margin
         if free <= 0:
-            raise input_error(_SOURCE, "wall_margin", "less than half the smallest room dimension",
-                              self.wall_margin)
+            raise input_error(
+                _SOURCE, "wall_margin", "less than half the smallest room dimension", self.wall_margin
+            )
         if self.motion == "drone" and not (
             self.wall_margin <= self.drone_height <= self.room_height - self.wall_margin
         ):
-            raise input_error(_SOURCE, "drone_height", "within wall_margin of floor and ceiling",
-                              self.drone_height)
+            raise input_error(
+                _SOURCE, "drone_height", "within wall_margin of floor and ceiling", self.drone_height
+            )
+        if self.max_unplaced_fraction >= 1:
+            raise input_error(
+                _SOURCE, "max_unplaced_fraction", "a fraction in [0, 1)", self.max_unplaced_fraction
+            )
+        if self.layout in FORWARD_LAYOUTS and self.motion != "forward":
+            raise input_error(
+                _SOURCE,
+                "motion",
+                f"'forward' for the {self.layout} layout of {self.scene!r}",
+                repr(self.motion),
+            )
+        if self.motion == "forward":
+            self._check_forward()
+        if self.layout == "flight" and self.obstacle_distance_max <= self.obstacle_clearance:
+            raise input_error(
+                _SOURCE,
+                "obstacle_distance_max",
+                f"> obstacle_clearance = {self.obstacle_clearance}",
+                self.obstacle_distance_max,
+            )
+        if self.layout == "street":
+            self._check_street()
+
+    def _check_forward(self) -> None:
+        if not self.wall_margin <= self.forward_height <= self.room_height - self.wall_margin:
+            raise input_error(
+                _SOURCE, "forward_height", "within wall_margin of floor and ceiling", self.forward_height
+            )
+        for name in ("forward_pitch_deg", "forward_wobble_deg"):
+            if getattr(self, name) >= 80:
+                raise input_error(_SOURCE, name, "an angle below 80 degrees", getattr(self, name))
+
+    def _check_street(self) -> None:
+        """The street's cross-section must hold the buildings and keep the lane clear of parked cars."""
+        road_half = self.street_width / 2 - self.sidewalk_width
+        if road_half <= 0:
+            raise input_error(
+                _SOURCE,
+                "sidewalk_width",
+                f"< street_width / 2 = {self.street_width / 2}",
+                self.sidewalk_width,
+            )
+        if self.street_width + 2 * self.building_setback_max >= self.room_width:
+            raise input_error(
+                _SOURCE,
+                "room_width",
+                "> street_width + 2 building_setback_max (room for the buildings)",
+                self.room_width,
+            )
+        if self.building_height_max > self.room_height:
+            raise input_error(
+                _SOURCE,
+                "building_height_max",
+                f"<= room_height = {self.room_height} (the sky)",
+                self.building_height_max,
+            )
+        poles_low = self.street_pole_height_min <= self.forward_height
+        if poles_low or self.street_pole_height_max > self.room_height:
+            raise input_error(
+                _SOURCE,
+                "street_pole_height_min",
+                f"pole heights in (forward_height, room_height] = ({self.forward_height}, "
+                f"{self.room_height}] (the camera never looks down on a pole's top)",
+                (self.street_pole_height_min, self.street_pole_height_max),
+            )
+        free = road_half - (self.car_width if self.street_cars else 0.0)
+        reach = abs(self.lane_offset) + self.forward_lateral_max + self.obstacle_clearance
+        if reach > free:
+            raise input_error(
+                _SOURCE,
+                "lane_offset",
+                "a lane whose path keeps obstacle_clearance from the parked cars: |lane_offset| + "
+                "forward_lateral_max + obstacle_clearance <= street_width / 2 - sidewalk_width - car_width"
+                f" = {free}",
+                f"{self.lane_offset} (reach {reach})",
+            )
 
     @property
     def texture_family(self) -> str:
@@ -181,6 +378,7 @@ class SimConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
-            raise input_error(source, unknown[0], f"one of the SimConfig fields {sorted(known)}",
-                              "unknown key")
+            raise input_error(
+                source, unknown[0], f"one of the SimConfig fields {sorted(known)}", "unknown key"
+            )
         return cls(**dict(values))

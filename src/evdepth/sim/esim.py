@@ -55,8 +55,9 @@ class EsimStats:
 class PixelArray:
     """Per-pixel ESIM state over an (H, W) sensor: references, thresholds, last event times."""
 
-    def __init__(self, log_intensity: np.ndarray, c_pos: np.ndarray, c_neg: np.ndarray,
-                 refractory: float) -> None:
+    def __init__(
+        self, log_intensity: np.ndarray, c_pos: np.ndarray, c_neg: np.ndarray, refractory: float
+    ) -> None:
         self.width = int(log_intensity.shape[1])
         self.reference = log_intensity.astype(np.float64).ravel().copy()
         self.c_pos = c_pos.astype(np.float64).ravel()
@@ -108,8 +109,9 @@ class PixelArray:
         p = np.concatenate([ch[2] for ch in self.chunks])
         order = np.argsort(t, kind="stable")
         pix = pix[order]
-        return Events(t[order], (pix % self.width).astype(np.float32), (pix // self.width).astype(np.float32),
-                      p[order])
+        return Events(
+            t[order], (pix % self.width).astype(np.float32), (pix // self.width).astype(np.float32), p[order]
+        )
 
 
 def sample_thresholds(cfg: SimConfig, height: int, width: int, rng: np.random.Generator):
@@ -119,8 +121,9 @@ def sample_thresholds(cfg: SimConfig, height: int, width: int, rng: np.random.Ge
     return c_pos, c_neg
 
 
-def background_activity(cfg: SimConfig, height: int, width: int, duration: float,
-                        rng: np.random.Generator) -> Events:
+def background_activity(
+    cfg: SimConfig, height: int, width: int, duration: float, rng: np.random.Generator
+) -> Events:
     """Uniform background-activity noise: a Poisson process of ``noise_rate`` Hz per pixel, random polarity.
 
     Noise events are independent of the pixel model (they neither move references nor start refractory
@@ -160,8 +163,9 @@ def _same_surface(frame0: Frame, frame1: Frame, height: int, width: int, k: int)
     return same
 
 
-def simulate_events(renderer: Renderer, trajectory: Trajectory, cfg: SimConfig, duration: float,
-                    rng: np.random.Generator) -> tuple[Events, EsimStats]:
+def simulate_events(
+    renderer: Renderer, trajectory: Trajectory, cfg: SimConfig, duration: float, rng: np.random.Generator
+) -> tuple[Events, EsimStats]:
     """Events over [0, duration) of a camera moving along ``trajectory`` through the rendered scene."""
     h, w = renderer.height, renderer.width
     c_pos, c_neg = sample_thresholds(cfg, h, w, rng)
@@ -184,9 +188,17 @@ def simulate_events(renderer: Renderer, trajectory: Trajectory, cfg: SimConfig, 
     return events, stats
 
 
-def _step_loop(renderer: Renderer, trajectory: Trajectory, cfg: SimConfig, duration: float,
-               pixels: PixelArray, stats: EsimStats, inv_c: np.ndarray, pose0: np.ndarray,
-               frame0: Frame) -> None:
+def _step_loop(
+    renderer: Renderer,
+    trajectory: Trajectory,
+    cfg: SimConfig,
+    duration: float,
+    pixels: PixelArray,
+    stats: EsimStats,
+    inv_c: np.ndarray,
+    pose0: np.ndarray,
+    frame0: Frame,
+) -> None:
     """The adaptive render loop over [0, duration] (see the module docstring), feeding ``pixels``.
 
     ``inv_c`` (H, W): 1 / min(C+, C-) per pixel, to measure log-intensity changes in thresholds.

@@ -24,14 +24,16 @@ class Frame:
 class Renderer:
     """Renders a :class:`Scene` textured with one tileable texture through a pinhole camera.
 
-    Intensity of a sample = albedo(surface) * exp(-log_contrast * (1 - texture(s, t))), in (0, 1]: the
-    texture value sets the log reflectance, so a texture gradient gives the same log-intensity gradient
-    (hence event rate) in dark and bright parts. The texture is sampled trilinearly at the mip level of
-    the sample's footprint on the surface.
+    Intensity of a sample = albedo(surface) * exp(-log_contrast * contrast(surface) * (1 - texture(s, t))),
+    in (0, 1]: the texture value sets the log reflectance, so a texture gradient gives the same
+    log-intensity gradient (hence event rate) in dark and bright parts; an untextured surface (contrast 0)
+    shows its albedo. The texture is sampled trilinearly at the mip level of the sample's footprint on the
+    surface.
     """
 
-    def __init__(self, scene: Scene, texture: MipTexture, K: np.ndarray, height: int, width: int,
-                 cfg: SimConfig) -> None:
+    def __init__(
+        self, scene: Scene, texture: MipTexture, K: np.ndarray, height: int, width: int, cfg: SimConfig
+    ) -> None:
         self.scene = scene
         self.texture = texture
         self.height, self.width = height, width
@@ -50,11 +52,13 @@ class Renderer:
         """
         rotation, origin = pose[:3, :3], pose[:3, 3]
         hit = cast_rays_unchecked(self.scene, rotation, origin, self.grid)
-        s, t, footprint, cos, albedo = surface_coordinates(self.scene, hit, origin, self.focal, self.grid)
+        s, t, footprint, cos, albedo, contrast = surface_coordinates(
+            self.scene, hit, origin, self.focal, self.grid
+        )
         # Footprint on the surface in level-0 texels, along the major axis of the pixel's ellipse.
         lod = np.log2(footprint / np.maximum(cos, self.min_cos)) + self.lod_bias
         value = self.texture.sample(s, t, lod)
-        intensity = albedo * np.exp(self.log_contrast * (value - 1))
+        intensity = albedo * np.exp(self.log_contrast * contrast * (value - 1))
         k = self.grid.supersample
         if k > 1:
             intensity = intensity.reshape(self.height, k, self.width, k).mean(axis=(1, 3))

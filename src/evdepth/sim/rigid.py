@@ -57,7 +57,7 @@ def invert_pose(T: np.ndarray) -> np.ndarray:
 
 
 def relative_poses(cam_pose: np.ndarray) -> np.ndarray:
-    """Per bin j, the transform (n, 4, 4) mapping camera frame j + 1 into camera frame j (DESIGN.md §5).
+    """Per bin j, the transform (n, 4, 4) mapping camera frame j + 1 into camera frame j (docs/design.md §5).
 
     Args:
         cam_pose: (n + 1, 4, 4) camera-to-world transforms at the bin edges.

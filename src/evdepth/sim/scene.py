@@ -1,9 +1,14 @@
 """Scene geometry of the synthetic world and vectorised ray casting against it.
 
-The scene is a closed room (axis-aligned box [0, L] x [0, W] x [0, H], seen from inside) containing
-boxes standing on the floor (rotated about the vertical) and vertical floor-to-ceiling cylinders
-(poles). Every surface has an id and an affine map from world points to texture coordinates (level-0
-texels), so the texture is attached to the geometry.
+The scene is a room (axis-aligned box [0, L] x [0, W] x [0, H], seen from inside) containing boxes
+standing on the floor (rotated about the vertical) and vertical cylinders (poles) from the floor up to
+their top (the ceiling unless given). Every surface has an id and an affine map from world points to
+texture coordinates (level-0 texels), so the texture is attached to the geometry, and a texture
+contrast: 1, or 0 for an untextured surface (the sky of a street), which shows its albedo only.
+
+Layouts (which obstacles, where): ``room`` and ``forest`` place boxes and poles anywhere in the room
+(here), ``flight`` (:mod:`evdepth.sim.flight`) and ``street`` (:mod:`evdepth.sim.street`) around the
+camera path. Every layout keeps its obstacles ``obstacle_clearance`` away from the path.
 
 Surface ids: room faces 0..5 (2 * axis + side, side 1 = the face at the maximum of the axis), then six
 faces per box in the same order in box coordinates, then one id per pole.
@@ -15,12 +20,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evdepth.sim import flight, street
 from evdepth.sim.camera import RayGrid
 from evdepth.sim.config import SimConfig
+from evdepth.sim.placement import Box, Obstacles, Pole, distance_to_box, place, yaw_matrix
 
-# Rays are only cast against an obstacle inside the image rectangle its bounding box projects to. A box
-# corner closer than this to the camera plane [m] (or behind it) makes the rectangle the whole image.
+# Rays are only cast against an obstacle inside the image rectangle its bounding box projects to, the box
+# clipped to the part at least this far [m] in front of the camera plane.
 _NEAR = 1e-3
+# The room face that is the ceiling (2 * axis z + side max): the sky of street layouts.
+CEILING = 5
+
+# The box distance under its earlier name (tests of the room and forest layouts import it from here).
+_distance_to_box = distance_to_box
 
 
 @dataclass
@@ -33,14 +45,18 @@ class Scene:
     box_yaw: np.ndarray  # (nb,) rad, rotation about world z
     pole_centre: np.ndarray  # (np, 2) x, y
     pole_radius: np.ndarray  # (np,)
-    # (n_surfaces, 12) float32 per surface: s = a . (x, y, z) + a0 (columns 0-3), t likewise (4-7),
-    # unit normal (8-10; unused for poles), albedo (11).
+    # (n_surfaces, 13) float32 per surface: s = a . (x, y, z) + a0 (columns 0-3), t likewise (4-7),
+    # unit normal (8-10; unused for poles), albedo (11), texture contrast (12: 1, or 0 untextured).
     surface_table: np.ndarray
     pole_map: np.ndarray  # (np, 4) float64: (angle origin [rad], radius / texel, s offset, t offset)
     texel: float  # m, level-0 texel size
     n_placement_failures: int = 0
+    # (np,) z of each pole's top [m], or None: every pole reaches the ceiling. A pole's top is only seen
+    # correctly from below it (its top disc is not modelled); SimConfig keeps street cameras below.
+    pole_top: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        self.pole_tops = np.full(self.n_poles, self.room[2]) if self.pole_top is None else self.pole_top
         self.corners = self._bounding_corners()
         # Contiguous columns of the surface table: per-pixel lookups with take() are fastest on these.
         self.surface_columns = [np.ascontiguousarray(c) for c in self.surface_table.T]
@@ -57,27 +73,34 @@ class Scene:
     def first_pole_id(self) -> int:
         return 6 + 6 * self.n_boxes
 
+    def obstacles(self) -> list[Box | Pole]:
+        """Every obstacle (boxes, then poles) as a :class:`Box` or :class:`Pole`."""
+        boxes = [
+            Box(centre, half, float(yaw))
+            for centre, half, yaw in zip(self.box_centre, self.box_half, self.box_yaw, strict=True)
+        ]
+        poles = [
+            Pole(xy, float(r), float(top))
+            for xy, r, top in zip(self.pole_centre, self.pole_radius, self.pole_tops, strict=True)
+        ]
+        return boxes + poles
+
     def _bounding_corners(self) -> np.ndarray:
         """(n_obstacles, 8, 3) world corners of every obstacle's bounding box (boxes, then poles)."""
-        boxes = [c + (_CORNER_SIGNS * h) @ _yaw_matrix(yaw).T
-                 for c, h, yaw in zip(self.box_centre, self.box_half, self.box_yaw, strict=True)]
-        poles = [np.array([cx, cy, self.room[2] / 2]) + _CORNER_SIGNS * np.array([r, r, self.room[2] / 2])
-                 for (cx, cy), r in zip(self.pole_centre, self.pole_radius, strict=True)]
+        boxes = [
+            c + (_CORNER_SIGNS * h) @ yaw_matrix(yaw).T
+            for c, h, yaw in zip(self.box_centre, self.box_half, self.box_yaw, strict=True)
+        ]
+        poles = [
+            np.array([cx, cy, top / 2]) + _CORNER_SIGNS * np.array([r, r, top / 2])
+            for (cx, cy), r, top in zip(self.pole_centre, self.pole_radius, self.pole_tops, strict=True)
+        ]
         return np.array(boxes + poles, dtype=float).reshape(-1, 8, 3)
 
 
 _CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-
-
-def _yaw_matrix(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _distance_to_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray, yaw: float) -> np.ndarray:
-    local = (points - centre) @ _yaw_matrix(yaw)
-    outside = np.maximum(np.abs(local) - half, 0.0)
-    return np.linalg.norm(outside, axis=-1)
+# The 12 edges of a bounding box as pairs of corner indices (corner 4 ix + 2 iy + iz of _CORNER_SIGNS).
+_EDGES = np.array([(a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit])
 
 
 def _surface_map(rng: np.random.Generator, cfg: SimConfig, axes_world: np.ndarray, origin: np.ndarray):
@@ -96,6 +119,42 @@ def _surface_map(rng: np.random.Generator, cfg: SimConfig, axes_world: np.ndarra
     return out
 
 
+def _room_obstacles(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator) -> Obstacles:
+    """Room and forest layouts: boxes (room only) and floor-to-ceiling poles anywhere in the room, clear of
+    the path; an obstacle that finds no place in ``placement_attempts`` draws is left out (counted)."""
+    room = np.array([cfg.room_length, cfg.room_width, cfg.room_height])
+    n_boxes = cfg.n_boxes if cfg.layout == "room" else 0
+    n_poles = cfg.n_poles if cfg.layout == "room" else cfg.forest_poles
+
+    def draw_box() -> Box:
+        half = 0.5 * np.array(
+            [
+                rng.uniform(cfg.box_size_min, cfg.box_size_max),
+                rng.uniform(cfg.box_size_min, cfg.box_size_max),
+                rng.uniform(cfg.box_height_min, min(cfg.box_height_max, room[2])),
+            ]
+        )
+        yaw = rng.uniform(0, np.pi / 2)
+        reach = np.hypot(half[0], half[1])
+        xy = rng.uniform(np.minimum(reach, room[:2] / 2), np.maximum(room[:2] - reach, room[:2] / 2))
+        return Box(np.array([xy[0], xy[1], half[2]]), half, yaw)
+
+    def draw_pole() -> Pole:
+        r = rng.uniform(cfg.pole_radius_min, cfg.pole_radius_max)
+        return Pole(rng.uniform(r, room[:2] - r), r, room[2])
+
+    def clear(obstacle: Box | Pole, _kept: list) -> bool:
+        if isinstance(obstacle, Box):
+            gap = distance_to_box(path, obstacle.centre, obstacle.half, obstacle.yaw).min()
+        else:  # floor to ceiling: the horizontal distance to the axis, less the radius
+            gap = np.hypot(*(path[:, :2] - obstacle.xy).T).min() - obstacle.radius
+        return gap >= cfg.obstacle_clearance
+
+    boxes, box_failures = place(n_boxes, cfg.placement_attempts, draw_box, clear)
+    poles, pole_failures = place(n_poles, cfg.placement_attempts, draw_pole, clear)
+    return Obstacles(boxes, poles, box_failures + pole_failures)
+
+
 def build_scene(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator) -> Scene:
     """Random scene of the configured layout whose obstacles keep clear of the camera path.
 
@@ -103,39 +162,13 @@ def build_scene(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator) -> S
         path: (M, 3) world positions the camera visits (dense samples of its trajectory).
     """
     room = np.array([cfg.room_length, cfg.room_width, cfg.room_height])
-    n_boxes = cfg.n_boxes if cfg.layout == "room" else 0
-    n_poles = cfg.n_poles if cfg.layout == "room" else cfg.forest_poles
-    failures = 0
-    box_centre, box_half, box_yaw = [], [], []
-    for _ in range(n_boxes):
-        for _attempt in range(cfg.placement_attempts):
-            half = 0.5 * np.array([
-                rng.uniform(cfg.box_size_min, cfg.box_size_max),
-                rng.uniform(cfg.box_size_min, cfg.box_size_max),
-                rng.uniform(cfg.box_height_min, min(cfg.box_height_max, room[2])),
-            ])
-            yaw = rng.uniform(0, np.pi / 2)
-            reach = np.hypot(half[0], half[1])
-            xy = rng.uniform(np.minimum(reach, room[:2] / 2), np.maximum(room[:2] - reach, room[:2] / 2))
-            centre = np.array([xy[0], xy[1], half[2]])
-            if _distance_to_box(path, centre, half, yaw).min() >= cfg.obstacle_clearance:
-                box_centre.append(centre)
-                box_half.append(half)
-                box_yaw.append(yaw)
-                break
-        else:
-            failures += 1
-    pole_centre, pole_radius = [], []
-    for _ in range(n_poles):
-        for _attempt in range(cfg.placement_attempts):
-            r = rng.uniform(cfg.pole_radius_min, cfg.pole_radius_max)
-            xy = rng.uniform(r, room[:2] - r)
-            if np.hypot(*(path[:, :2] - xy).T).min() - r >= cfg.obstacle_clearance:
-                pole_centre.append(xy)
-                pole_radius.append(r)
-                break
-        else:
-            failures += 1
+    if cfg.layout == "flight":
+        obstacles = flight.flight_obstacles(cfg, path, rng)
+    elif cfg.layout == "street":
+        obstacles = street.street_obstacles(cfg, path, rng)
+    else:
+        obstacles = _room_obstacles(cfg, path, rng)
+    boxes, poles = obstacles.boxes, obstacles.poles
 
     maps, normals = [], []
     eye = np.eye(3)
@@ -144,35 +177,47 @@ def build_scene(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator) -> S
         for _side in range(2):
             maps.append(_surface_map(rng, cfg, eye[others], np.zeros(3)))
             normals.append(eye[axis])
-    for centre, yaw in zip(box_centre, box_yaw, strict=True):
-        rot = _yaw_matrix(yaw)
+    for box in boxes:
+        rot = yaw_matrix(box.yaw)
         for axis in range(3):
             others = [a for a in range(3) if a != axis]
             for _side in range(2):
-                maps.append(_surface_map(rng, cfg, rot[:, others].T, centre))
+                maps.append(_surface_map(rng, cfg, rot[:, others].T, box.centre))
                 normals.append(rot[:, axis])
-    pole_map = np.array([
-        [rng.uniform(0, 2 * np.pi), r / cfg.texel, rng.uniform(0, cfg.texture_size),
-         rng.uniform(0, cfg.texture_size)]
-        for r in pole_radius
-    ]).reshape(-1, 4)
-    n_surfaces = len(maps) + len(pole_radius)
-    table = np.zeros((n_surfaces, 12))
+    pole_map = np.array(
+        [
+            [
+                rng.uniform(0, 2 * np.pi),
+                pole.radius / cfg.texel,
+                rng.uniform(0, cfg.texture_size),
+                rng.uniform(0, cfg.texture_size),
+            ]
+            for pole in poles
+        ]
+    ).reshape(-1, 4)
+    n_surfaces = len(maps) + len(poles)
+    table = np.zeros((n_surfaces, 13))
     table[: len(maps), 0:4] = np.array(maps)[:, 0]
     table[: len(maps), 4:8] = np.array(maps)[:, 1]
     table[: len(maps), 8:11] = np.array(normals)
     table[:, 11] = rng.uniform(cfg.albedo_min, cfg.albedo_max, size=n_surfaces)
+    table[:, 12] = 1.0
+    untextured = [CEILING] if cfg.layout == "street" else []
+    table[untextured, 11] = cfg.albedo_max  # an untextured sky is as bright as the brightest surface
+    table[untextured, 12] = 0.0
+    tops = np.array([pole.top for pole in poles])
     return Scene(
         room=room,
-        box_centre=np.array(box_centre).reshape(-1, 3),
-        box_half=np.array(box_half).reshape(-1, 3),
-        box_yaw=np.array(box_yaw),
-        pole_centre=np.array(pole_centre).reshape(-1, 2),
-        pole_radius=np.array(pole_radius),
+        box_centre=np.array([box.centre for box in boxes]).reshape(-1, 3),
+        box_half=np.array([box.half for box in boxes]).reshape(-1, 3),
+        box_yaw=np.array([box.yaw for box in boxes]),
+        pole_centre=np.array([pole.xy for pole in poles]).reshape(-1, 2),
+        pole_radius=np.array([pole.radius for pole in poles]),
         surface_table=table.astype(np.float32),
         pole_map=pole_map,
         texel=cfg.texel,
-        n_placement_failures=failures,
+        n_placement_failures=obstacles.n_failures,
+        pole_top=None if np.all(tops >= room[2]) else tops,
     )
 
 
@@ -194,30 +239,30 @@ class Hit:
 def _screen_rectangles(scene: Scene, rotation: np.ndarray, origin: np.ndarray, grid: RayGrid) -> list:
     """Per obstacle, the (r0, r1, c0, c1) grid slice its bounding box can cover, or None if not visible.
 
-    An obstacle whose bounding box lies partly behind the camera plane gets the whole grid (conservative).
+    A bounding box crossing the plane z = _NEAR (e.g. a building beside the camera) is clipped to its part
+    in front: the slice bounds the projections of its corners in front and of the points where its edges
+    cross that plane.
     """
     n = scene.corners.shape[0]
     if n == 0:
         return []
     cam = (scene.corners - origin) @ rotation  # (n, 8, 3) camera-frame corners
     z = cam[..., 2]
-    front = z > _NEAR
-    all_front = front.all(1)
-    zs = np.where(front, z, 1.0)
-    X, Y = cam[..., 0] / zs, cam[..., 1] / zs
+    start, end = cam[:, _EDGES[:, 0]], cam[:, _EDGES[:, 1]]  # (n, 12, 3) edge end points
+    crossing = (start[..., 2] > _NEAR) != (end[..., 2] > _NEAR)
+    length_z = np.where(crossing, end[..., 2] - start[..., 2], 1.0)
+    cut = start + (np.where(crossing, _NEAR - start[..., 2], 0.0) / length_z)[..., None] * (end - start)
+    points = np.concatenate([cam, cut], axis=1)  # (n, 20, 3)
+    valid = np.concatenate([z > _NEAR, crossing], axis=1)
+    zs = np.where(valid, points[..., 2], 1.0)
+    X, Y = points[..., 0] / zs, points[..., 1] / zs
     rows, cols = grid.shape
-    c0 = np.maximum(np.searchsorted(grid.X, X.min(1)) - 1, 0)
-    c1 = np.minimum(np.searchsorted(grid.X, X.max(1)) + 1, cols)
-    r0 = np.maximum(np.searchsorted(grid.Y, Y.min(1)) - 1, 0)
-    r1 = np.minimum(np.searchsorted(grid.Y, Y.max(1)) + 1, rows)
-    out = []
-    for i in range(n):
-        if all_front[i]:
-            empty = r1[i] <= r0[i] or c1[i] <= c0[i]
-            out.append(None if empty else (int(r0[i]), int(r1[i]), int(c0[i]), int(c1[i])))
-        else:
-            out.append((0, rows, 0, cols) if front[i].any() else None)
-    return out
+    c0 = np.maximum(np.searchsorted(grid.X, np.where(valid, X, np.inf).min(1)) - 1, 0)
+    c1 = np.minimum(np.searchsorted(grid.X, np.where(valid, X, -np.inf).max(1)) + 1, cols)
+    r0 = np.maximum(np.searchsorted(grid.Y, np.where(valid, Y, np.inf).min(1)) - 1, 0)
+    r1 = np.minimum(np.searchsorted(grid.Y, np.where(valid, Y, -np.inf).max(1)) + 1, rows)
+    seen = valid.any(1) & (r1 > r0) & (c1 > c0)
+    return [(int(r0[i]), int(r1[i]), int(c0[i]), int(c1[i])) if seen[i] else None for i in range(n)]
 
 
 def cast_rays(scene: Scene, rotation: np.ndarray, origin: np.ndarray, grid: RayGrid) -> Hit:
@@ -306,6 +351,10 @@ def _cast_pole(scene: Scene, p: int, o, dx, dy, dz, depth, surface, rect) -> Non
     disc = half_b * half_b - a * cc
     t = (-half_b - np.sqrt(np.maximum(disc, 0))) / a
     hit = (disc >= 0) & (t > 0) & (t < depth[sl])
+    top = scene.pole_tops[p]
+    if top < scene.room[2]:
+        # Seen from below its top, a ray whose entry point lies above the top misses the pole.
+        hit &= o[2] + t * dz[sl] <= np.float32(top)
     if not hit.any():
         return
     np.copyto(depth[sl], t, where=hit)
@@ -320,7 +369,8 @@ def surface_coordinates(scene: Scene, hit: Hit, origin: np.ndarray, focal: float
         footprint: width [m] of the sample's footprint across the ray at the hit (the caller divides by
             the clamped |cos(incidence)| to get its major axis on the surface);
         cos_incidence: |cos| of the angle between ray and surface normal;
-        albedo: albedo of the hit surface.
+        albedo: albedo of the hit surface;
+        contrast: texture contrast of the hit surface (1, or 0 where untextured).
     """
     t = hit.depth
     o = origin.astype(np.float32)
@@ -349,4 +399,4 @@ def surface_coordinates(scene: Scene, hit: Hit, origin: np.ndarray, focal: float
     cos /= ray_norm
     # A pixel (1 / supersample of it per sample) subtends ray_norm / focal per unit of ray parameter.
     footprint = t * ray_norm * np.float32(1.0 / (focal * grid.supersample))
-    return s, tt, footprint, cos, col[11].take(sid)
+    return s, tt, footprint, cos, col[11].take(sid), col[12].take(sid)

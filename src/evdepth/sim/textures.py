@@ -30,7 +30,7 @@ def noise_texture(
     # Cosine ramps over one octave: 0 below k_lo / 2 and above 2 k_hi, 1 inside [k_lo, k_hi].
     low = np.clip(log_k - np.log2(1.0 / max_wavelength) + 1, 0, 1)
     high = np.clip(np.log2(1.0 / min_wavelength) + 1 - log_k, 0, 1)
-    envelope = np.sin(0.5 * np.pi * low) ** 2 * np.sin(0.5 * np.pi * high) ** 2 * k ** -beta
+    envelope = np.sin(0.5 * np.pi * low) ** 2 * np.sin(0.5 * np.pi * high) ** 2 * k**-beta
     envelope[0, 0] = 0.0
     # The spectrum of white Gaussian noise is white complex Gaussian noise: draw it directly.
     spectrum = rng.standard_normal(k.shape) + 1j * rng.standard_normal(k.shape)
@@ -74,7 +74,12 @@ def stripes_texture(n: int, texel: float, period: float, edge: float) -> np.ndar
 
 
 def blobs_texture(
-    n: int, texel: float, density: float, radius_min: float, radius_max: float, edge: float,
+    n: int,
+    texel: float,
+    density: float,
+    radius_min: float,
+    radius_max: float,
+    edge: float,
     rng: np.random.Generator,
 ) -> np.ndarray:
     """Sparse discs of random radius and brightness on a uniform mid-grey background (tileable).
@@ -103,15 +108,17 @@ def make_texture(family: str, cfg, rng: np.random.Generator) -> np.ndarray:
     """The (N, N) texture of a family, with parameters from a :class:`~evdepth.sim.config.SimConfig`."""
     n, texel = cfg.texture_size, cfg.texel
     if family == "noise":
-        return noise_texture(n, texel, cfg.noise_beta, cfg.noise_min_wavelength, cfg.noise_max_wavelength,
-                             rng)
+        return noise_texture(
+            n, texel, cfg.noise_beta, cfg.noise_min_wavelength, cfg.noise_max_wavelength, rng
+        )
     if family == "checker":
         return checker_texture(n, texel, cfg.checker_size, cfg.edge_width)
     if family == "stripes":
         return stripes_texture(n, texel, cfg.stripe_period, cfg.edge_width)
     if family == "blobs":
-        return blobs_texture(n, texel, cfg.blob_density, cfg.blob_radius_min, cfg.blob_radius_max,
-                             cfg.edge_width, rng)
+        return blobs_texture(
+            n, texel, cfg.blob_density, cfg.blob_radius_min, cfg.blob_radius_max, cfg.edge_width, rng
+        )
     raise ValueError(f"unknown texture family {family!r}; expected one of {TEXTURE_FAMILIES}")
 
 

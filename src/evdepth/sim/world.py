@@ -37,8 +37,16 @@ def build_world(cfg: SimConfig, *, height: int, width: int, duration: float, see
     return Renderer(scene, texture, K, height, width, cfg), trajectory, K, rng
 
 
-def simulate_sequence(cfg: SimConfig, *, height: int, width: int, duration: float,
-                      bin_duration: float, bin_cap: int | None, seed: int) -> Sequence:
+def simulate_sequence(
+    cfg: SimConfig,
+    *,
+    height: int,
+    width: int,
+    duration: float,
+    bin_duration: float,
+    bin_cap: int | None,
+    seed: int,
+) -> Sequence:
     """Simulate events over [0, duration) and the exact ground truth at the resulting bin edges.
 
     Args:
