@@ -3,6 +3,7 @@ _target_: evdepth.model.DepthPoseNet
 in_channels: 2              # (negative, positive) event count frame
 depth_scale: 1.0            # depth = depth_scale * softplus(head), scene units
 pose_scale: 0.01            # pose = pose_scale * head, (axis-angle [rad], translation [scene units])
+min_depth: 0.1              # depth floor [scene units] of the warp-out guard (docs/design.md §4.1; 0: the paper's)
 encoder_channels: [16, 32, 64]
 hidden_channels: 64         # ConvGRU state at 1/8 resolution
 head_channels: 64

@@ -1,4 +1,4 @@
-"""The loss of one loss window: ``L_CM + λ·L_geo``, and its RSAT (docs/design.md §4, §5).
+"""The loss of one loss window: ``L_CM + λ·L_geo (+ μ·L_guard)``, and its RSAT (docs/design.md §4, §5).
 
 For a window of T bins the network gave, per bin k, a depth map ``depths[:, k]`` (at edge k + 1) and a
 pose ``poses[:, k]`` (edge k + 1 -> edge k). They become T flow maps (``flow_from_depth_pose``), the
@@ -7,6 +7,14 @@ window's events are warped through them to the T + 1 bin edges and splatted by t
 consistency term (Bian et al. 2019) ties consecutive depth maps of the window together. Training
 (:func:`window_loss`) and held-out evaluation (:func:`window_flows`, :func:`window_cm`, :func:`window_rsat`)
 compose the same functions.
+
+The warp-out guard (docs/design.md §4.1): DESIGN §4's loss masks every event that leaves the image, so
+the state where *every* event leaves scores 0, the loss's global minimum, with no gradient back out of it.
+A high learning rate reaches it within a few steps (depth -> 0, flows of tens of pixels per bin). The guard
+is a penalty on motion beyond physical bounds (:func:`motion_bound_penalty`, weight μ = ``guard_weight``; 0
+gives the paper's loss), which, together with the network's depth floor (``DepthPoseNet(min_depth=...)``:
+without it the Softplus saturates at depth 0, where no gradient reaches the depth head), keeps training out
+of that state (measured: docs/design.md §4.1).
 """
 
 from __future__ import annotations
@@ -24,6 +32,9 @@ from evdepth.loss.cm import cm_loss, rsat
 
 #: λ of docs/design.md §4: the weight of the geometric consistency term.
 DEFAULT_GEO_WEIGHT = 0.05
+#: Default bounds of the warp-out guard per bin: rotation [rad] and translation [share of the depth].
+DEFAULT_GUARD_ROTATION = 0.1
+DEFAULT_GUARD_TRANSLATION = 0.25
 
 
 @dataclass
@@ -31,9 +42,10 @@ class WindowLoss:
     """The loss terms of B loss windows.
 
     Attributes:
-        total: scalar ``cm + geo_weight * geo`` (differentiable w.r.t. depths and poses).
+        total: scalar ``cm + geo_weight * geo + guard_weight * guard`` (differentiable w.r.t. depths, poses).
         cm: scalar CM loss (mean over windows and references of docs/design.md §4's ``L[b, r]``).
         geo: scalar geometric consistency loss (0 when ``geo_weight`` is 0 or T < 2).
+        guard: scalar warp-out guard penalty (:func:`motion_bound_penalty`; 0 when ``guard_weight`` is 0).
         flows: (B, T, 2, H, W) flow maps [px/bin] the events were warped through.
         iwe, iwt: (B, 2, T+1, H, W) images of warped events / timestamps.
     """
@@ -41,6 +53,7 @@ class WindowLoss:
     total: Tensor
     cm: Tensor
     geo: Tensor
+    guard: Tensor
     flows: Tensor
     iwe: Tensor
     iwt: Tensor
@@ -67,8 +80,11 @@ def window_loss(
     *,
     base: int = 5,
     geo_weight: float = DEFAULT_GEO_WEIGHT,
+    guard_weight: float = 0.0,
+    guard_rotation: float = DEFAULT_GUARD_ROTATION,
+    guard_translation: float = DEFAULT_GUARD_TRANSLATION,
 ) -> WindowLoss:
-    """``L_CM + geo_weight · L_geo`` over B windows of T bins.
+    """``L_CM + geo_weight · L_geo + guard_weight · L_guard`` over B windows of T bins.
 
     Args:
         depths: (B, T, 1, H, W) predicted depth per bin (at its end edge), > 0.
@@ -78,6 +94,8 @@ def window_loss(
         backend: CM warp-and-splat backend.
         base: half-width in bins of the references an event contributes to (docs/design.md §3.5).
         geo_weight: λ, the weight of the geometric consistency term (0 disables it).
+        guard_weight: μ, the weight of the warp-out guard (0: the paper's loss, docs/design.md §4).
+        guard_rotation, guard_translation: the guard's bounds, see :func:`motion_bound_penalty`.
     """
     if (events.B, events.T) != tuple(depths.shape[:2]):
         raise input_error(
@@ -93,7 +111,37 @@ def window_loss(
         geo = window_geometric_consistency(depths, poses, K.to(depths.dtype)).loss
     else:
         geo = depths.new_zeros(())
-    return WindowLoss(total=cm + geo_weight * geo, cm=cm, geo=geo, flows=flows, iwe=iwe, iwt=iwt)
+    if guard_weight:
+        guard = motion_bound_penalty(depths, poses, guard_rotation, guard_translation)
+    else:
+        guard = depths.new_zeros(())
+    total = cm + geo_weight * geo + guard_weight * guard
+    return WindowLoss(total=total, cm=cm, geo=geo, guard=guard, flows=flows, iwe=iwe, iwt=iwt)
+
+
+def motion_bound_penalty(
+    depths: Tensor,
+    poses: Tensor,
+    max_rotation: float = DEFAULT_GUARD_ROTATION,
+    max_translation: float = DEFAULT_GUARD_TRANSLATION,
+) -> Tensor:
+    """The warp-out guard's penalty on motion beyond physical bounds per bin (docs/design.md §4.1).
+
+    ``relu(|ω| / max_rotation - 1)²`` per bin plus ``relu(|t| / D / max_translation - 1)²`` per pixel, each
+    averaged: 0 while every bin rotates less than ``max_rotation`` and translates less than
+    ``max_translation`` of each pixel's depth, growing with the motion of a collapse. Both terms act on the
+    network's outputs directly, so their gradient also exists where the flow's does not (points turned
+    behind the camera, all events warped out).
+
+    Args:
+        depths: (B, T, 1, H, W) predicted depth per bin (scene units, > 0).
+        poses: (B, T, 6) predicted relative pose per bin (ω [rad], t [scene units]).
+        max_rotation: rotation bound [rad per bin].
+        max_translation: translation bound [share of the depth per bin].
+    """
+    rotation = torch.linalg.vector_norm(poses[..., :3], dim=-1) / max_rotation
+    translation = torch.linalg.vector_norm(poses[..., 3:], dim=-1)[..., None, None, None] / depths
+    return (rotation - 1).relu().square().mean() + (translation / max_translation - 1).relu().square().mean()
 
 
 def warp_window(flows: Tensor, events: EventBatch, backend: CMBackend, base: int) -> tuple[Tensor, Tensor]:
@@ -104,6 +152,22 @@ def warp_window(flows: Tensor, events: EventBatch, backend: CMBackend, base: int
 def window_cm(flows: Tensor, events: EventBatch, backend: CMBackend, base: int) -> Tensor:
     """The scalar CM loss of the window's events under ``flows`` (B, T, 2, H, W) [px/bin]."""
     return cm_loss(*warp_window(flows, events, backend, base))
+
+
+@torch.no_grad()
+def kept_fraction(iwe: Tensor, events: EventBatch, base: int) -> Tensor:
+    """Per window (B,), the share of the events' contributions that stayed inside the image.
+
+    An event of bin i contributes one unit of splat weight to each reference r with
+    ``i - base + 1 <= r <= i + base`` (0 <= r <= T) unless it is masked (docs/design.md §3.4); the share is
+    the IWE's total mass over the mass of all contributions. 1: no event left the image; 0: the warp-out
+    collapse (docs/design.md §4.1).
+    """
+    T = events.T
+    refs = (events.bin + base).clamp(max=T) - (events.bin - base + 1).clamp(min=0) + 1
+    expected = torch.zeros(events.B, dtype=iwe.dtype, device=iwe.device)
+    expected.index_add_(0, events.batch, refs.to(iwe.dtype))
+    return iwe.sum(dim=(1, 2, 3, 4)) / expected.clamp(min=1)
 
 
 @torch.no_grad()

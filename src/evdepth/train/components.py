@@ -15,9 +15,18 @@ from evdepth.train.recurrent import LearningConfig
 
 
 def learning_config(schedule_cfg: DictConfig, **overrides: object) -> LearningConfig:
-    """:class:`LearningConfig` from a ``schedule`` config (``overrides`` replace its keys)."""
-    values = {k: schedule_cfg.get(k) for k in ("lr", "grad_clip", "geo_weight", "window", "base")} | overrides
-    return LearningConfig(**values)
+    """:class:`LearningConfig` from a ``schedule`` config (``overrides`` replace its keys).
+
+    The warp-out guard comes from the ``guard`` sub-config (``weight``, ``max_rotation``,
+    ``max_translation``; absent: off, the paper's loss).
+    """
+    values = {k: schedule_cfg.get(k) for k in ("lr", "grad_clip", "geo_weight", "window", "base")}
+    guard = schedule_cfg.get("guard") or {}
+    values["guard_weight"] = guard.get("weight", 0.0)
+    for key in ("rotation", "translation"):
+        if guard.get(f"max_{key}") is not None:
+            values[f"guard_{key}"] = guard.get(f"max_{key}")
+    return LearningConfig(**(values | overrides))
 
 
 def dataset_files(

@@ -21,10 +21,15 @@ import torch
 from torch import Tensor, nn
 
 from evdepth.backends import CMBackend
-from evdepth.checks import check_int, check_number
+from evdepth.checks import check_int, check_number, check_positive
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
-from evdepth.loss.window import WindowLoss, window_loss
+from evdepth.loss.window import (
+    DEFAULT_GUARD_ROTATION,
+    DEFAULT_GUARD_TRANSLATION,
+    WindowLoss,
+    window_loss,
+)
 from evdepth.viz import depth_rgb, events_rgb
 
 
@@ -38,6 +43,9 @@ class LearningConfig:
         geo_weight: λ of ``L_CM + λ·L_geo``.
         window: T, bins per loss window (one learning step per window).
         base: half-width in bins of the CM references an event contributes to.
+        guard_weight: μ of the warp-out guard (``schedule.guard.weight``; 0: the paper's loss).
+        guard_rotation, guard_translation: the guard's bounds per bin (``schedule.guard.max_rotation`` [rad],
+            ``schedule.guard.max_translation`` [share of the depth], :func:`motion_bound_penalty`).
     """
 
     lr: float = 1e-4
@@ -45,11 +53,17 @@ class LearningConfig:
     geo_weight: float = 0.05
     window: int = 10
     base: int = 5
+    guard_weight: float = 0.0
+    guard_rotation: float = DEFAULT_GUARD_ROTATION
+    guard_translation: float = DEFAULT_GUARD_TRANSLATION
 
     def __post_init__(self) -> None:
         check_number("schedule.lr", "lr", self.lr, low=0)
         check_number("schedule.grad_clip", "grad_clip", self.grad_clip, low=0, allow_none=True)
         check_number("schedule.geo_weight", "geo_weight", self.geo_weight, low=0)
+        check_number("schedule.guard.weight", "weight", self.guard_weight, low=0)
+        check_positive("schedule.guard.max_rotation", "max_rotation", self.guard_rotation)
+        check_positive("schedule.guard.max_translation", "max_translation", self.guard_translation)
         for name in ("window", "base"):
             check_int(f"schedule.{name}", name, getattr(self, name), low=1)
 
@@ -102,6 +116,9 @@ class RecurrentSchedule(L.LightningModule):
             self.backend,
             base=self.learning.base,
             geo_weight=self.learning.geo_weight,
+            guard_weight=self.learning.guard_weight,
+            guard_rotation=self.learning.guard_rotation,
+            guard_translation=self.learning.guard_translation,
         )
 
     def learning_step(self, loss: Tensor, outputs: Sequence[Tensor] = ()) -> bool:
