@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from evdepth.checks import check_int
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
 
@@ -88,15 +89,13 @@ def synthetic_cm_inputs(
         ("width", width, 2),
         ("flow_grid", flow_grid, 2),
     ):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise input_error(source, name, f"an integer >= {low}", repr(value))
+        check_int(source, name, value, low=low)
     if not 0.0 <= padding_fraction < 1.0:
         raise input_error(source, "padding_fraction", "a fraction in [0, 1)", padding_fraction)
     if not (math.isfinite(max_flow) and max_flow >= 0.0):
         raise input_error(source, "max_flow", "a finite value >= 0 (px/bin)", max_flow)
     base = num_bins if base is None else base
-    if isinstance(base, bool) or not isinstance(base, int) or base < 1:
-        raise input_error(source, "base", "an integer >= 1 or null (= T)", repr(base))
+    check_int(source, "base", base, low=1, expected="an integer >= 1 or null (= T)")
 
     gen = torch.Generator().manual_seed(seed)
     groups = batch_size * num_bins

@@ -33,6 +33,7 @@ from evdepth.bench.phases import phases_for
 from evdepth.bench.pipeline import learning_step_memory, learning_step_parts, time_learning_steps
 from evdepth.bench.records import Measurement
 from evdepth.bench.timing import synchronizer, time_phase
+from evdepth.checks import check_int
 from evdepth.errors import input_error
 
 STUDIES: tuple[str, ...] = ("cm", "pipeline")
@@ -91,8 +92,7 @@ def plan_cases(config: StudyConfig) -> tuple[list[BenchCase], list[tuple[BenchCa
     _check_names(pipe.backend, BACKEND_NAMES, "pipeline.backend")
     _check_names(pipe.device, DEVICES, "pipeline.device")
     for n in (*cm.events_per_bin, *pipe.events_per_bin):
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise input_error("bench", "events_per_bin", "integers >= 1", repr(n))
+        check_int("bench", "events_per_bin", n, low=1, expected="integers >= 1")
     no_cuda = cuda_unavailable_reason()
     planned: list[BenchCase] = []
     skipped: list[tuple[BenchCase, str]] = []
@@ -122,9 +122,7 @@ def plan_cases(config: StudyConfig) -> tuple[list[BenchCase], list[tuple[BenchCa
 
 def _threads(config: StudyConfig) -> int:
     threads = available_cpus() if config.threads is None else config.threads
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise input_error("bench", "threads", "an integer >= 1 or null (all CPUs)", repr(config.threads))
-    return threads
+    return check_int("bench", "threads", threads, low=1, expected="an integer >= 1 or null (all CPUs)")
 
 
 def _row(

@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from evdepth.checks import check_int
+
 
 @dataclass(frozen=True)
 class TimingStats:
@@ -148,10 +150,7 @@ def time_call(
     after it (on the current stream; the device is synchronised before reading them), elsewhere
     ``time.perf_counter``; the CPU time is the process's (``time.process_time``) in both cases.
     """
-    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
-        from evdepth.errors import input_error
-
-        raise input_error("time_call", "repeats", "an integer >= 1", repr(repeats))
+    check_int("time_call", "repeats", repeats, low=1)
     device = torch.device(device)
     for _ in range(warmup):
         fn()

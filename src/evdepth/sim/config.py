@@ -8,9 +8,9 @@ long street along x whose ceiling is an untextured sky (street layouts).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 
+from evdepth.checks import check_int, check_number
 from evdepth.errors import input_error
 
 # Scene family -> (texture family, obstacle layout). Families are the *domains* of transfer experiments.
@@ -146,12 +146,9 @@ class SimConfig:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.type in ("float", float):
-                if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                    raise input_error(_SOURCE, f.name, "a finite number", repr(value))
-                setattr(self, f.name, float(value))
+                setattr(self, f.name, check_number(_SOURCE, f.name, value))
             elif f.type in ("int", int):
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise input_error(_SOURCE, f.name, "an integer", repr(value))
+                check_int(_SOURCE, f.name, value)
             elif f.type in ("bool", bool) and not isinstance(value, bool):
                 raise input_error(_SOURCE, f.name, "true or false", repr(value))
         positive = (
