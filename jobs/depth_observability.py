@@ -107,6 +107,7 @@ def measure(dataset_cfg, cache_root: str, num_workers: int, args: argparse.Names
     """One row per base and window of ``args.sequences`` sequences of ``args.split`` of one dataset."""
     from evdepth.backends import get_backend
     from evdepth.data.cache import ensure_dataset
+    from evdepth.data.clips import read_clip
     from evdepth.data.format import SequenceFile
     from evdepth.eval.metrics import constant_depth_baseline
     from evdepth.events.batch import collate_events
@@ -118,18 +119,21 @@ def measure(dataset_cfg, cache_root: str, num_workers: int, args: argparse.Names
     for path in files:
         with SequenceFile(path) as sf:
             for start in range(0, sf.n_bins - args.window + 1, args.window):
-                stop = start + args.window
-                gt = sf.read_gt(start, stop)
-                events = collate_events(
-                    [sf.read_bins(start, stop)],
-                    dtype=torch.float64,
+                clip = read_clip(
+                    sf,
+                    start,
+                    start + args.window,
+                    gt_fields=("depth", "rel_pose", "flow"),
                     min_events=dataset_cfg.min_events_per_bin,
+                )
+                events = collate_events(
+                    [clip.events], dtype=torch.float64, min_events=dataset_cfg.min_events_per_bin
                 )
                 if len(events) == 0:
                     continue
-                flows = window_flows(gt["depth"], gt["rel_pose"], sf.K, gt.get("flow"))
+                flows = window_flows(clip.depth, clip.rel_pose, sf.K, clip.flow)
                 abs_rel = np.mean(
-                    [constant_depth_baseline(d.astype(np.float64))["abs_rel"] for d in gt["depth"][1:]]
+                    [constant_depth_baseline(d.astype(np.float64))["abs_rel"] for d in clip.depth[1:]]
                 )
                 common = {
                     "file": str(path),
