@@ -1,10 +1,10 @@
 """Transfer study: pretrain offline on domain A, then online on domain B — PT vs PT+OL vs TFS.
 
 Runs ``evdepth-train schedule=pretrain_online`` (one MLflow parent run; child runs pretrain, PT, PT+OL,
-TFS) and copies the comparison plot (held-out AbsRel and RSAT vs learning steps) and the curves' CSV
-to --out.
+TFS) and copies the comparison plot (held-out AbsRel ratio to constant depth, MAE and RSAT of periodic
+checkpoints vs learning steps: the paper's Figure 5, right) and the curves' CSV to --out.
 
-    python jobs/transfer_study.py --out outputs/transfer        # forest drone: noise -> blob textures
+    python jobs/transfer_study.py --out outputs/transfer        # street: noise -> blob textures
     python jobs/transfer_study.py --source synthetic --target synthetic_checker --minutes 8 --windows 400
 """
 
@@ -23,12 +23,12 @@ from evdepth.atomic import write_csv_rows
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("outputs/transfer"))
-    ap.add_argument("--source", default="synthetic_drone", help="dataset option of domain A (pretraining)")
-    ap.add_argument("--target", default="synthetic_drone_blobs", help="dataset option of domain B (stream)")
+    ap.add_argument("--source", default="synthetic_street", help="dataset option of domain A (pretraining)")
+    ap.add_argument("--target", default="synthetic_street_blobs", help="dataset option of domain B (stream)")
     ap.add_argument("--minutes", type=int, default=6, help="offline pretraining budget")
     ap.add_argument("--stream-sequences", type=int, default=6)
     ap.add_argument("--every", type=int, default=20, help="windows between held-out evaluations")
-    ap.add_argument("--windows", type=int, default=None, help="stop the stream after this many windows")
+    ap.add_argument("--windows", type=int, default=300, help="learning steps (windows) of each online variant")
     ap.add_argument("overrides", nargs="*", help="further evdepth-train overrides")
     args = ap.parse_args()
     run_dir = args.out.resolve() / "run"
@@ -47,7 +47,7 @@ def main() -> None:
         f"schedule.stream.sequences={args.stream_sequences}",
         f"schedule.stream_dataset.splits.train={args.stream_sequences}",
         f"schedule.heldout.every={args.every}",
-        f"schedule.stream.max_windows={'null' if args.windows is None else args.windows}",
+        f"schedule.stream.max_windows={args.windows}",
         "logger.experiment_name=transfer_study",
         f"hydra.run.dir={run_dir}",
         *args.overrides,
