@@ -28,7 +28,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=int, default=6, help="offline pretraining budget")
     ap.add_argument("--stream-sequences", type=int, default=6)
     ap.add_argument("--every", type=int, default=20, help="windows between held-out evaluations")
-    ap.add_argument("--windows", type=int, default=300, help="learning steps (windows) of each online variant")
+    ap.add_argument("--windows", type=int, default=300, help="learning steps of each online variant")
     ap.add_argument("overrides", nargs="*", help="further evdepth-train overrides")
     args = ap.parse_args()
     run_dir = args.out.resolve() / "run"
