@@ -18,6 +18,10 @@ from evdepth.errors import input_error
 MOTION_MODELS: tuple[str, ...] = ("iterative", "linear")
 
 _SOURCE = "warp_splat"
+#: The floating dtypes every backend computes in. float16 / bfloat16 are refused alike by all: their 3-4
+#: significant digits cannot hold sub-pixel warped positions or the summed IWE counts (naive and batched
+#: returned NaN, the kernel refused).
+SUPPORTED_DTYPES: tuple[torch.dtype, ...] = (torch.float32, torch.float64)
 
 
 @dataclass(frozen=True)
@@ -70,12 +74,12 @@ def validate_cm_inputs(
 ) -> CMShape:
     """Check the arguments of ``warp_splat`` against docs/design.md §3 and return the call's sizes.
 
-    Expected: ``flows`` (B, T, 2, H, W) floating, B, T >= 1, H, W >= 2; ``xy`` (N, 2), ``z`` (N,) and
-    ``p`` (N,) of the same floating dtype and device as ``flows``; ``bin`` and ``batch`` (N,) int64 on that
-    device; ``batch`` in [0, B), ``bin`` in [0, T), ``z`` in [bin, bin + 1], ``xy`` finite, ``p`` nonzero (its
-    sign is the polarity); ``base`` an integer >= 1. N may be 0. ``check_values=False`` checks types, shapes,
-    dtypes and devices only (for a backend that checks the per-event values its own, faster way and calls this
-    function again, in full, to report a bad value).
+    Expected: ``flows`` (B, T, 2, H, W) float32 or float64 (:data:`SUPPORTED_DTYPES`), B, T >= 1,
+    H, W >= 2; ``xy`` (N, 2), ``z`` (N,) and ``p`` (N,) of the same dtype and device as ``flows``; ``bin``
+    and ``batch`` (N,) int64 on that device; ``batch`` in [0, B), ``bin`` in [0, T), ``z`` in
+    [bin, bin + 1], ``xy`` finite, ``p`` nonzero (its sign is the polarity); ``base`` an integer >= 1. N may
+    be 0. ``check_values=False`` checks types, shapes, dtypes and devices only (for a backend that checks
+    the per-event values its own, faster way and calls this function again, in full, to report a bad value).
     """
     for name, value in (("xy", xy), ("z", z), ("bin", bin), ("p", p), ("batch", batch), ("flows", flows)):
         if not isinstance(value, torch.Tensor):
@@ -84,6 +88,9 @@ def validate_cm_inputs(
         raise input_error(source, "flows", "shape (B, T, 2, H, W)", tuple(flows.shape))
     if not flows.is_floating_point():
         raise input_error(source, "flows", "a floating dtype", flows.dtype)
+    if flows.dtype not in SUPPORTED_DTYPES:
+        expected = "dtype float32 or float64 (half precision is not supported: cast to float32)"
+        raise input_error(source, "flows", expected, flows.dtype)
     num_windows, num_bins, _, height, width = (int(s) for s in flows.shape)
     if num_windows < 1 or num_bins < 1 or height < 2 or width < 2:
         raise input_error(source, "flows", "B >= 1, T >= 1, H >= 2, W >= 2", tuple(flows.shape))

@@ -19,6 +19,14 @@ preview:
   scale: 2            # PNG enlargement factor (nearest neighbour)
 
 hydra:
+  # One folder per run (the preview): two started in the same second differ by the suffix.
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${evdepth.run_suffix:}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${evdepth.run_suffix:}
+  callbacks:
+    output_dir:
+      _target_: evdepth.apps.cli.OutputDirCheck
   help:
     app_name: evdepth-data
     header: |

@@ -41,3 +41,13 @@ images:
   max_windows: 4      # at most this many windows in all
   scale: 2            # PNG enlargement (nearest neighbour)
 progress: true
+
+hydra:
+  # One folder per evaluation (eval.json, images): two started in the same second differ by the suffix.
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${evdepth.run_suffix:}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${evdepth.run_suffix:}
+  callbacks:
+    output_dir:
+      _target_: evdepth.apps.cli.OutputDirCheck

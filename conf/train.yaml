@@ -5,8 +5,8 @@
 #   evdepth-train experiment=main                   # the main job (train, then evaluate on held-out sequences)
 #   evdepth-train schedule=online                   # online learning on a stream
 #   evdepth-train -m schedule.geo_weight=0,0.05 hydra/launcher=local_joblib   # a sweep (parent + child runs)
-#   evdepth-train resume=outputs/<date>/<time>      # resume a killed run into the same MLflow run
-#   evdepth-train schedule=online resume=outputs/<date>/<time>   # online: the stream goes on at the next window
+#   evdepth-train resume=outputs/<date>/<time>_<id>   # resume a killed run into the same MLflow run
+#   evdepth-train schedule=online resume=outputs/<date>/<time>_<id>   # online: the stream goes on at the next window
 defaults:
   - dataset: synthetic
   - model: depth_pose_net
@@ -24,9 +24,14 @@ seed: 0
 # torch CPU threads (intra-op); null keeps torch's default.
 threads: null
 # Resume: a run folder (outputs/...), its checkpoints/ folder or a checkpoint file; null starts anew.
-# Pass the killed run's schedule and overrides again (a mismatch is an error naming it). Online runs go on
-# at the next window of their stream; pretrain_online keeps its finished stages and resumes the one killed.
+# Pass the killed run's schedule and overrides again: every other changed key is an error naming it
+# (where things are read and written, logging, checkpoint intervals, evaluation and the step / epoch
+# limits may change). Online runs go on at the next window of their stream; pretrain_online keeps its
+# finished stages and resumes the one killed.
 resume: null
+# Keys allowed to differ from the resumed run's config anyway (e.g. [schedule.lr]); recorded in the run's
+# tag evdepth.resume_changed (its params keep the values it started with).
+resume_allow: []
 
 # Slices and batches of the offline schedule (evdepth.data.datamodule.EventDataModule).
 data:
@@ -48,11 +53,23 @@ evaluate:
   max_bins: null          # bins per sequence (null: all)
   image_every: 10         # windows between preview images (null: none)
   max_image_windows: 2
+  curve:                  # offline: a held-out learning curve during training (heldout_curve.csv / .png)
+    every: null           # learning steps between its points (null: no curve)
+    split: val
+    sequences: 1
+    max_bins: null        # bins per sequence (null: all)
 
 hydra:
+  # One folder per run: two runs started in the same second differ by the random suffix.
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${evdepth.run_suffix:}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${evdepth.run_suffix:}
   job:
     chdir: false
   callbacks:
+    output_dir:
+      _target_: evdepth.apps.cli.OutputDirCheck
     mlflow_parent:
       _target_: evdepth.tracking.sweep.ParentRunCallback
   help:

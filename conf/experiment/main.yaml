@@ -1,10 +1,12 @@
 # @package _global_
-# The main job: offline training on the default synthetic world (128x160, 20 ms bins, 2 s sequences)
-# with the kernel backend on 2 CPU cores for a fixed wall-clock budget, then evaluation on held-out
-# synthetic sequences: median-scaled depth AbsRel vs the constant-depth prediction (eval.json, MLflow).
+# The main job: offline training on the synthetic street world (128x160, 20 ms bins, 2 s sequences of a
+# car driving at 5-15 m/s: the world where the CM loss sees depth, docs/design.md §13) with the kernel
+# backend on 2 CPU cores for a fixed wall-clock budget, then evaluation on held-out street sequences:
+# median-scaled depth AbsRel and MAE vs the constant-depth prediction (eval.json, MLflow).
 #   evdepth-train experiment=main
 # The dataset (20 sequences) is generated on the first run and cached (a few minutes on 2 cores).
 defaults:
+  - override /dataset: synthetic_street
   - override /backend: kernel
 
 dataset:
@@ -28,6 +30,7 @@ callbacks:
 evaluate:
   split: test
   sequences: 3
+  curve: {every: 100}     # the learning curve: held-out AbsRel ratio to constant depth vs learning steps
 threads: 2
 logger:
   run_name: main

@@ -4,3 +4,4 @@ tracking_uri: null
 experiment_name: evdepth
 run_name: null
 log_checkpoints: false
+http: null

@@ -43,6 +43,8 @@ BAD = [
     ("flows", lambda a: a["flows"][:, :, :1], "(B, T, 2, H, W)"),
     ("flows", lambda a: a["flows"][0], "(B, T, 2, H, W)"),
     ("flows", lambda a: a["flows"].long(), "floating"),
+    ("flows", lambda a: a["flows"].half(), "float32 or float64"),
+    ("flows", lambda a: a["flows"].bfloat16(), "float32 or float64"),
     ("base", lambda a: 0, "integer >= 1"),
     ("base", lambda a: 2.0, "integer >= 1"),
     ("base", lambda a: True, "integer >= 1"),
@@ -58,6 +60,15 @@ def test_bad_input_names_the_argument(backend_name, make_backend, field, corrupt
         backend.warp_splat(**args)
     message = str(info.value)
     assert f"'{field}'" in message and expected in message, message
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+def test_half_precision_is_refused_alike_by_every_backend(backend_name, make_backend, dtype):
+    args = good_args()
+    for name in ("xy", "z", "p", "flows"):
+        args[name] = args[name].to(dtype)
+    with pytest.raises(EvdepthInputError, match=f"'flows'.*float32 or float64.*found {dtype}"):
+        make_backend(backend_name).warp_splat(**args)
 
 
 def test_good_input_and_integer_like_base(backend_name, make_backend):

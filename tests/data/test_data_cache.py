@@ -229,3 +229,34 @@ def test_invalid_sim_field_is_reported(tmp_path):
     pytest.importorskip("evdepth.sim.world")
     with pytest.raises(EvdepthInputError, match=r"dataset\.sim.*warp_speed"):
         ensure_dataset(config(sim={"warp_speed": 9}), tmp_path, num_workers=0, progress=False)
+
+
+def test_a_truncated_or_broken_cache_file_is_regenerated(tmp_path):
+    first = ensure_dataset(config(), tmp_path, num_workers=0, generator=toy_generator, progress=False)
+    victim = first.files["train"][1]
+    intact = victim.read_bytes()
+    victim.write_bytes(intact[: len(intact) // 2])  # truncated, e.g. by a full disk or a killed copy
+    again = ensure_dataset(config(), tmp_path, num_workers=0, generator=toy_generator, progress=False)
+    assert again.generated == 1 and victim.read_bytes() == intact  # regenerated, identical (same seed)
+    with SequenceFile(victim) as f:
+        assert f.n_bins == 10
+    # A manifest of an older evdepth (no sizes): every file gets the index check; a broken one is regenerated.
+    manifest = json.loads((first.root / "manifest.json").read_text())
+    for entries in manifest["splits"].values():
+        for entry in entries:
+            del entry["size"]
+    (first.root / "manifest.json").write_text(json.dumps(manifest))
+    broken = first.files["test"][0]
+    broken.write_bytes(b"\0" * broken.stat().st_size)
+    fixed = ensure_dataset(config(), tmp_path, num_workers=0, generator=toy_generator, progress=False)
+    assert fixed.generated == 1
+    with SequenceFile(broken) as f:
+        assert f.n_bins == 10
+    sizes = [e["size"] for entries in fixed.manifest["splits"].values() for e in entries]
+    assert len(sizes) == 5 and all(size > 0 for size in sizes)
+
+
+def test_an_unusable_cache_root_is_one_clear_error_before_generating(tmp_path):
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(EvdepthInputError, match=r"cache_root: field 'cache_root'.*a_file"):
+        ensure_dataset(config(), tmp_path / "a_file" / "cache", num_workers=2, generator=toy_generator)

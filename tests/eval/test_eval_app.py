@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import builtins
 import json
 import shutil
 import subprocess
@@ -152,3 +153,38 @@ def test_default_synthetic_test_split(tmp_path, ckpt):
     result, doc = run(_cfg(overrides), tmp_path / "run")
     assert "(test)" in doc["data"] and len(doc["sequences"]) == 1
     assert result.n_frames == 5 and all(v == v for v in result.metrics.values())
+
+
+class Payload:
+    """Unpickling this runs code: it creates ``marker`` (``os.system`` in a real attack)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (builtins.exec, (f"open({str(self.marker)!r}, 'w').close()",))
+
+
+def test_a_checkpoint_that_runs_code_is_refused_by_file_and_by_run_id(tmp_path, data_dir, ckpt, monkeypatch):
+    from mlflow.tracking import MlflowClient
+
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "evil" / "last.ckpt"
+    evil.parent.mkdir()
+    torch.save(torch.load(ckpt, weights_only=True) | {"payload": Payload(marker)}, evil)
+    with pytest.raises(EvdepthInputError, match=r"last.ckpt.*builtins.exec.*refused, nothing of it was run"):
+        run(_cfg([f"ckpt={evil}", f"data_path={data_dir}", *FAST]), tmp_path / "by_file")
+    # The same file as a run's artifact on a (shared) tracking store.
+    uri = f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    (tmp_path / "mlruns").mkdir()
+    client = MlflowClient(uri)
+    exp = client.create_experiment(
+        "eval-test", artifact_location=(tmp_path / "mlruns" / "artifacts").as_uri()
+    )
+    run_id = client.create_run(exp).info.run_id
+    client.log_artifact(run_id, str(evil), "checkpoints")
+    with pytest.raises(EvdepthInputError, match=r"builtins.exec.*refused"):
+        run(_cfg([f"run_id={run_id}", f"data_path={data_dir}", *FAST]), tmp_path / "by_id")
+    assert not marker.exists()
+    assert client.get_run(run_id).data.metrics == {}  # nothing was evaluated or logged back

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import builtins
+
 import pytest
 import torch
 
@@ -76,3 +78,23 @@ def test_bad_files(tmp_path):
     torch.save([1, 2], tmp_path / "list.pt")
     with pytest.raises(EvdepthInputError, match="plain state_dict"):
         read_state_dict(tmp_path / "list.pt")
+
+
+class Payload:
+    """Unpickling this runs code: it creates ``marker``."""
+
+    def __init__(self, marker) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (builtins.exec, (f"open({str(self.marker)!r}, 'w').close()",))
+
+
+def test_a_checkpoint_that_runs_code_is_refused_before_it_runs(tmp_path):
+    marker = tmp_path / "pwned"
+    _lightning_checkpoint(DepthPoseNet(), tmp_path / "last.ckpt")
+    ckpt = torch.load(tmp_path / "last.ckpt", weights_only=True)
+    torch.save(ckpt | {"payload": Payload(marker)}, tmp_path / "evil.ckpt")
+    with pytest.raises(EvdepthInputError, match=r"evil.ckpt.*needs \['builtins.exec'\]: refused"):
+        read_state_dict(tmp_path / "evil.ckpt")
+    assert not marker.exists()

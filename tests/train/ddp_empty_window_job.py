@@ -89,8 +89,8 @@ class RecordingSchedule(OfflineSchedule):
         super().__init__(*args, **kwargs)
         self.stepped: list[bool] = []
 
-    def learning_step(self, loss, outputs=()) -> bool:
-        took = super().learning_step(loss, outputs)
+    def learning_step(self, loss, outputs=(), where="in a learning step") -> bool:
+        took = super().learning_step(loss, outputs, where)
         self.stepped.append(bool(took))
         return took
 

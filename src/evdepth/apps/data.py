@@ -22,6 +22,7 @@ import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from evdepth.apps.cli import cli_errors, stop_on_sigterm
 from evdepth.checks import check_int
 from evdepth.data.cache import CachedDataset, ensure_dataset
 from evdepth.data.format import SequenceFile
@@ -86,7 +87,8 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[CachedDataset, list[Path]]:
 @hydra.main(version_base="1.3", config_path="pkg://evdepth.conf", config_name="data")
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    cached, written = run(cfg, run_dir)
+    with cli_errors("evdepth-data"), stop_on_sigterm():
+        cached, written = run(cfg, run_dir)
     counts = {s: len(f) for s, f in cached.files.items()}
     n_events = sum(e["n_events"] for s in cached.manifest["splits"].values() for e in s)
     status = f"generated {cached.generated} sequences" if cached.generated else "reused the cache"

@@ -24,6 +24,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from evdepth.apps.cli import cli_errors, stop_on_sigterm
 from evdepth.components import build_backend, build_net
 from evdepth.data.cache import ensure_dataset
 from evdepth.errors import input_error
@@ -179,7 +180,8 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
 @hydra.main(version_base="1.3", config_path="pkg://evdepth.conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    result, document = run(cfg, run_dir)
+    with cli_errors("evdepth-eval"), stop_on_sigterm():
+        result, document = run(cfg, run_dir)
     print(
         f"checkpoint: {document['checkpoint']}"
         + (f" (MLflow run {document['run_id']})" if document["run_id"] else "")

@@ -8,12 +8,16 @@ Examples::
     evdepth-train schedule=online schedule.stream.sequences=5
     evdepth-train schedule=pretrain_online experiment=transfer_smoke
     evdepth-train -m schedule.geo_weight=0,0.05 hydra/launcher=local_joblib   # sweep: parent + child runs
-    evdepth-train resume=outputs/2026-12-13/23-10-00      # resume a killed run into its MLflow run
+    evdepth-train resume=outputs/2026-12-13/23-10-00_3fa9c1   # resume a killed run into its MLflow run
     evdepth-train schedule=online resume=outputs/...      # online: the stream goes on at the next window
     evdepth-train trainer=ddp_cpu                         # offline DDP over 2 CPU processes
 
-Outputs (Hydra run dir): ``checkpoints/`` (+ ``run.json``), ``eval.json``, ``result.json``, curves; everything
-is also logged to MLflow (``logger`` group).
+Outputs (Hydra run dir, one per run: ``outputs/<date>/<time>_<random suffix>``): ``checkpoints/`` (+
+``run.json``), ``eval.json``, ``result.json``, curves; everything is also logged to MLflow (``logger`` group).
+
+A bad config value or file exits with status 2 and one line naming it; non-finite values during training
+(:class:`~evdepth.train.recurrent.NonFiniteError`) with status 1 and one line naming the step and the
+tensor; SIGTERM with status 143 (:mod:`evdepth.apps.cli`) — the MLflow run is then FAILED or KILLED.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ from hydra.core.hydra_config import HydraConfig
 from lightning.pytorch.utilities.rank_zero import rank_zero_only
 from omegaconf import DictConfig
 
+from evdepth.apps.cli import cli_errors, stop_on_sigterm
+from evdepth.train.recurrent import NonFiniteError
 from evdepth.train.runner import train
 from evdepth.train.stages import TrainResult
 
@@ -49,7 +55,8 @@ def summarise(result: TrainResult) -> list[str]:
 
 @hydra.main(version_base="1.3", config_path="pkg://evdepth.conf", config_name="train")
 def main(cfg: DictConfig) -> None:
-    result = train(cfg, Path(HydraConfig.get().runtime.output_dir))
+    with cli_errors("evdepth-train", {NonFiniteError: 1}), stop_on_sigterm():
+        result = train(cfg, Path(HydraConfig.get().runtime.output_dir))
     if rank_zero_only.rank == 0:
         print("\n".join(summarise(result)))
 

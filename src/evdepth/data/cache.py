@@ -15,6 +15,12 @@ asking for more sequences later generates only the missing ones, and asking for 
 
 Resuming: every sequence file is written atomically, so a file that exists is complete; an
 interrupted generation keeps the finished sequences and a later call generates only the rest.
+
+Integrity on reuse: the manifest records every file's size in bytes; a cached dataset is reused as is only
+if every requested file has its recorded size (one ``stat`` per file). Otherwise each file is checked —
+its size, then the index check of :class:`~evdepth.data.format.SequenceFile` — and every file that fails
+(truncated, overwritten, unreadable) is generated again. Before generating, the dataset folder is created
+and probed for writing, so an unusable ``cache_root`` is one clear error before any worker starts.
 When generation stops on an error or Ctrl-C, the worker processes are killed and the temporary files
 of the sequences they were writing removed; temporary files of a process killed otherwise
 (``.seq_XXXX.h5.<pid>.<id>.tmp``) are never read and never mistaken for sequences.
@@ -32,6 +38,7 @@ import multiprocessing
 import os
 import re
 import signal
+import tempfile
 import threading
 from collections import abc
 from collections.abc import Callable, Mapping
@@ -210,18 +217,41 @@ def _generate_one(
         },
     }
     write_sequence(path, seq)
-    return split, index, {"n_bins": seq.n_bins, "n_events": len(seq.events)}
+    return split, index, {"n_bins": seq.n_bins, "n_events": len(seq.events), "size": os.path.getsize(path)}
 
 
-def _existing_entry(path: Path) -> dict | None:
-    """Summary of an already written sequence file, or None if it must be (re)generated."""
-    if not path.is_file():
+def _size_matches(path: Path, size: object) -> bool:
+    """Whether ``path`` is a file of ``size`` bytes (the manifest's record of it)."""
+    try:
+        return path.stat().st_size == size
+    except OSError:
+        return False
+
+
+def _existing_entry(path: Path, listed: Mapping | None) -> dict | None:
+    """Summary of an already written sequence file, or None if it must be (re)generated: missing, not the
+    size the manifest entry ``listed`` records (if any), or failing the index check."""
+    if not path.is_file() or (
+        listed is not None and "size" in listed and not _size_matches(path, listed["size"])
+    ):
         return None
     try:
         with SequenceFile(path, check="index") as f:
-            return {"n_bins": f.n_bins, "n_events": f.n_events}
+            return {"n_bins": f.n_bins, "n_events": f.n_events, "size": path.stat().st_size}
     except EvdepthInputError:
         return None
+
+
+def _check_writable(root: Path) -> None:
+    """A clear error naming ``cache_root`` if the dataset folder ``root`` cannot be created and written."""
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=root):
+            pass
+    except OSError as e:
+        raise input_error(
+            "cache_root", "cache_root", "a folder the dataset can be written to", f"{root}: {e}"
+        ) from e
 
 
 def _read_manifest(path: Path) -> dict | None:
@@ -236,7 +266,7 @@ def _manifest_covers(manifest: dict | None, key: str, splits: Mapping[str, int],
         return False
     for split, n in splits.items():
         entries = manifest.get("splits", {}).get(split, [])
-        if len(entries) < n or not all((root / e["file"]).is_file() for e in entries[:n]):
+        if len(entries) < n or not all(_size_matches(root / e["file"], e.get("size")) for e in entries[:n]):
             return False
     return True
 
@@ -277,22 +307,25 @@ def ensure_dataset(
         return CachedDataset(root, key, files, manifest, generated=0)
 
     # Entries already known (manifest of an earlier, possibly larger request, or files on disk).
+    listed = manifest.get("splits", {}) if manifest and manifest.get("key") == key else {}
     entries: dict[str, dict[int, dict]] = {s: {} for s in SPLITS}
     todo: list[tuple[str, int, int, Path]] = []
     for split in SPLITS:
+        known = listed.get(split, [])
         for index in range(splits[split]):
             path = sequence_path(root, split, index)
             seed = sequence_seed(cfg["seed"], split, index)
-            found = _existing_entry(path)
+            found = _existing_entry(path, known[index] if index < len(known) else None)
             if found is None:
                 todo.append((split, index, seed, path))
             else:
                 entries[split][index] = {"file": str(path.relative_to(root)), "seed": seed, **found}
-    if manifest and manifest.get("key") == key:  # keep sequences beyond the requested counts listed
-        for split, listed in manifest.get("splits", {}).items():
-            for index, e in enumerate(listed):
-                if index >= splits.get(split, 0) and (root / e["file"]).is_file():
-                    entries[split].setdefault(index, e)
+    for split, known in listed.items():  # keep sequences beyond the requested counts listed
+        for index, e in enumerate(known):
+            if index >= splits.get(split, 0) and _size_matches(root / e["file"], e.get("size")):
+                entries[split].setdefault(index, e)
+    if todo:
+        _check_writable(root)
 
     bar = tqdm(total=len(todo), desc=f"generating {root.name}", unit="seq", disable=not progress or not todo)
 

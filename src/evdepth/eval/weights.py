@@ -5,13 +5,18 @@ prefix ``net.`` (the schedule's ``self.net``); a plain file is the network's own
 without prefix), e.g. ``torch.save(net.state_dict(), path)``. Either way every key and shape must match
 the network exactly: the error names the first key that does not, with both shapes.
 
-Checkpoints are read with full unpickling (a Lightning checkpoint holds more than tensors): load only files
-you trust, as with any PyTorch checkpoint.
+Every file is unpickled with ``torch.load(weights_only=True)`` (:func:`load_torch_file`): tensors and
+plain values (dicts, lists, tuples, strings, numbers, None) only. evdepth's own checkpoints store nothing
+else (their RNG states, configs and stream positions are tensors and plain containers), so no type is
+added to torch's allow-list: a file whose pickle asks for anything more — a class, or a function such as
+``os.system`` — is refused before any of it runs. Loading a checkpoint therefore never executes code,
+whoever wrote it (an artifact on a shared tracking server, a downloaded file).
 """
 
 from __future__ import annotations
 
 import os
+import pickle
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,11 +40,45 @@ class StoredWeights:
     epoch: int | None = None
 
 
+def _unsafe_globals(path: Path) -> list[str]:
+    """The globals (``module.name``) the pickle of ``path`` needs beyond torch's allow-list; [] if unknown."""
+    try:
+        return torch.serialization.get_unsafe_globals_in_checkpoint(path)
+    except Exception:  # not a torch archive at all: the load error says more
+        return []
+
+
+def load_torch_file(path: str | os.PathLike) -> object:
+    """What ``torch.save`` wrote to ``path`` (tensors on CPU), unpickled with ``weights_only=True``.
+
+    Raises:
+        EvdepthInputError: naming the file — a pickle that needs other types or functions (they are
+            named; nothing of the file ran), or a file torch cannot read.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many exception types for a corrupt or foreign file
+        unsafe = _unsafe_globals(path) if isinstance(e, pickle.UnpicklingError) else []
+        if unsafe:
+            raise input_error(
+                source,
+                "checkpoint",
+                "tensors and plain values only (checkpoints are loaded with weights_only=True)",
+                f"a pickle that needs {unsafe}: refused, nothing of it was run",
+            ) from e
+        raise input_error(
+            source, "ckpt", "a checkpoint written by torch.save", f"unreadable ({type(e).__name__}: {e})"
+        ) from e
+
+
 def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> StoredWeights:
     """The network weights stored in ``path`` (CPU tensors, keys without ``prefix``).
 
     Raises:
-        EvdepthInputError: missing or unreadable file, or no tensors under ``prefix`` / at top level.
+        EvdepthInputError: missing or unreadable file, a pickle that needs more than tensors and plain values
+            (:func:`load_torch_file`), or no tensors under ``prefix`` / at top level.
     """
     path = Path(path).expanduser()
     source = str(path)
@@ -47,12 +86,7 @@ def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> Stored
         raise input_error(
             source, "ckpt", "an existing checkpoint file (.ckpt or state_dict .pt)", "no such file"
         )
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many exception types for a corrupt or foreign file
-        raise input_error(
-            source, "ckpt", "a checkpoint written by torch.save", f"unreadable ({type(e).__name__}: {e})"
-        ) from e
+    obj = load_torch_file(path)
     if isinstance(obj, Mapping) and isinstance(obj.get("state_dict"), Mapping):
         state = obj["state_dict"]
         weights = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}

@@ -40,7 +40,8 @@ def sample_bilinear(image: Tensor, pixels: Tensor) -> Tensor:
 
     Args:
         image: (..., C, H, W).
-        pixels: (..., 2, H', W') (x = column, y = row) positions in ``image``.
+        pixels: (..., 2, H', W') (x = column, y = row) positions in ``image``; a NaN position samples as
+            one far outside (the border value, no gradient to it).
 
     Returns:
         (..., C, H', W').
@@ -48,9 +49,12 @@ def sample_bilinear(image: Tensor, pixels: Tensor) -> Tensor:
     lead, (channels, height, width) = image.shape[:-3], image.shape[-3:]
     out_hw = pixels.shape[-2:]
     # Pixel centres at integer coordinates <=> align_corners=True. Positions far outside are clamped
-    # (they are invalid anyway) to keep the sampler's arithmetic in range.
+    # (they are invalid anyway) to keep the sampler's arithmetic in range. clamp keeps NaN, and a NaN
+    # grid makes grid_sample index memory out of bounds (its backward crashes the process), so NaN —
+    # e.g. projections of absurd poses — is moved far outside first; nan_to_num passes no gradient to it.
     scale = pixels.new_tensor([2 / max(width - 1, 1), 2 / max(height - 1, 1)])[:, None, None]
-    grid = (pixels * scale - 1).clamp(-2, 2).reshape(-1, 2, *out_hw).permute(0, 2, 3, 1)
+    normalised = torch.nan_to_num(pixels * scale - 1, nan=2.0)
+    grid = normalised.clamp(-2, 2).reshape(-1, 2, *out_hw).permute(0, 2, 3, 1)
     sampled = F.grid_sample(
         image.reshape(-1, channels, height, width),
         grid,

@@ -7,6 +7,11 @@ else an embedded SQLite store in a project-local folder, ``sqlite:///<abs>/mlrun
 change it). New experiments of an embedded SQLite store get the absolute artifact location
 ``<abs>/mlruns/artifacts/<experiment name>``, so runs do not depend on the directory they were started from.
 
+An HTTP store's calls are bounded by MLflow's own retry and timeout variables, which
+:func:`configure_http` sets from the ``logger.http`` config before any client is made (MLflow's defaults,
+7 retries with exponential backoff and 120 s per request, stall a job for many minutes per call to a
+server that went away).
+
 The first use of a fresh SQLite store runs MLflow's database migrations (a few seconds). Parallel jobs
 (a Hydra multirun) may open the same store at once: for a local SQLite file the first opening and the
 experiment creation are serialised by a lock file next to the database, and for any store an "already
@@ -28,6 +33,8 @@ import mlflow
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
+from evdepth.checks import check_int, check_number
+
 TRACKING_URI_ENV = "MLFLOW_TRACKING_URI"
 STORE_DIRNAME = "mlruns"
 DATABASE_NAME = "mlflow.db"
@@ -37,6 +44,14 @@ HTTP_CHECK_TIMEOUT_S = 5.0
 #: MLflow's limit on the length of a parameter value; longer values are cut and marked.
 MAX_PARAM_LENGTH = 6000
 _SQLITE_PREFIX = "sqlite:///"
+#: ``logger.http`` keys -> MLflow's environment variables for its HTTP client (read at every request) and the
+#: bounds MLflow accepts (it caps retries at 10 and the backoff factor at 120; both are integers).
+HTTP_SETTINGS = {
+    "max_retries": ("MLFLOW_HTTP_REQUEST_MAX_RETRIES", 0, 10),
+    "timeout_s": ("MLFLOW_HTTP_REQUEST_TIMEOUT", 1, None),
+    "backoff_factor": ("MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR", 0, 120),
+}
+HTTP_JITTER_ENV = "MLFLOW_HTTP_REQUEST_BACKOFF_JITTER"
 
 
 class TrackingStoreError(RuntimeError):
@@ -52,6 +67,22 @@ def default_tracking_uri(root: str | os.PathLike | None = None) -> str:
 def resolve_tracking_uri(tracking_uri: str | None = None) -> str:
     """The store: ``tracking_uri``, else ``$MLFLOW_TRACKING_URI``, else :func:`default_tracking_uri`."""
     return tracking_uri or os.environ.get(TRACKING_URI_ENV) or default_tracking_uri()
+
+
+def configure_http(logger_cfg: Mapping[str, Any]) -> None:
+    """Set MLflow's HTTP retries, timeout and backoff from ``logger_cfg["http"]``: ``max_retries``,
+    ``timeout_s`` [s per request], ``backoff_factor`` [s, doubled per retry], ``backoff_jitter`` [s]; a null
+    or missing key leaves MLflow's setting as it is. Call before a client talks to an HTTP store."""
+    http = logger_cfg.get("http") or {}
+    for key, (env, low, high) in HTTP_SETTINGS.items():
+        value = check_int(f"logger.http.{key}", key, http.get(key), low=low, high=high, allow_none=True)
+        if value is not None:
+            os.environ[env] = str(value)
+    jitter = check_number(
+        "logger.http.backoff_jitter", "backoff_jitter", http.get("backoff_jitter"), low=0, allow_none=True
+    )
+    if jitter is not None:
+        os.environ[HTTP_JITTER_ENV] = str(jitter)
 
 
 def sqlite_database_path(tracking_uri: str) -> Path | None:

@@ -10,18 +10,21 @@ from __future__ import annotations
 
 import platform
 import time
-from collections.abc import Iterator
+import warnings
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import torch
 from lightning.pytorch.utilities.rank_zero import rank_zero_only
 from omegaconf import DictConfig, OmegaConf
 
+from evdepth.checks import check_int, check_number
 from evdepth.errors import input_error
-from evdepth.tracking.mlflow_store import git_revision
-from evdepth.tracking.training_run import TrainingRun
-from evdepth.train.checkpoints import RUN_FILE, read_run_record
+from evdepth.tracking.mlflow_store import configure_http, git_revision
+from evdepth.tracking.training_run import OutagePolicy, TrainingRun
+from evdepth.train.checkpoints import RUN_FILE, describe_changes, read_run_record
 
 
 def logs_to_mlflow(cfg: DictConfig) -> bool:
@@ -32,6 +35,23 @@ def logs_to_mlflow(cfg: DictConfig) -> bool:
 def default_run_name(cfg: DictConfig) -> str:
     """``logger.run_name``, else ``<schedule>-<dataset>-<backend>``."""
     return cfg.logger.run_name or f"{cfg.schedule.kind}-{cfg.dataset.get('name')}-{cfg.backend.name}"
+
+
+def outage_policy(logger_cfg: DictConfig) -> OutagePolicy:
+    """What a run does while its store is away: ``logger.http.retry_after_s`` / ``max_buffered``."""
+    http = logger_cfg.get("http") or {}
+    defaults = OutagePolicy()
+    return OutagePolicy(
+        retry_after_s=check_number(
+            "logger.http.retry_after_s",
+            "retry_after_s",
+            http.get("retry_after_s", defaults.retry_after_s),
+            low=0,
+        ),
+        max_buffered=check_int(
+            "logger.http.max_buffered", "max_buffered", http.get("max_buffered", defaults.max_buffered), low=0
+        ),
+    )
 
 
 def run_tags(cfg: DictConfig, stage: str) -> dict[str, str | None]:
@@ -59,21 +79,31 @@ def start_run(cfg: DictConfig, stage: str, run_name: str, parent_id: str | None)
     """A new run (a child of ``parent_id`` if given) with the tags and the config of ``cfg``."""
     if not logs_to_mlflow(cfg):
         return None
+    configure_http(cfg.logger)
     run = TrainingRun.start(
         cfg.logger.tracking_uri,
         cfg.logger.experiment_name,
         run_name=run_name,
         parent_run_id=parent_id,
         tags=run_tags(cfg, stage),
+        policy=outage_policy(cfg.logger),
     )
     run.log_config(cfg)
     return run
 
 
-def reopen_run(cfg: DictConfig, ckpt_dir: Path, resume_ckpt: Path | None) -> TrainingRun | None:
+def reopen_run(
+    cfg: DictConfig,
+    ckpt_dir: Path,
+    resume_ckpt: Path | None,
+    changes: Mapping[str, tuple[Any, Any]] | None = None,
+) -> TrainingRun | None:
     """The run recorded in ``ckpt_dir`` (its ``run.json``), marked as resumed from ``resume_ckpt``.
 
-    The config of the resumed job is logged next to the original one (``config_resume_<unix time>.yaml``).
+    The config of the resumed job is logged next to the original one (``config_resume_<unix time>.yaml``);
+    ``changes`` — the keys the user allowed to change (``resume_allow``), ``{key: (old, new)}`` — go into the
+    tag ``evdepth.resume_changed`` (the run's params keep the values it started with) and a warning. Call it
+    once everything about the resume is checked: it marks the run RUNNING.
     """
     if not logs_to_mlflow(cfg):
         return None
@@ -85,19 +115,31 @@ def reopen_run(cfg: DictConfig, ckpt_dir: Path, resume_ckpt: Path | None) -> Tra
             f"the MLflow run record next to {resume_ckpt or 'the checkpoints'}",
             f"no {RUN_FILE} in {ckpt_dir}",
         )
-    run = TrainingRun.reopen(record)
+    configure_http(cfg.logger)
+    run = TrainingRun.reopen(record, outage_policy(cfg.logger))
     run.log_text(OmegaConf.to_yaml(cfg, resolve=True), f"config_resume_{int(time.time())}.yaml")
-    run.set_tags({"evdepth.resumed_from": str(resume_ckpt or ckpt_dir)})
+    tags = {"evdepth.resumed_from": str(resume_ckpt or ckpt_dir)}
+    if changes:
+        changed = describe_changes(changes)
+        warnings.warn(
+            f"resuming run {record.run_id} with changed settings (resume_allow): {changed}", stacklevel=2
+        )
+        tags["evdepth.resume_changed"] = changed
+    run.set_tags(tags)
     return run
 
 
 @contextmanager
 def finishing(run: TrainingRun | None) -> Iterator[TrainingRun | None]:
-    """Finish ``run`` (if any) when the block ends: FINISHED, or FAILED if the block raises."""
+    """Finish ``run`` (if any) when the block ends: FINISHED; KILLED if the process was told to stop
+    (SIGTERM, Ctrl-C: ``SystemExit`` / ``KeyboardInterrupt``); FAILED if the block raises anything else."""
     status = "FAILED"
     try:
         yield run
         status = "FINISHED"
+    except (SystemExit, KeyboardInterrupt):
+        status = "KILLED"
+        raise
     finally:
         if run is not None:
             run.finish(status)

@@ -31,8 +31,10 @@ class ParentRunCallback(Callback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         if not config.logger.enabled:
             return
+        from evdepth.tracking.mlflow_store import configure_http
         from evdepth.tracking.training_run import TrainingRun
 
+        configure_http(config.logger)
         sweep_dir = Path(config.hydra.sweep.dir)
         name = config.logger.run_name or f"sweep-{sweep_dir.name}"
         run = TrainingRun.start(

@@ -1,10 +1,17 @@
-"""Checkpoints: atomic writes, the MLflow run id stored next to them, and finding what to resume from.
+"""Checkpoints: safe atomic writes and reads, the MLflow run id stored next to them, what to resume from.
 
 A run's checkpoint folder holds Lightning checkpoints (``step_000100.ckpt`` offline,
 ``window_000050.ckpt`` online, ``last.ckpt``) and ``run.json`` — the MLflow tracking URI, experiment
 and run id of the run that wrote them — so that a killed run resumes into the same MLflow run. Every
 file is written to a temporary file in the same folder and moved into place with ``os.replace``: a
-reader never sees half a checkpoint.
+reader never sees half a checkpoint. A checkpoint whose network weights are not all finite is never
+written (:class:`AtomicCheckpointIO`), and every checkpoint is read with ``weights_only=True``
+(:func:`~evdepth.eval.weights.load_torch_file`: reading one never runs code).
+
+A checkpoint also records (``checkpoint["evdepth"]``, written by the schedule) the MLflow run id of the job
+that wrote it and the job's resolved config: a resume checks that the folder's ``run.json`` names the same
+run (:func:`check_run_of`) and that the config is the same up to :data:`RESUME_FREE_KEYS` and the keys the
+user allows (:func:`config_changes`).
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -21,21 +29,72 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from evdepth.atomic import atomic_path
 from evdepth.errors import input_error
+from evdepth.eval.weights import load_torch_file
+from evdepth.train.recurrent import NonFiniteError
 
 RUN_FILE = "run.json"
 LAST = "last.ckpt"
 
 
+#: Keys of the train config (dotted prefixes) that may differ when a run is resumed: where things are read
+#: and written, how often to log, validate and checkpoint, how long to train. None of them changes what a
+#: learning step computes; every other key must be the run's (or be listed in ``resume_allow``).
+RESUME_FREE_KEYS = (
+    "resume",
+    "resume_allow",
+    "threads",
+    "cache_root",
+    "logger",
+    "callbacks",
+    "evaluate",
+    "data.num_workers",
+    "data.generate_workers",
+    "schedule.init_checkpoint",
+    "trainer.max_steps",
+    "trainer.max_epochs",
+    "trainer.max_time",
+    "trainer.limit_val_batches",
+    "trainer.val_check_interval",
+    "trainer.check_val_every_n_epoch",
+    "trainer.num_sanity_val_steps",
+    "trainer.log_every_n_steps",
+    "trainer.enable_progress_bar",
+    "trainer.enable_model_summary",
+)
+
+
+def check_finite_weights(checkpoint: Mapping[str, Any], path: str | os.PathLike) -> None:
+    """A :class:`NonFiniteError` naming ``path`` and the first tensor of ``checkpoint["state_dict"]`` that
+    holds NaN or inf (such a checkpoint would only spread a broken network)."""
+    for key, value in checkpoint.get("state_dict", {}).items():
+        if torch.is_tensor(value) and value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            bad = int((~torch.isfinite(value)).sum())
+            raise NonFiniteError(
+                f"{path}: not written: weight '{key}' {tuple(value.shape)} holds {bad} non-finite values"
+            )
+
+
 class AtomicCheckpointIO(TorchCheckpointIO):
-    """Lightning checkpoint IO that writes through a temporary file and ``os.replace``."""
+    """Lightning checkpoint IO: atomic writes of finite weights only, reads with ``weights_only=True``."""
 
     def save_checkpoint(
         self, checkpoint: dict[str, Any], path: str | os.PathLike, storage_options: Any | None = None
     ) -> None:
         if storage_options is not None:
             raise TypeError("AtomicCheckpointIO.save_checkpoint: storage_options are not supported")
+        check_finite_weights(checkpoint, path)
         with atomic_path(path) as tmp:
             torch.save(checkpoint, tmp)
+
+    def load_checkpoint(
+        self,
+        path: str | os.PathLike,
+        map_location: Callable | None = None,
+        weights_only: bool | None = None,
+    ) -> dict[str, Any]:
+        # Lightning's resume (``ckpt_path``) reads through here: always the safe reader, whatever Lightning
+        # asks for; tensors come to the CPU and Lightning moves them to the device.
+        return load_checkpoint(path)
 
 
 @dataclass
@@ -117,19 +176,11 @@ def resolve_resume(resume: str | os.PathLike) -> tuple[Path, Path]:
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
-    """Load a Lightning checkpoint (on CPU), with a clear error if it is not one."""
+    """Load a Lightning checkpoint (on CPU, ``weights_only=True``), with a clear error if it is not one."""
     path = Path(path)
     if not path.is_file():
         raise input_error("checkpoint", "path", "an existing checkpoint file", f"'{path}' does not exist")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many types for a corrupt or foreign file
-        raise input_error(
-            str(path),
-            "checkpoint",
-            "a Lightning checkpoint written by evdepth-train",
-            f"unreadable file ({type(e).__name__}: {e})",
-        ) from e
+    ckpt = load_torch_file(path)
     if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
         raise input_error(
             str(path),
@@ -168,3 +219,82 @@ def check_schedule_of(path: str | os.PathLike, ckpt: dict[str, Any], expected: s
             f"a checkpoint of {expected} (written by schedule={option}) to resume with schedule={option}",
             repr(found),
         )
+
+
+def check_run_of(path: str | os.PathLike, ckpt: Mapping[str, Any], record: RunRecord | None) -> None:
+    """A clear error unless checkpoint ``ckpt`` (loaded from ``path``) was written by the run of ``record``
+    (the ``run.json`` of its folder; None: the folder has none, nothing to check). A checkpoint that records
+    no run id (written before evdepth recorded it) cannot be checked and is accepted.
+
+    A folder whose ``run.json`` names another run than its checkpoints was written by two jobs (e.g. two runs
+    given the same ``hydra.run.dir``): resuming it would continue one run's weights in the other's MLflow run.
+    """
+    recorded = ckpt.get("evdepth") or {}
+    if record is None or "run_id" not in recorded:
+        return
+    written_by = recorded["run_id"]
+    if written_by != record.run_id:
+        raise input_error(
+            str(path),
+            "evdepth.run_id",
+            f"a checkpoint of the run {record.run_id} named by {Path(path).parent / RUN_FILE}",
+            f"a checkpoint of run {written_by} (the folder holds two runs' files: resume is refused)",
+        )
+
+
+def _flat(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"a.b": value}`` of nested mappings (lists and other values kept as they are)."""
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, Mapping):
+            flat.update(_flat(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def _is_under(key: str, prefixes: Iterable[str]) -> bool:
+    return any(key == p or key.startswith(f"{p}.") for p in prefixes)
+
+
+def config_changes(
+    saved: Mapping[str, Any], current: Mapping[str, Any], allowed: Iterable[str] = ()
+) -> dict[str, tuple[Any, Any]]:
+    """The keys whose value differs between two resolved configs (plain containers): ``{key: (saved,
+    current)}``, a missing key as ``"<absent>"``; keys under :data:`RESUME_FREE_KEYS` or ``allowed`` are left
+    out."""
+    free = (*RESUME_FREE_KEYS, *allowed)
+    old, new = _flat(saved), _flat(current)
+    absent = "<absent>"
+    return {
+        key: (old.get(key, absent), new.get(key, absent))
+        for key in sorted(old.keys() | new.keys())
+        if not _is_under(key, free) and old.get(key, absent) != new.get(key, absent)
+    }
+
+
+def describe_changes(changes: Mapping[str, tuple[Any, Any]]) -> str:
+    """``"schedule.lr: 0.0001 -> 0.001; ..."`` for :func:`config_changes` output."""
+    return "; ".join(f"{key}: {old!r} -> {new!r}" for key, (old, new) in changes.items())
+
+
+def check_config_of(
+    path: str | os.PathLike, ckpt: Mapping[str, Any], current: Mapping[str, Any], allowed: Iterable[str]
+) -> dict[str, tuple[Any, Any]]:
+    """A clear error naming every changed key if the resolved config ``current`` is not the one checkpoint
+    ``ckpt`` (loaded from ``path``) was written with (:func:`config_changes`); returns the changes of the
+    ``allowed`` keys (to be recorded), {} when the checkpoint records no config."""
+    saved = (ckpt.get("evdepth") or {}).get("config")
+    if saved is None:
+        return {}
+    changed = config_changes(saved, current, allowed)
+    if changed:
+        keys = ",".join(changed)
+        raise input_error(
+            str(path),
+            "config",
+            "the configuration of the run being resumed (pass its overrides again; to accept a change, "
+            f"name the keys: resume_allow=[{keys}])",
+            f"changed {describe_changes(changed)}",
+        )
+    return {k: v for k, v in config_changes(saved, current).items() if _is_under(k, allowed)}

@@ -2,8 +2,10 @@
 
 :class:`HeldOutCurve` (a Lightning callback of the online schedule) evaluates the network on held-out
 sequence files every ``every`` windows — and at the start, before any learning — and saves a checkpoint
-at each of these points; so every curve point is a checkpoint evaluated on the held-out data. The
-curve is written as CSV and plotted (PNG) with :func:`plot_curves`.
+at each of these points; so every curve point is a checkpoint evaluated on the held-out data.
+:class:`OfflineCurve` does the same for the offline schedule every ``every`` learning steps (optimizer
+steps), without checkpoints of its own (``ModelCheckpoint`` keeps those). The curve is written as CSV and
+plotted (PNG) with :func:`plot_curves`: AbsRel as a ratio to the constant-depth prediction, and RSAT.
 
 The points gathered so far are the callback's state (saved in every checkpoint, point of that step
 included), so a resumed run's curve covers every step since the start.
@@ -22,14 +24,27 @@ import lightning as L
 
 from evdepth.atomic import atomic_path
 from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.metrics import DEFAULT_CUTOFFS, cutoff_name
 
-#: The curve's metrics (keys of ``EvalResult.metrics``) and their axis labels.
-CURVE_METRICS = {"abs_rel": "depth AbsRel (median scaled)", "rsat": "RSAT (lower is sharper)"}
+#: The MAE of the curve: dense, over the pixels with GT depth up to the largest cutoff (docs/design.md §8).
+CURVE_MAE_CUTOFF = max(DEFAULT_CUTOFFS)
+_CURVE_MAE_KEY = f"mae_{cutoff_name(CURVE_MAE_CUTOFF)}_dense"
+
+#: The curve's panels (:class:`CurvePoint` fields and properties) and their axis labels.
+CURVE_METRICS = {
+    "abs_rel_ratio": "AbsRel / constant-depth AbsRel",
+    "mae": f"depth MAE to {CURVE_MAE_CUTOFF} m [m] (median scaled)",
+    "rsat": "RSAT (lower is sharper)",
+}
 
 
 @dataclass
 class CurvePoint:
-    """One evaluation of a checkpoint: ``step`` = windows (learning steps) seen when it was taken."""
+    """One evaluation of a checkpoint: ``step`` = learning steps taken when it was taken.
+
+    ``mae`` / ``baseline_mae`` [m]: the dense MAE up to ``CURVE_MAE_CUTOFF`` of the network and of the
+    constant-depth prediction (NaN in points saved before they were recorded).
+    """
 
     step: int
     abs_rel: float
@@ -37,6 +52,13 @@ class CurvePoint:
     cm_loss: float
     baseline_abs_rel: float
     checkpoint: str
+    mae: float = float("nan")
+    baseline_mae: float = float("nan")
+
+    @property
+    def abs_rel_ratio(self) -> float:
+        """AbsRel relative to the constant-depth prediction's (< 1: better than no depth structure)."""
+        return self.abs_rel / self.baseline_abs_rel if self.baseline_abs_rel > 0 else float("nan")
 
 
 def write_curve_csv(points: Sequence[CurvePoint], path: str | os.PathLike, label: str | None = None) -> Path:
@@ -62,10 +84,12 @@ def plot_curves(curves: Mapping[str, Sequence[CurvePoint]], path: str | os.PathL
     for ax, (key, ylabel) in zip(axes[0], CURVE_METRICS.items(), strict=True):
         for label, points in curves.items():
             ax.plot([p.step for p in points], [getattr(p, key) for p in points], marker="o", label=label)
-        if key == "abs_rel":
-            baselines = [p.baseline_abs_rel for pts in curves.values() for p in pts[:1]]
+        if key == "mae":
+            baselines = [p.baseline_mae for pts in curves.values() for p in pts[:1]]
             if baselines:
                 ax.axhline(baselines[0], color="gray", linestyle="--", label="constant depth")
+        if key == "abs_rel_ratio":
+            ax.axhline(1.0, color="gray", linestyle="--", label="constant depth")
         ax.set_xlabel("learning steps (windows)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
@@ -112,11 +136,19 @@ class HeldOutCurve(L.Callback):
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.points = [CurvePoint(**p) for p in state_dict["points"]]
 
+    def learning_steps(self, trainer: L.Trainer, module: L.LightningModule) -> int:
+        """The curve's x axis: windows seen, one learning step each (the online schedule)."""
+        return module.windows_seen
+
+    def checkpoint_path(self, step: int) -> Path | None:
+        """Where the point's checkpoint goes (None: no checkpoint)."""
+        return self.ckpt_dir / f"window_{step:06d}.ckpt"
+
     def _evaluate(self, trainer: L.Trainer, module: L.LightningModule) -> None:
-        step = module.windows_seen
+        step = self.learning_steps(trainer, module)
         if self.points and self.points[-1].step == step:
             return
-        ckpt = self.ckpt_dir / f"window_{step:06d}.ckpt"
+        ckpt = self.checkpoint_path(step)
         # Evaluate and log first, then checkpoint (its state holds this point): a run killed before the
         # checkpoint redoes the point from the previous one, and the duplicate log is dropped (no gap).
         result = evaluate_sequences(
@@ -136,19 +168,40 @@ class HeldOutCurve(L.Callback):
             rsat=result.metrics["rsat"],
             cm_loss=result.metrics["cm_loss"],
             baseline_abs_rel=result.baseline["abs_rel"],
-            checkpoint=str(ckpt),
+            checkpoint="" if ckpt is None else str(ckpt),
+            mae=result.metrics.get(_CURVE_MAE_KEY, float("nan")),
+            baseline_mae=result.baseline.get(_CURVE_MAE_KEY, float("nan")),
         )
         self.points.append(point)
         if self.on_point is not None:
             self.on_point(point)
-        trainer.save_checkpoint(ckpt)
+        if ckpt is not None:
+            trainer.save_checkpoint(ckpt)
 
     def on_train_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         self._evaluate(trainer, module)
 
     def on_train_batch_end(self, trainer: L.Trainer, module: L.LightningModule, *args) -> None:
-        if module.windows_seen % self.every == 0:
+        step = self.learning_steps(trainer, module)
+        # A batch may take several learning steps: evaluate once the step count has passed a multiple.
+        if step // self.every > (self.points[-1].step // self.every if self.points else -1):
             self._evaluate(trainer, module)
 
     def on_train_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         self._evaluate(trainer, module)
+
+
+class OfflineCurve(HeldOutCurve):
+    """The offline schedule's held-out curve: every ``every`` learning steps (optimizer steps, several per
+    batch of L / T windows), evaluated on held-out files, no checkpoints of its own."""
+
+    def __init__(
+        self, files: Sequence[str | os.PathLike], every: int, max_bins: int | None = None, on_point=None
+    ) -> None:
+        super().__init__(files, every, ckpt_dir=".", max_bins=max_bins, on_point=on_point)
+
+    def learning_steps(self, trainer: L.Trainer, module: L.LightningModule) -> int:
+        return int(trainer.global_step)
+
+    def checkpoint_path(self, step: int) -> Path | None:
+        return None

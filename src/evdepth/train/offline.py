@@ -9,22 +9,65 @@ windows of a batch without a learning step (no gradient path; under DDP: on no r
 
 Validation: the same forward over the val slices without learning; logs ``val/loss``, ``val/cm``,
 ``val/geo`` and ``val/rsat`` (mean RSAT of the windows, docs/design.md §4).
+
+Resume: a checkpoint holds, besides Lightning's weights, Adam state and loop counters, the global random
+states (torch, CUDA, numpy, Python; :func:`random_states`) and — in the
+:class:`~evdepth.train.training_data.DataPosition` callback's state — the epoch and batches done, from which
+the resumable data order (:mod:`evdepth.train.training_data`) continues: a resumed run computes the losses
+of the uninterrupted one, step for step.
 """
 
 from __future__ import annotations
 
+import random
 import time
+from typing import Any
 
+import numpy as np
 import torch
 
 from evdepth.data.datamodule import ClipBatch
 from evdepth.errors import input_error
 from evdepth.loss.window import window_rsat
-from evdepth.train.recurrent import RecurrentSchedule
+from evdepth.train.recurrent import RecurrentSchedule, window_values
+
+
+def random_states() -> dict[str, Any]:
+    """The global random states of torch (CPU, every CUDA device), numpy and Python as tensors and plain
+    values, as a checkpoint read with ``weights_only=True`` takes them (numpy's MT19937 key: int64 tensor)."""
+    # The legacy global numpy state on purpose: it is what library code drawing from np.random uses.
+    numpy_state = np.random.get_state(legacy=False)  # noqa: NPY002
+    key = torch.from_numpy(numpy_state["state"]["key"].astype(np.int64))
+    return {
+        "torch": torch.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        "numpy": numpy_state | {"state": {"key": key, "pos": int(numpy_state["state"]["pos"])}},
+        "python": random.getstate(),
+    }
+
+
+def set_random_states(states: dict[str, Any]) -> None:
+    """Restore what :func:`random_states` returned (CUDA states only where this machine has the devices)."""
+    torch.set_rng_state(states["torch"])
+    if states["cuda"] and torch.cuda.is_available() and len(states["cuda"]) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all(states["cuda"])
+    numpy_state = states["numpy"]
+    key = numpy_state["state"]["key"].numpy().astype(np.uint32)
+    numpy_state = numpy_state | {"state": {"key": key, "pos": numpy_state["state"]["pos"]}}
+    np.random.set_state(numpy_state)  # noqa: NPY002
+    random.setstate(states["python"])
 
 
 class OfflineSchedule(RecurrentSchedule):
     """Offline TBPTT training over :class:`ClipBatch` values (see module docstring)."""
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        super().on_save_checkpoint(checkpoint)
+        checkpoint["random_states"] = random_states()
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        if "random_states" in checkpoint:  # absent from checkpoints written before they were recorded
+            set_random_states(checkpoint["random_states"])
 
     def _check_batch(self, batch: ClipBatch) -> None:
         if batch.window != self.learning.window:
@@ -41,7 +84,12 @@ class OfflineSchedule(RecurrentSchedule):
         for w, events in enumerate(batch.windows):
             depths, poses = self.forward_window(batch.frames[:, w * T : (w + 1) * T])
             terms = self.window_loss(depths, poses, batch.K, events)
-            steps += self.learning_step(terms.total, (depths, poses))
+            where = (
+                f"after {self.global_step} learning steps "
+                f"(epoch {self.current_epoch}, batch {batch_idx}, window {w} of it)"
+            )
+            self.check_finite(window_values(depths, poses, terms), where)
+            steps += self.learning_step(terms.total, (depths, poses), where)
             totals.append(terms.total.detach())
             cms.append(terms.cm.detach())
             geos.append(terms.geo.detach())

@@ -36,6 +36,7 @@ from evdepth.train.recurrent import (
     RecurrentSchedule,
     recurrent_state,
     restore_recurrent_state,
+    window_values,
 )
 
 
@@ -141,8 +142,12 @@ class OnlineSchedule(RecurrentSchedule):
             depths, poses = self.forward_window(batch.frames)
             forwarded = time.perf_counter()
             terms = self.window_loss(depths, poses, batch.K, batch.windows[0])
+        where = (
+            f"after {self.windows_seen} windows of the stream (file {item.sequence}, its window {item.index})"
+        )
+        self.check_finite(window_values(depths, poses, terms), where)
         if self.learn:
-            self.learning_step(terms.total, (depths, poses))
+            self.learning_step(terms.total, (depths, poses), where)
         else:
             self.net.detach()
         end = time.perf_counter()

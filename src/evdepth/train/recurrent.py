@@ -7,13 +7,18 @@ the start of every new sequence. Schedules use Lightning's manual optimisation
 
 Under data parallelism (DDP) every rank must take part in every gradient all-reduce, so the ranks
 agree on each learning step first (:meth:`RecurrentSchedule.learning_step`).
+
+Non-finite values stop the run: the schedules check the network outputs, flows and loss terms of every
+window (:meth:`RecurrentSchedule.check_finite`) and :meth:`~RecurrentSchedule.learning_step` the gradients,
+before anything reaches the optimiser; a :class:`NonFiniteError` names the step and the tensor.
 """
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import InitVar, dataclass
+from typing import Any
 
 import lightning as L
 import numpy as np
@@ -46,6 +51,8 @@ class LearningConfig:
         guard_weight: μ of the warp-out guard (``schedule.guard.weight``; 0: the paper's loss).
         guard_rotation, guard_translation: the guard's bounds per bin (``schedule.guard.max_rotation`` [rad],
             ``schedule.guard.max_translation`` [share of the depth], :func:`motion_bound_penalty`).
+        sources: the config key of each field, named by the errors (default ``schedule.<field>``; e.g. the
+            pretrain stage's lr is ``schedule.pretrain.lr``). Not stored.
     """
 
     lr: float = 1e-4
@@ -56,16 +63,47 @@ class LearningConfig:
     guard_weight: float = 0.0
     guard_rotation: float = DEFAULT_GUARD_ROTATION
     guard_translation: float = DEFAULT_GUARD_TRANSLATION
+    sources: InitVar[Mapping[str, str] | None] = None
 
-    def __post_init__(self) -> None:
-        check_number("schedule.lr", "lr", self.lr, low=0)
-        check_number("schedule.grad_clip", "grad_clip", self.grad_clip, low=0, allow_none=True)
-        check_number("schedule.geo_weight", "geo_weight", self.geo_weight, low=0)
+    def __post_init__(self, sources: Mapping[str, str] | None) -> None:
+        def key(name: str) -> str:
+            return (sources or {}).get(name, f"schedule.{name}")
+
+        check_number(key("lr"), "lr", self.lr, low=0)
+        check_number(key("grad_clip"), "grad_clip", self.grad_clip, low=0, allow_none=True)
+        check_number(key("geo_weight"), "geo_weight", self.geo_weight, low=0)
         check_number("schedule.guard.weight", "weight", self.guard_weight, low=0)
         check_positive("schedule.guard.max_rotation", "max_rotation", self.guard_rotation)
         check_positive("schedule.guard.max_translation", "max_translation", self.guard_translation)
         for name in ("window", "base"):
-            check_int(f"schedule.{name}", name, getattr(self, name), low=1)
+            check_int(key(name), name, getattr(self, name), low=1)
+
+
+class NonFiniteError(RuntimeError):
+    """Training produced NaN or inf (network outputs, flows, losses, gradients, or weights to be saved); the
+    message names the step and the tensor."""
+
+
+def window_values(depths: Tensor, poses: Tensor, terms: WindowLoss) -> dict[str, Tensor]:
+    """The tensors of a loss window :meth:`RecurrentSchedule.check_finite` checks, by name: the network
+    outputs (depths (B, T, 1, H, W), poses (B, T, 6)), the flows (B, T, 2, H, W) and the loss terms."""
+    return {
+        "depths": depths,
+        "poses": poses,
+        "flows": terms.flows,
+        "loss": terms.total,
+        "cm": terms.cm,
+        "geo": terms.geo,
+        "guard": terms.guard,
+    }
+
+
+def _describe_non_finite(values: Mapping[str, Tensor]) -> str:
+    """``"flows (2, 5, 2, 48, 64): 12 NaN, 0 inf of 61440"`` for each tensor of ``values``."""
+    return "; ".join(
+        f"{name} {tuple(t.shape)}: {int(t.isnan().sum())} NaN, {int(t.isinf().sum())} inf of {t.numel()}"
+        for name, t in values.items()
+    )
 
 
 class RecurrentSchedule(L.LightningModule):
@@ -84,12 +122,16 @@ class RecurrentSchedule(L.LightningModule):
         self.backend = backend
         self.learning = learning
         self.preview: dict[str, np.ndarray] = {}
+        #: What checkpoints record about the job (``run_id``: its MLflow run or None; ``config``: its resolved
+        #: config as plain containers), checked when it is resumed (:mod:`evdepth.train.checkpoints`).
+        self.job: dict[str, Any] = {}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["evdepth"] = {
             "schedule": type(self).__name__,
             "net": type(self.net).__name__,
             "learning": vars(self.learning).copy(),
+            **self.job,
         }
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
@@ -121,13 +163,47 @@ class RecurrentSchedule(L.LightningModule):
             guard_translation=self.learning.guard_translation,
         )
 
-    def learning_step(self, loss: Tensor, outputs: Sequence[Tensor] = ()) -> bool:
+    def check_finite(self, values: Mapping[str, Tensor], where: str) -> None:
+        """Stop the run with a :class:`NonFiniteError` if a tensor of ``values`` holds NaN or inf.
+
+        ``where`` names the step (e.g. "after 12 learning steps (epoch 0, batch 6, window 1)"). Checked before
+        the backward pass: a NaN flow or depth must never reach the CM op or the sampler's backward. Under
+        DDP the ranks decide together, so that all stop at the same step instead of the healthy ranks
+        waiting for the failed one in the next gradient all-reduce.
+        """
+        finite = torch.stack([torch.isfinite(t).all() for t in values.values()]).all()
+        stop = not bool(finite)
+        if self.trainer.world_size > 1:
+            stop = self.trainer.strategy.reduce_boolean_decision(stop, all=False)
+        if stop:
+            bad = {name: t for name, t in values.items() if not bool(torch.isfinite(t).all())}
+            found = _describe_non_finite(bad) if bad else "on another rank"
+            raise NonFiniteError(
+                f"non-finite values {where}: {found} (lower schedule.lr or model.pose_scale / depth_scale)"
+            )
+
+    def _check_gradients(self, where: str) -> None:
+        """A :class:`NonFiniteError` naming the first parameter whose gradient holds NaN or inf (after the
+        backward pass; under DDP the gradients are all-reduced, so every rank decides alike)."""
+        grads = {name: p.grad for name, p in self.net.named_parameters() if p.grad is not None}
+        if not grads or bool(torch.stack([torch.isfinite(g).all() for g in grads.values()]).all()):
+            return
+        name, grad = next((n, g) for n, g in grads.items() if not bool(torch.isfinite(g).all()))
+        raise NonFiniteError(
+            f"non-finite gradients {where}: {_describe_non_finite({f'grad of {name}': grad})}"
+        )
+
+    def learning_step(
+        self, loss: Tensor, outputs: Sequence[Tensor] = (), where: str = "in a learning step"
+    ) -> bool:
         """One TBPTT step: backward, gradient clip, Adam step, then detach the recurrent state.
 
         Args:
             loss: the window's scalar loss.
             outputs: the network outputs the loss was computed from (depths, poses): the graph a rank
                 without a gradient path backpropagates a zero through under DDP.
+            where: the step, named by the error if the gradients are not finite (:class:`NonFiniteError`;
+                no optimiser step is taken then).
 
         Returns False (and skips the step) when the loss has no gradient path (e.g. a window whose
         loss is a constant), so no optimiser step is taken on a zero gradient. Under DDP the ranks
@@ -155,6 +231,7 @@ class RecurrentSchedule(L.LightningModule):
             opt = self.optimizers()
             opt.zero_grad(set_to_none=True)
             self.manual_backward(loss)
+            self._check_gradients(where)
             if self.learning.grad_clip:
                 self.clip_gradients(
                     opt, gradient_clip_val=self.learning.grad_clip, gradient_clip_algorithm="norm"

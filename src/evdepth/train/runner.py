@@ -8,9 +8,13 @@ Entry point :func:`train` (used by ``evdepth-train``). It dispatches on ``schedu
 In a sweep every job's run is a child of the sweep's parent run (:mod:`evdepth.tracking.sweep`). The MLflow
 runs are started, reopened and finished by :mod:`evdepth.tracking.run_lifecycle`.
 
-Resume (``resume=<run dir>``, the same schedule and config): offline and online runs continue from the
-latest checkpoint of the folder into the same MLflow run (new checkpoints go to the same folder, the
-other outputs to the new run dir); online runs continue the stream at the next window
+Before anything is generated, trained or logged, :func:`validate_job` checks the config's values (an
+error names the key) and that the run dir holds no other run's files. Resume (``resume=<run dir>``, the same
+schedule and config): everything about the checkpoint is checked before the MLflow run is reopened (its
+schedule, the run it belongs to, the config — a changed key is an error naming it unless listed in
+``resume_allow`` — and the network), so a refused resume leaves the run as it was. Offline and online runs
+continue from the latest checkpoint of the folder into the same MLflow run (new checkpoints go to the same
+folder, the other outputs to the new run dir); online runs continue the stream at the next window
 (:mod:`evdepth.train.online`); a ``pretrain_online`` run keeps its finished stages and resumes the one
 killed, in its original folder.
 """
@@ -18,17 +22,21 @@ killed, in its original folder.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import lightning as L
 import torch
+from lightning.pytorch.utilities.rank_zero import rank_zero_only
 from omegaconf import DictConfig
 
+from evdepth.checks import check_int
+from evdepth.components import build_net
 from evdepth.errors import input_error
 from evdepth.tracking.run_lifecycle import default_run_name, finishing, reopen_run, start_run
 from evdepth.tracking.sweep import sweep_parent
 from evdepth.tracking.training_run import TrainingRun
-from evdepth.train.checkpoints import resolve_resume
+from evdepth.train.checkpoints import RUN_FILE, read_run_record, resolve_resume
 from evdepth.train.components import learning_config
 from evdepth.train.recurrent import LearningConfig
 from evdepth.train.stages import (
@@ -40,7 +48,7 @@ from evdepth.train.stages import (
     online_stage,
     write_result,
 )
-from evdepth.train.transfer import pretrain_online, refuse_transfer_folder
+from evdepth.train.transfer import pretrain_learning, pretrain_online, refuse_transfer_folder
 
 SCHEDULES = ("offline", "online", "pretrain_online")
 
@@ -51,9 +59,7 @@ def train(cfg: DictConfig, run_dir: str | os.PathLike) -> TrainResult:
     With ``cfg.resume`` set, continue the killed run of that folder (module docstring).
     """
     run_dir = Path(run_dir)
-    kind = cfg.schedule.get("kind")
-    if kind not in SCHEDULES:
-        raise input_error("schedule.kind", "kind", f"one of {list(SCHEDULES)}", repr(kind))
+    kind = validate_job(cfg, run_dir)
     if cfg.threads is not None:
         torch.set_num_threads(int(cfg.threads))
     L.seed_everything(cfg.seed, workers=True, verbose=False)
@@ -64,14 +70,63 @@ def train(cfg: DictConfig, run_dir: str | os.PathLike) -> TrainResult:
     return _single_stage(cfg, run_dir, kind, sweep_id)
 
 
+def validate_job(cfg: DictConfig, run_dir: Path) -> str:
+    """Check the job's settings before it starts (a clear error naming the key); returns ``schedule.kind``.
+
+    Checked: the schedule kind; ``seed`` (0 .. 2**32 - 1, numpy's range), ``threads`` (null or >= 1),
+    ``trainer.max_steps`` / ``max_epochs`` (integers >= -1); every learning setting (finite lr, clip and
+    weights; the pretrain stage's under ``schedule.pretrain``); the model's arguments (finite scales) by
+    building it once; ``resume_allow`` (config keys); and, for a new run, that ``run_dir`` holds no other
+    run's files (:func:`refuse_used_run_dir`). Warns when ``schedule.lr`` is 0 (nothing would learn).
+    """
+    kind = cfg.schedule.get("kind")
+    if kind not in SCHEDULES:
+        raise input_error("schedule.kind", "kind", f"one of {list(SCHEDULES)}", repr(kind))
+    check_int("seed", "seed", cfg.seed, low=0, high=2**32 - 1)
+    check_int("threads", "threads", cfg.threads, low=1, allow_none=True)
+    check_int("trainer.max_steps", "max_steps", cfg.trainer.get("max_steps"), low=-1)
+    check_int("trainer.max_epochs", "max_epochs", cfg.trainer.get("max_epochs"), low=-1, allow_none=True)
+    allowed = cfg.get("resume_allow") or []
+    if isinstance(allowed, str) or not all(isinstance(k, str) for k in allowed):
+        raise input_error(
+            "resume_allow", "resume_allow", "a list of config keys, e.g. [schedule.lr]", allowed
+        )
+    learning = learning_config(cfg.schedule)
+    if kind == "pretrain_online":
+        pretrain_learning(cfg.schedule)
+    if learning.lr == 0 and cfg.schedule.get("learn", True):
+        warnings.warn(
+            "schedule.lr = 0: every learning step is zero, the network will not learn", stacklevel=2
+        )
+    build_net(cfg.model)
+    if cfg.resume is None:
+        refuse_used_run_dir(run_dir)
+    return kind
+
+
+def refuse_used_run_dir(run_dir: Path) -> None:
+    """A clear error if ``run_dir`` holds another run's record or checkpoints (rank 0 only: under DDP the
+    other ranks start once rank 0 has written them): a new run would overwrite them."""
+    if rank_zero_only.rank != 0:
+        return
+    ckpt_dir = run_dir / "checkpoints"
+    records = [(folder, read_run_record(folder)) for folder in (run_dir, ckpt_dir) if folder.is_dir()]
+    found = [f"{folder / RUN_FILE} (run {record.run_id})" for folder, record in records if record is not None]
+    if not found and ckpt_dir.is_dir() and any(ckpt_dir.glob("*.ckpt")):
+        found = [f"checkpoints in {ckpt_dir}"]
+    if found:
+        expected = "a folder no other run has written (resume=<that folder> continues its run)"
+        raise input_error("hydra.run.dir", "run dir", expected, found[0])
+
+
 def _single_stage(cfg: DictConfig, run_dir: Path, kind: str, sweep_id: str | None) -> TrainResult:
     """An offline or online job: one stage in one MLflow run (a new one, or the resumed run's)."""
     resume_ckpt = ckpt_dir = None
     if cfg.resume is not None:
         refuse_transfer_folder(cfg.resume, kind)
         resume_ckpt, ckpt_dir = resolve_resume(cfg.resume)
-        check_resume_compatible(cfg, resume_ckpt, kind)
-        run = reopen_run(cfg, ckpt_dir, resume_ckpt)
+        changes = check_resume_compatible(cfg, resume_ckpt, kind)
+        run = reopen_run(cfg, ckpt_dir, resume_ckpt, changes)
     else:
         run = start_run(cfg, kind, default_run_name(cfg), sweep_id)
     with finishing(run):

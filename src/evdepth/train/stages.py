@@ -4,7 +4,9 @@
 evaluates the final network on held-out sequences (``eval.json``); :func:`online_stage` learns on one
 stream (:class:`~evdepth.train.online.OnlineSchedule`) and records its held-out curve
 (``heldout_curve.csv`` / ``.png``). Both write checkpoints to ``<run dir>/checkpoints`` next to ``run.json``
-(the MLflow run to resume into) and resume from a checkpoint of their own schedule.
+(the MLflow run to resume into) and resume from a checkpoint of their own schedule. The offline stage reads
+its data in the resumable order of :mod:`evdepth.train.training_data`; every checkpoint records the job's
+run id and resolved config (:func:`job_record`), which :func:`check_resume_compatible` checks.
 
 A stage's outcome is a :class:`StageResult`; a finished stage of a multi-stage job leaves it as
 ``stage.json`` in its folder, and every job writes ``result.json`` (:func:`write_result`).
@@ -18,6 +20,7 @@ import os
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 import torch
@@ -29,7 +32,6 @@ from torch.utils.data import DataLoader
 from evdepth.atomic import atomic_path
 from evdepth.backends import CMBackend
 from evdepth.components import build_backend, build_net
-from evdepth.data.datamodule import EventDataModule
 from evdepth.data.stream import EventStream, first_item
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
@@ -37,17 +39,21 @@ from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import (
     LAST,
     AtomicCheckpointIO,
+    check_config_of,
+    check_run_of,
     check_schedule_of,
     load_checkpoint,
     load_net_weights,
+    read_run_record,
     write_run_record,
 )
 from evdepth.train.components import dataset_files
-from evdepth.train.curves import CurvePoint, HeldOutCurve, plot_curves, write_curve_csv
+from evdepth.train.curves import CurvePoint, HeldOutCurve, OfflineCurve, plot_curves, write_curve_csv
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.online import OnlineSchedule
 from evdepth.train.previews import PreviewImages
 from evdepth.train.recurrent import LearningConfig
+from evdepth.train.training_data import DataPosition, OrderedDataModule
 
 #: The schedule module whose checkpoints each kind of stage resumes from.
 SCHEDULE_MODULES = {"offline": OfflineSchedule.__name__, "online": OnlineSchedule.__name__}
@@ -129,10 +135,27 @@ def write_result(result: TrainResult, multi_stage: bool) -> None:
         tmp.write_text(json.dumps(values, indent=2, default=str))
 
 
-def check_resume_compatible(cfg: DictConfig, ckpt: Path, kind: str) -> None:
-    """A clear error if ``ckpt`` is not of a stage of ``kind`` or its network does not fit the model."""
-    check_schedule_of(ckpt, load_checkpoint(ckpt), SCHEDULE_MODULES[kind], kind)
+def check_resume_compatible(cfg: DictConfig, ckpt: Path, kind: str) -> dict[str, tuple[Any, Any]]:
+    """A clear error unless ``ckpt`` can be resumed by the job of ``cfg``: a checkpoint of a stage of
+    ``kind``, written by the run its folder's ``run.json`` names, with the job's config (up to the free and
+    the ``resume_allow`` keys, :func:`~evdepth.train.checkpoints.check_config_of`) and a network that fits
+    the model. Returns the changes of the allowed keys, ``{key: (old, new)}``."""
+    loaded = load_checkpoint(ckpt)
+    check_schedule_of(ckpt, loaded, SCHEDULE_MODULES[kind], kind)
+    check_run_of(ckpt, loaded, read_run_record(ckpt.parent))
+    changes = check_config_of(ckpt, loaded, job_config(cfg), cfg.get("resume_allow") or ())
     load_net_weights(build_net(cfg.model), ckpt)
+    return changes
+
+
+def job_config(cfg: DictConfig) -> dict[str, Any]:
+    """The resolved config of the job as plain containers (what its checkpoints record)."""
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def job_record(cfg: DictConfig, run: TrainingRun | None) -> dict[str, Any]:
+    """What the checkpoints of a stage record about its job (``RecurrentSchedule.job``): run id, config."""
+    return {"run_id": run.run_id if run is not None else None, "config": job_config(cfg)}
 
 
 def online_files(cfg: DictConfig, dataset_cfg: DictConfig) -> tuple[list[Path], list[Path]]:
@@ -250,7 +273,9 @@ def offline_stage(
     if run is not None:
         write_run_record(ckpt_dir, run.record)
     augment = cfg.data.augment
-    dm = EventDataModule(
+    position = DataPosition()
+    dm = OrderedDataModule(
+        position=position,
         dataset=OmegaConf.to_container(dataset_cfg, resolve=True),
         cache_root=cfg.cache_root,
         slice_len=cfg.data.slice_len,
@@ -264,8 +289,10 @@ def offline_stage(
     )
     net, backend = build_net(cfg.model), build_backend(cfg.backend)
     module = OfflineSchedule(net, backend, learning)
+    module.job = job_record(cfg, run)
     ck = cfg.callbacks.checkpoint
     callbacks: list = [
+        position,
         ModelCheckpoint(
             dirpath=ckpt_dir,
             filename="step_{step:06d}",  # no "=": a path Hydra overrides take unquoted
@@ -273,18 +300,24 @@ def offline_stage(
             every_n_train_steps=ck.every_n_train_steps,
             save_top_k=ck.save_top_k,
             save_last=True,
-        )
+        ),
     ]
     if run is not None and cfg.callbacks.preview_images:
         callbacks.append(PreviewImages(run))
+    curve = _offline_curve(cfg, dataset_cfg, run)
+    if curve is not None:
+        callbacks.append(curve)
     overrides = {}
     if (dataset_cfg.get("splits") or {}).get("val", 1) == 0:
         overrides["limit_val_batches"] = 0
     trainer = _trainer(cfg, run, run_dir, callbacks, **overrides)
     _fit(trainer, module, datamodule=dm, ckpt_path=str(resume) if resume is not None else None)
     last = ckpt_dir / LAST
-    trainer.save_checkpoint(last)
+    trainer.save_checkpoint(last, weights_only=False)
     result = StageResult(name=name, run_id=run.run_id if run else None, checkpoint=last)
+    if curve is not None and trainer.is_global_zero:
+        result.curve = curve.points
+        _save_curve(curve.points, run_dir, name, run)
     if trainer.is_global_zero:
         evaluated = evaluate_stage(
             cfg, module.net, backend, learning, dataset_cfg, run, run_dir, module.device
@@ -296,10 +329,37 @@ def offline_stage(
     return result
 
 
+def _offline_curve(cfg: DictConfig, dataset_cfg: DictConfig, run: TrainingRun | None) -> OfflineCurve | None:
+    """The offline held-out curve of ``cfg.evaluate.curve`` (None when its ``every`` is null)."""
+    cc = cfg.evaluate.get("curve") or {}
+    if cc.get("every") is None:
+        return None
+    files = dataset_files(
+        dataset_cfg, cfg.cache_root, cc.split, cc.sequences, "evaluate.curve", cfg.data.generate_workers
+    )
+    on_point = None if run is None else functools.partial(_log_curve_point, run)
+    return OfflineCurve(files, cc.every, cc.max_bins, on_point=on_point)
+
+
+def _save_curve(points: list[CurvePoint], run_dir: Path, name: str, run: TrainingRun | None) -> None:
+    """The held-out curve as ``heldout_curve.csv`` and ``.png`` in ``run_dir`` (and in MLflow, ``plots/``)."""
+    csv_path = write_curve_csv(points, run_dir / "heldout_curve.csv", label=name)
+    png_path = plot_curves({name: points}, run_dir / "heldout_curve.png", title=f"{name}: held-out sequence")
+    if run is not None:
+        run.log_artifact(csv_path, "plots")
+        run.log_artifact(png_path, "plots")
+
+
 def _log_curve_point(run: TrainingRun, point: CurvePoint) -> None:
-    """Log a held-out curve point at its step (windows seen)."""
+    """Log a held-out curve point at its step (learning steps)."""
     run.log_metrics(
-        {"heldout/abs_rel": point.abs_rel, "heldout/rsat": point.rsat, "heldout/cm_loss": point.cm_loss},
+        {
+            "heldout/abs_rel": point.abs_rel,
+            "heldout/abs_rel_ratio": point.abs_rel_ratio,
+            "heldout/mae": point.mae,
+            "heldout/rsat": point.rsat,
+            "heldout/cm_loss": point.cm_loss,
+        },
         step=point.step,
     )
 
@@ -331,6 +391,7 @@ def online_stage(
         write_run_record(ckpt_dir, run.record)
     net, backend = build_net(cfg.model), build_backend(cfg.backend)
     module = OnlineSchedule(net, backend, learning, learn=learn, log_every=sc.log_every)
+    module.job = job_record(cfg, run)
     checkpoint = None
     if resume is not None:
         checkpoint = load_checkpoint(resume)
@@ -369,7 +430,7 @@ def online_stage(
     loader = DataLoader(stream, batch_size=1, collate_fn=first_item, num_workers=0)
     _fit(trainer, module, train_dataloaders=loader)
     last = ckpt_dir / LAST
-    trainer.save_checkpoint(last)
+    trainer.save_checkpoint(last, weights_only=False)
     throughput = {
         "online/mean_bins_per_s": module.bins_seen / max(module.busy_s, 1e-9),
         "online/mean_step_latency_ms": 1e3 * module.busy_s / max(module.windows_seen, 1),
@@ -385,14 +446,9 @@ def online_stage(
         baseline={"abs_rel": final.baseline_abs_rel},
         throughput=throughput,
     )
-    csv_path = write_curve_csv(curve.points, run_dir / "heldout_curve.csv", label=name)
-    png_path = plot_curves(
-        {name: curve.points}, run_dir / "heldout_curve.png", title=f"{name}: held-out sequence"
-    )
+    _save_curve(curve.points, run_dir, name, run)
     if run is not None:
         run.log_metrics(throughput, step=module.windows_seen)
-        run.log_artifact(csv_path, "plots")
-        run.log_artifact(png_path, "plots")
         if cfg.logger.log_checkpoints:
             run.log_artifact(last, "checkpoints")
     return result

@@ -9,7 +9,9 @@ variants' final held-out metrics.
 The run folder holds the parent's ``run.json`` and one folder per stage (``pretrain/``, ``PT/``,
 ``PT_OL/``, ``TFS/``). Resume (``resume=<that folder>``, the same schedule and config): a finished stage
 left ``stage.json`` and is not redone, the interrupted one resumes from its latest checkpoint into its own
-child run, the rest run, then the comparison is made — all in the original folder.
+child run, the rest run, then the comparison is made — all in the original folder. Every stage checkpoint
+to be resumed is checked (:func:`~evdepth.train.stages.check_resume_compatible`) before the parent run is
+reopened, so a refused resume leaves the runs as they were.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import RUN_FILE, latest_checkpoint, read_run_record, write_run_record
 from evdepth.train.components import learning_config
 from evdepth.train.curves import plot_curves, write_curve_csv
+from evdepth.train.recurrent import LearningConfig
 from evdepth.train.stages import (
     StageResult,
     TrainResult,
@@ -56,6 +59,21 @@ VARIANTS = {"PT": ("pretrained", False), "PT+OL": ("pretrained", True), "TFS": (
 #: (:func:`~evdepth.train.stages.offline_stage` / :func:`~evdepth.train.stages.online_stage` with their
 #: other arguments bound).
 StageTrainer = Callable[..., StageResult]
+
+
+#: The settings of the pretrain stage taken from ``schedule.pretrain`` (the others are the schedule's).
+PRETRAIN_KEYS = ("lr", "grad_clip", "geo_weight")
+
+
+def pretrain_learning(schedule_cfg: DictConfig) -> LearningConfig:
+    """The pretrain stage's :class:`LearningConfig`: ``schedule.pretrain.{lr, grad_clip, geo_weight}`` (an
+    error names those keys), the rest from the schedule."""
+    pretrain = schedule_cfg.pretrain
+    return learning_config(
+        schedule_cfg,
+        **{k: pretrain[k] for k in PRETRAIN_KEYS},
+        sources={k: f"schedule.pretrain.{k}" for k in PRETRAIN_KEYS},
+    )
 
 
 def file_safe(name: str) -> str:
@@ -114,10 +132,9 @@ def run_stage(
         return done
     ckpt_dir = folder / "checkpoints"
     ckpt = latest_checkpoint(ckpt_dir)
-    if ckpt is not None:
-        check_resume_compatible(cfg, ckpt, kind)
+    changes = check_resume_compatible(cfg, ckpt, kind) if ckpt is not None else {}
     if logs_to_mlflow(cfg) and read_run_record(ckpt_dir) is not None:
-        run = reopen_run(cfg, ckpt_dir, ckpt)
+        run = reopen_run(cfg, ckpt_dir, ckpt, changes)
     else:
         run = start_run(cfg, name, name, parent.run_id if parent is not None else None)
     with finishing(run):
@@ -142,6 +159,7 @@ def pretrain_online(
             write_run_record(run_dir, replace(parent.record, schedule=SCHEDULE))
     else:
         run_dir = transfer_folder(resume, logs_to_mlflow(cfg))
+        _check_stages_resumable(cfg, run_dir)
         parent = reopen_run(cfg, run_dir, None)
     with finishing(parent):
         stages = _run_stages(cfg, run_dir, parent)
@@ -151,11 +169,25 @@ def pretrain_online(
     return result
 
 
+def _stage_kinds(cfg: DictConfig) -> dict[str, str]:
+    """Stage name -> kind ("offline" / "online") of the job, in run order."""
+    return {PRETRAIN: "offline"} | {variant: "online" for variant in cfg.schedule.variants}
+
+
+def _check_stages_resumable(cfg: DictConfig, run_dir: Path) -> None:
+    """Check the latest checkpoint of every unfinished stage of ``run_dir`` against the job (a clear error
+    naming the first that does not fit)."""
+    for name, kind in _stage_kinds(cfg).items():
+        folder = run_dir / file_safe(name)
+        ckpt = latest_checkpoint(folder / "checkpoints")
+        if read_stage_result(folder) is None and ckpt is not None:
+            check_resume_compatible(cfg, ckpt, kind)
+
+
 def _run_stages(cfg: DictConfig, run_dir: Path, parent: TrainingRun | None) -> list[StageResult]:
     """The pretrain stage, then one online stage per variant; their results in that order."""
     sc = cfg.schedule
-    pretrain_learning = learning_config(sc, **{k: sc.pretrain[k] for k in ("lr", "grad_clip", "geo_weight")})
-    train_pretrain = functools.partial(offline_stage, learning=pretrain_learning, dataset_cfg=cfg.dataset)
+    train_pretrain = functools.partial(offline_stage, learning=pretrain_learning(sc), dataset_cfg=cfg.dataset)
     pretrain = run_stage(cfg, run_dir, parent, PRETRAIN, "offline", train_pretrain)
     # Stream B is generated (if not cached) only once pretraining is done.
     stream, heldout = online_files(cfg, sc.stream_dataset)
