@@ -19,6 +19,9 @@ from evdepth.tracking.sweep import PARENT_FILE
 METRICS = (
     "test/abs_rel",
     "test_baseline/abs_rel",
+    "test/mae_10_dense",
+    "test/mae_30_dense",
+    "test_baseline/mae_30_dense",
     "test/rsat",
     "test/cm_loss",
     "val/rsat",

@@ -135,3 +135,35 @@ def test_mismatched_events_are_rejected():
     depths, poses = _constant(3.0, 0.0)
     with pytest.raises(ValueError, match="events"):
         window_loss(depths, poses, _K(1), translating_events(0, 0, B=2), get_backend("batched"))
+
+
+def test_diagnostic_variants_use_gt_pose_or_supervise_depth():
+    """gt_pose: the flows come from the GT poses, not the network's; supervised_depth: the total is the
+    scale-invariant error to GT depth (the CM terms are the self-supervised ones, for monitoring)."""
+    from evdepth.errors import EvdepthInputError
+    from evdepth.loss.supervised import scale_invariant_depth_loss
+    from evdepth.train.recurrent import LearningConfig, RecurrentSchedule
+
+    events = translating_events(1.0, 0.0)
+    depths, wrong = _constant(2.0, 0.0)
+    _, gt_poses = _constant(2.0, -1.0 * 2.0 / FX)  # u = -fx tx / D = 1 px/bin
+    gt_depths = torch.rand(1, T, H, W) + 1
+    K = _K(1)
+
+    def schedule(variant: str) -> RecurrentSchedule:
+        learning = LearningConfig(geo_weight=0.0, variant=variant)
+        return RecurrentSchedule(DepthPoseNet(), get_backend("batched"), learning)
+
+    plain = schedule("self_supervised").window_loss(depths, wrong, K, events)
+    gt_pose = schedule("gt_pose").window_loss(depths, wrong, K, events, gt_depths, gt_poses)
+    expected = window_loss(depths, gt_poses, K, events, get_backend("batched"), base=5, geo_weight=0.0)
+    assert torch.equal(gt_pose.flows, expected.flows) and not torch.equal(plain.flows, gt_pose.flows)
+    assert gt_pose.cm < plain.cm  # the true motion sharpens the events
+
+    supervised = schedule("supervised_depth").window_loss(depths, wrong, K, events, gt_depths, gt_poses)
+    assert torch.equal(supervised.total, scale_invariant_depth_loss(depths, gt_depths))
+    assert torch.equal(supervised.cm, plain.cm)
+    with pytest.raises(EvdepthInputError, match="variant"):
+        schedule("gt_pose").window_loss(depths, wrong, K, events)  # no GT in the batch
+    with pytest.raises(EvdepthInputError, match="'variant'"):
+        LearningConfig(variant="cheating")

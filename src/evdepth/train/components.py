@@ -21,6 +21,7 @@ def learning_config(schedule_cfg: DictConfig, **overrides: object) -> LearningCo
     ``max_translation``; absent: off, the paper's loss).
     """
     values = {k: schedule_cfg.get(k) for k in ("lr", "grad_clip", "geo_weight", "window", "base")}
+    values["variant"] = schedule_cfg.get("variant", "self_supervised")
     guard = schedule_cfg.get("guard") or {}
     values["guard_weight"] = guard.get("weight", 0.0)
     for key in ("rotation", "translation"):

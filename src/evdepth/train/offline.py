@@ -58,6 +58,15 @@ def set_random_states(states: dict[str, Any]) -> None:
     random.setstate(states["python"])
 
 
+def window_gt(batch: ClipBatch, w: int) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """GT depth (B, T, H, W) at the end edges of window ``w``'s bins and its relative poses (B, T, 6), each
+    None where the batch carries none."""
+    T = batch.window
+    depth = None if batch.depth is None else batch.depth[:, w * T + 1 : (w + 1) * T + 1]
+    pose = None if batch.rel_pose is None else batch.rel_pose[:, w * T : (w + 1) * T]
+    return depth, pose
+
+
 class OfflineSchedule(RecurrentSchedule):
     """Offline TBPTT training over :class:`ClipBatch` values (see module docstring)."""
 
@@ -83,7 +92,7 @@ class OfflineSchedule(RecurrentSchedule):
         totals, cms, geos, steps = [], [], [], 0
         for w, events in enumerate(batch.windows):
             depths, poses = self.forward_window(batch.frames[:, w * T : (w + 1) * T])
-            terms = self.window_loss(depths, poses, batch.K, events)
+            terms = self.window_loss(depths, poses, batch.K, events, *window_gt(batch, w))
             where = (
                 f"after {self.global_step} learning steps "
                 f"(epoch {self.current_epoch}, batch {batch_idx}, window {w} of it)"
@@ -110,7 +119,7 @@ class OfflineSchedule(RecurrentSchedule):
         totals, cms, geos, rsats = [], [], [], []
         for w, events in enumerate(batch.windows):
             depths, poses = self.forward_window(batch.frames[:, w * T : (w + 1) * T])
-            terms = self.window_loss(depths, poses, batch.K, events)
+            terms = self.window_loss(depths, poses, batch.K, events, *window_gt(batch, w))
             totals.append(terms.total)
             cms.append(terms.cm)
             geos.append(terms.geo)

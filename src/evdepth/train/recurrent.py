@@ -26,9 +26,10 @@ import torch
 from torch import Tensor, nn
 
 from evdepth.backends import CMBackend
-from evdepth.checks import check_int, check_number, check_positive
+from evdepth.checks import check_choice, check_int, check_number, check_positive
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
+from evdepth.loss.supervised import scale_invariant_depth_loss
 from evdepth.loss.window import (
     DEFAULT_GUARD_ROTATION,
     DEFAULT_GUARD_TRANSLATION,
@@ -51,6 +52,11 @@ class LearningConfig:
         guard_weight: μ of the warp-out guard (``schedule.guard.weight``; 0: the paper's loss).
         guard_rotation, guard_translation: the guard's bounds per bin (``schedule.guard.max_rotation`` [rad],
             ``schedule.guard.max_translation`` [share of the depth], :func:`motion_bound_penalty`).
+        variant: what the network learns from (``schedule.variant``, offline only for the two diagnostics):
+            ``"self_supervised"`` (the CM loss, the default), ``"supervised_depth"`` (the supervised ceiling:
+            the scale-invariant log error to GT depth, :func:`scale_invariant_depth_loss`; the CM terms are
+            still computed and logged) or ``"gt_pose"`` (the poses of the CM loss are the GT relative poses,
+            so only depth is learned from events).
         sources: the config key of each field, named by the errors (default ``schedule.<field>``; e.g. the
             pretrain stage's lr is ``schedule.pretrain.lr``). Not stored.
     """
@@ -63,6 +69,7 @@ class LearningConfig:
     guard_weight: float = 0.0
     guard_rotation: float = DEFAULT_GUARD_ROTATION
     guard_translation: float = DEFAULT_GUARD_TRANSLATION
+    variant: str = "self_supervised"
     sources: InitVar[Mapping[str, str] | None] = None
 
     def __post_init__(self, sources: Mapping[str, str] | None) -> None:
@@ -77,6 +84,11 @@ class LearningConfig:
         check_positive("schedule.guard.max_translation", "max_translation", self.guard_translation)
         for name in ("window", "base"):
             check_int(key(name), name, getattr(self, name), low=1)
+        check_choice(key("variant"), "variant", self.variant, VARIANTS)
+
+
+#: What a schedule can learn from (:attr:`LearningConfig.variant`).
+VARIANTS = ("self_supervised", "supervised_depth", "gt_pose")
 
 
 class NonFiniteError(RuntimeError):
@@ -149,8 +161,29 @@ class RecurrentSchedule(L.LightningModule):
             poses.append(pose)
         return torch.stack(depths, dim=1), torch.stack(poses, dim=1)
 
-    def window_loss(self, depths: Tensor, poses: Tensor, K: Tensor, events: EventBatch) -> WindowLoss:
-        return window_loss(
+    def window_loss(
+        self,
+        depths: Tensor,
+        poses: Tensor,
+        K: Tensor,
+        events: EventBatch,
+        gt_depths: Tensor | None = None,
+        gt_poses: Tensor | None = None,
+    ) -> WindowLoss:
+        """The window's loss terms for :attr:`LearningConfig.variant`.
+
+        ``gt_depths`` (B, T, H, W) [m] at the window's end edges and ``gt_poses`` (B, T, 6) are the window's
+        GT, needed by the ``supervised_depth`` and ``gt_pose`` variants (a clear error without them).
+        """
+        variant = self.learning.variant
+        needed = {"supervised_depth": gt_depths, "gt_pose": gt_poses}
+        if variant in needed and needed[variant] is None:
+            raise input_error(
+                "schedule.variant", "variant", "GT depth and relative poses in the batches", variant
+            )
+        if variant == "gt_pose":
+            poses = gt_poses.to(poses.dtype)
+        terms = window_loss(
             depths,
             poses,
             K,
@@ -162,6 +195,9 @@ class RecurrentSchedule(L.LightningModule):
             guard_rotation=self.learning.guard_rotation,
             guard_translation=self.learning.guard_translation,
         )
+        if variant == "supervised_depth":
+            terms.total = scale_invariant_depth_loss(depths, gt_depths.to(depths.dtype))
+        return terms
 
     def check_finite(self, values: Mapping[str, Tensor], where: str) -> None:
         """Stop the run with a :class:`NonFiniteError` if a tensor of ``values`` holds NaN or inf.
