@@ -15,6 +15,7 @@ import csv
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from evdepth.atomic import write_csv_rows
@@ -31,7 +32,7 @@ def main() -> None:
     ap.add_argument("--windows", type=int, default=300, help="learning steps of each online variant")
     ap.add_argument("overrides", nargs="*", help="further evdepth-train overrides")
     args = ap.parse_args()
-    run_dir = args.out.resolve() / "run"
+    run_dir = args.out.resolve() / f"run_{time.strftime('%Y-%m-%d_%H-%M-%S')}"  # a new run folder each time
     cmd = [
         sys.executable,
         "-m",
