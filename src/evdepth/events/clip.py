@@ -90,16 +90,8 @@ class Clip(ClipGroundTruth):
 def _check_bin_events(j: int, ev: Events, previous_last: float | None, t_edges: np.ndarray | None) -> None:
     """The time checks of bin j of :func:`make_clip` (coordinates and polarity: :func:`count_frame`)."""
     source = f"make_clip: events[{j}]"
-    n = len(ev)
-    for name in ("x", "y", "p"):
-        if getattr(ev, name).shape != (n,):
-            raise input_error(source, name, f"shape ({n},) like 't'", getattr(ev, name).shape)
-    if n == 0:
+    if ev.check_times(source) == 0:
         return
-    if not np.all(np.isfinite(ev.t)):
-        raise input_error(source, "t", "finite timestamps", "NaN or inf")
-    if np.any(np.diff(ev.t) < 0):
-        raise input_error(source, "t", "timestamps sorted non-decreasing", "unsorted timestamps")
     if previous_last is not None and ev.t[0] < previous_last:
         expected = f"times after the previous bin's last event t={previous_last!r}"
         raise input_error(source, "t", expected, ev.t[0])

@@ -51,18 +51,15 @@ class Events:
             np.concatenate([e.p for e in parts]),
         )
 
-    def validate(self, height: int, width: int, source: str = "events") -> None:
-        """Raise :class:`~evdepth.errors.EvdepthInputError` unless the events are well formed.
-
-        Checks equal lengths, finite sorted timestamps, polarity in {-1, +1} and coordinates in
-        [0, width) x [0, height). ``source`` names the file or stream in the message.
-        """
+    def check_times(self, source: str = "events") -> int:
+        """Raise :class:`~evdepth.errors.EvdepthInputError` unless x, y, p have the length of t and the
+        timestamps are finite and sorted; returns N. ``source`` names the file or stream in the message."""
         n = len(self)
         for name in ("x", "y", "p"):
             if getattr(self, name).shape != (n,):
                 raise input_error(source, name, f"shape ({n},) like 't'", getattr(self, name).shape)
         if n == 0:
-            return
+            return 0
         if not np.all(np.isfinite(self.t)):
             raise input_error(source, "t", "finite timestamps", "NaN or inf")
         if np.any(np.diff(self.t) < 0):
@@ -73,6 +70,16 @@ class Events:
                 "timestamps sorted non-decreasing",
                 f"t[{i}]={self.t[i]!r} > t[{i + 1}]={self.t[i + 1]!r}",
             )
+        return n
+
+    def validate(self, height: int, width: int, source: str = "events") -> None:
+        """Raise :class:`~evdepth.errors.EvdepthInputError` unless the events are well formed.
+
+        Checks equal lengths, finite sorted timestamps, polarity in {-1, +1} and coordinates in
+        [0, width) x [0, height). ``source`` names the file or stream in the message.
+        """
+        if self.check_times(source) == 0:
+            return
         bad_p = ~np.isin(self.p, (-1, 1))
         if np.any(bad_p):
             raise input_error(source, "p", "polarity -1 or +1", f"value {int(self.p[bad_p][0])}")
