@@ -482,8 +482,8 @@ def test_non_finite_gradients_stop_the_run_naming_the_parameter(tiny, store, tmp
 
     window_loss = RecurrentSchedule.window_loss
 
-    def finite_loss_nan_gradient(module, depths, poses, K, events):
-        terms = window_loss(module, depths, poses, K, events)
+    def finite_loss_nan_gradient(module, depths, poses, K, events, *gt):
+        terms = window_loss(module, depths, poses, K, events, *gt)
         # sqrt at 0: the value is 0, the derivative infinite (times 0: NaN in every gradient).
         return dataclasses.replace(terms, total=terms.total + torch.sqrt(depths.sum() * 0.0))
 
