@@ -28,6 +28,9 @@ def main() -> None:
     ap.add_argument("--target", default="synthetic_street_blobs", help="dataset option of domain B (stream)")
     ap.add_argument("--minutes", type=int, default=6, help="offline pretraining budget")
     ap.add_argument("--stream-sequences", type=int, default=6)
+    ap.add_argument(
+        "--passes", type=int, default=5, help="times the stream is played (6 x 10 windows x 5 = 300)"
+    )
     ap.add_argument("--every", type=int, default=20, help="windows between held-out evaluations")
     ap.add_argument("--windows", type=int, default=300, help="learning steps of each online variant")
     ap.add_argument("overrides", nargs="*", help="further evdepth-train overrides")
@@ -46,6 +49,7 @@ def main() -> None:
         "dataset.splits.test=3",
         f"trainer.max_time=00:00:{args.minutes:02d}:00",
         f"schedule.stream.sequences={args.stream_sequences}",
+        f"schedule.stream.passes={args.passes}",
         f"schedule.stream_dataset.splits.train={args.stream_sequences}",
         f"schedule.heldout.every={args.every}",
         f"schedule.stream.max_windows={args.windows}",
