@@ -33,6 +33,7 @@ from omegaconf import DictConfig
 from evdepth.checks import check_int
 from evdepth.components import build_net
 from evdepth.errors import input_error
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.run_lifecycle import default_run_name, finishing, reopen_run, start_run
 from evdepth.tracking.sweep import sweep_parent
 from evdepth.tracking.training_run import TrainingRun
@@ -161,7 +162,7 @@ def _online(
         heldout,
         learn=cfg.schedule.learn,
         init_checkpoint=cfg.schedule.init_checkpoint,
-        min_events=cfg.dataset.get("min_events_per_bin", 10),
+        min_events=cfg.dataset.get("min_events_per_bin", MIN_EVENTS_PER_BIN),
         resume=resume_ckpt,
         ckpt_dir=ckpt_dir,
     )

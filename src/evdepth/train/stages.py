@@ -35,6 +35,7 @@ from evdepth.components import build_backend, build_net
 from evdepth.data.stream import EventStream, first_item
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import (
     LAST,
@@ -232,7 +233,7 @@ def evaluate_stage(
         device=device,
         image_every=ev.image_every,
         max_image_windows=ev.max_image_windows,
-        min_events=dataset_cfg.get("min_events_per_bin", 10),
+        min_events=dataset_cfg.get("min_events_per_bin", MIN_EVENTS_PER_BIN),
         progress=False,
     )
     summary = {
@@ -374,7 +375,7 @@ def online_stage(
     learn: bool = True,
     init_checkpoint: str | os.PathLike | None = None,
     name: str = "online",
-    min_events: int = 10,
+    min_events: int = MIN_EVENTS_PER_BIN,
     resume: Path | None = None,
     ckpt_dir: Path | None = None,
 ) -> StageResult:

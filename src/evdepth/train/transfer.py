@@ -25,6 +25,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from evdepth.errors import input_error
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.run_lifecycle import (
     default_run_name,
     finish_if_open,
@@ -202,7 +203,7 @@ def _run_stages(cfg: DictConfig, run_dir: Path, parent: TrainingRun | None) -> l
             heldout_files=heldout,
             learn=learn,
             init_checkpoint=pretrain.checkpoint if init == "pretrained" else None,
-            min_events=sc.stream_dataset.get("min_events_per_bin", 10),
+            min_events=sc.stream_dataset.get("min_events_per_bin", MIN_EVENTS_PER_BIN),
         )
         stages.append(run_stage(cfg, run_dir, parent, variant, "online", train_variant))
     return stages
