@@ -25,6 +25,17 @@ threads: null                     # torch CPU threads (intra-op; also the kernel
 dataset:
   sim:
     obstacle_distance_max: 30.0   # m: obstacles anywhere in the arena (the layout keeps them clear of the start only)
+    max_time_step: 0.02           # s: adaptive render step ceiling of one bin; at 0.5 m/s the image-motion and
+                                  # log-intensity limits (max_px_step, max_log_step) set the renders (about 5 per bin)
+
+perception:                       # the network's depth for the controller (modes pt, pt_ol, tfs)
+  depth_scale: calibrate          # metres per unit of network depth (monocular depth has no scale; alpha is in 1/m):
+                                  # a number, or `calibrate`: the median GT / prediction scale of the checkpoint's
+                                  # network on one calibration flight, applied to every network mode
+  calibration:
+    seed: 1000                    # arena of the calibration flight (apart from the study's seeds)
+    duration: 10.0                # s
+  check_every: 5                  # bins between in-flight depth checks against GT (AbsRel in the table)
 
 arena:
   start: null                     # null: drawn per flight; or [x m, y m, heading deg] for every flight
@@ -50,6 +61,8 @@ pilot:                            # the safety pilot (GT geometry)
   ray_reach: 4.0                  # m, free-space ray reach
 
 online:                           # online learning in pt_ol and tfs (docs/design.md §7.2)
+  carry_over: true                # the weights learned in flight i fly on in flight i + 1 (one learning drone
+                                  # over the study, as in the paper); false: every flight starts from its init
   lr: 1.0e-5
   grad_clip: 1.0
   geo_weight: 0.05

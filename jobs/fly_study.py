@@ -1,14 +1,16 @@
 """Closed-loop flight study (the paper's Figures 5 left and 6): pre-train, then fly gt / pt / pt_ol / tfs.
 
-1. Pre-training (skipped with --ckpt): ``evdepth-train experiment=main dataset=synthetic_flight`` for
-   --minutes at the flight camera's size (128 x 160), in its own run folder; its ``last.ckpt`` is the network
-   of pt and pt_ol.
+1. Pre-training (skipped with --ckpt): the main job, ``evdepth-train experiment=main``, for --minutes on the
+   street world at the flight camera's size (128 x 160), in its own run folder; its ``last.ckpt`` is the
+   network of pt and pt_ol. The street world is where the CM loss sees depth (docs/design.md §13); the flight
+   arena is another domain (depth 0.5-10 m, 0.5 m/s), so pt flies a transferred network and pt_ol adapts it
+   in flight (the paper pre-trains on UZH-FPV and flies in its own arena).
 2. Flights: ``evdepth-fly`` with --flights flights of --duration s per mode (one MLflow parent run in the
    experiment ``fly``, a child per mode), in --out/run_<time>.
 3. The table: per mode the median distance between interventions with its quartiles, interventions,
    collisions, and the PT+OL / PT ratio; the goals (GT > PT+OL > PT > TFS, PT+OL >= 1.2 PT) are checked.
 
-    python jobs/fly_study.py                                  # pre-train 20 min, then 10 x 60 s per mode
+    python jobs/fly_study.py                                  # pre-train 11 min, then 10 x 30 s per mode
     python jobs/fly_study.py --ckpt outputs/.../checkpoints/last.ckpt --flights 10
     python jobs/fly_study.py --minutes 2 --flights 2 --duration 10   # a quick look
 """
@@ -27,14 +29,13 @@ ORDER = ("gt", "pt_ol", "pt", "tfs")  # the expected ordering of the medians, be
 
 
 def pretrain(out: Path, minutes: int, overrides: list[str]) -> Path:
-    """Pre-train on the flight world at 128 x 160; returns the final checkpoint."""
+    """Pre-train (the main job) at 128 x 160; returns the final checkpoint."""
     run_dir = out / "pretrain"
     cmd = [
         sys.executable,
         "-m",
         "evdepth.apps.train",
         "experiment=main",
-        "dataset=synthetic_flight",
         f"trainer.max_time=00:00:{minutes:02d}:00",
         "logger.experiment_name=fly",
         "logger.run_name=fly-pretrain",
@@ -47,18 +48,21 @@ def pretrain(out: Path, minutes: int, overrides: list[str]) -> Path:
 
 
 def goal_lines(modes: dict) -> list[str]:
-    """The goal checks of the issue from result.json's per-mode summaries."""
-    median = {m: modes[m]["median_m"] for m in ORDER if m in modes}
+    """The goal checks of the issue from result.json's per-mode summaries: on the median distance between
+    interventions (the goal's measure) and, as a check that does not drop the flights' unfinished last
+    segments, on the distance flown per intervention."""
     lines = []
-    if len(median) == len(ORDER) and all(v is not None for v in median.values()):
-        ordered = all(median[a] > median[b] for a, b in zip(ORDER[:-1], ORDER[1:], strict=True))
-        lines.append(f"ordering GT > PT+OL > PT > TFS: {'met' if ordered else 'NOT met'} ({median})")
-        ratio = median["pt_ol"] / median["pt"]
-        lines.append(
-            f"PT+OL / PT = {ratio:.2f} (goal >= {GOAL_RATIO}): {'met' if ratio >= GOAL_RATIO else 'NOT met'}"
-        )
-    else:
-        lines.append(f"goals not checked: a mode without interventions or missing ({median})")
+    for key, name in (("median_m", "median distance"), ("per_intervention_m", "m per intervention")):
+        value = {m: modes[m][key] for m in ORDER if m in modes}
+        if len(value) < len(ORDER) or any(v is None for v in value.values()):
+            lines.append(f"{name}: goals not checked, a mode without interventions or missing ({value})")
+            continue
+        ordered = all(value[a] > value[b] for a, b in zip(ORDER[:-1], ORDER[1:], strict=True))
+        shown = ", ".join(f"{m} {v:.2f}" for m, v in value.items())
+        lines.append(f"{name}: ordering GT > PT+OL > PT > TFS {'met' if ordered else 'NOT met'} ({shown})")
+        ratio = value["pt_ol"] / value["pt"]
+        verdict = "met" if ratio >= GOAL_RATIO else "NOT met"
+        lines.append(f"{name}: PT+OL / PT = {ratio:.2f} (goal >= {GOAL_RATIO}): {verdict}")
     collisions = {m: modes[m]["collisions"] for m in modes}
     lines.append(f"collisions (must be 0): {collisions}")
     return lines
@@ -68,9 +72,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("outputs/fly_study"))
     ap.add_argument("--ckpt", type=Path, default=None, help="skip pre-training: fly this checkpoint")
-    ap.add_argument("--minutes", type=int, default=20, help="pre-training budget")
+    ap.add_argument("--minutes", type=int, default=11, help="pre-training budget")
     ap.add_argument("--flights", type=int, default=10, help="flights per mode")
-    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per flight")
+    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per flight")
     ap.add_argument("--train-overrides", nargs="*", default=[], help="further evdepth-train overrides")
     ap.add_argument("overrides", nargs="*", help="further evdepth-fly overrides")
     args = ap.parse_args()

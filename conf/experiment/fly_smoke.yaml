@@ -20,6 +20,9 @@ dataset:
     flight_panels: 2
     n_poles: 4
     texture_size: 256
+perception:
+  calibration:
+    duration: 1.0
 record:
   flights: 1
 plots:

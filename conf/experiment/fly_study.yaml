@@ -1,11 +1,11 @@
 # @package _global_
-# The goal study of issue 15 (docs/design.md §15): all four modes, 10 flights of 60 s each per mode at 128x160
+# The goal study of issue 15 (docs/design.md §15): all four modes, 10 flights of 30 s each per mode at 128x160
 # with the kernel backend, in the default flight arena (14 x 10 m); pt and pt_ol fly `ckpt` (required).
 #   python jobs/fly_study.py                       # pre-trains first, then runs this
 #   evdepth-fly experiment=fly_study ckpt=outputs/.../checkpoints/last.ckpt
 modes: [gt, pt, pt_ol, tfs]
 flights: 10
-duration: 60.0
+duration: 30.0
 threads: 2
 record:
   flights: 1

@@ -1,4 +1,5 @@
-"""The yaw controller on hand-made depth maps (sign conventions, the formula, the limit)."""
+"""The yaw controller on hand-made depth maps (sign conventions, the formula, the limit) and the in-flight
+depth check."""
 
 import math
 
@@ -7,6 +8,7 @@ import pytest
 
 from evdepth.errors import EvdepthInputError
 from evdepth.fly.controller import ControllerConfig, bin_inverse_depth, yaw_rate_command, yaw_rate_from_bins
+from evdepth.fly.simulator import check_depth
 
 FAR = 100.0  # m
 
@@ -57,3 +59,15 @@ def test_bad_config_and_depth_named():
         ControllerConfig(sigma=0)
     with pytest.raises(EvdepthInputError, match="n_bins"):
         bin_inverse_depth(np.ones((4, 5)), 8)
+
+
+def test_depth_check_against_hand_computation():
+    gt = np.array([[2.0, 4.0], [0.0, 8.0]])  # 0: no GT
+    pred = np.array([[1.0, 1.0], [5.0, 2.0]])
+    check = check_depth(7, pred, gt, depth_scale=2.0)
+    # Valid pixels: GT (2, 4, 8), prediction (1, 1, 2): median scale 4 / 1 = 4.
+    assert check.bin == 7 and check.scale == pytest.approx(4.0)
+    assert check.abs_rel == pytest.approx(np.mean([2 / 2, 0 / 4, 0 / 8]))
+    assert check.abs_rel_flown == pytest.approx(np.mean([0 / 2, 2 / 4, 4 / 8]))
+    assert check.abs_rel_constant == pytest.approx(np.mean([2 / 2, 0 / 4, 4 / 8]))  # median GT 4
+    assert check_depth(0, pred, np.zeros_like(gt), 1.0) is None

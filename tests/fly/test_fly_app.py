@@ -1,6 +1,7 @@
 """evdepth-fly end to end: a 2-second flight in each mode, its outputs and MLflow runs, replay, bad input."""
 
 import csv
+import json
 
 import pytest
 import torch
@@ -39,6 +40,11 @@ def test_every_mode_flies_and_logs(tmp_path):
         assert result.summary.collisions == 0
         assert result.summary.flights == 1
         assert (result.summary.learning_steps > 0) == MODES[mode].learns  # 100 bins: 10 steps of T = 10
+        # A depth check every 5 bins in the network modes (20 per flight), none when steering by GT.
+        assert len(result.records[0].depth_checks) == (20 if MODES[mode].network else 0)
+        assert (result.summary.depth_abs_rel is None) == (not MODES[mode].network)
+    document = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert document["depth_scale_calibrated"] and document["depth_scale"] > 0
     with open(tmp_path / "run" / "interventions.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert {r["mode"] for r in rows} == set(MODES)
@@ -69,6 +75,8 @@ def test_every_mode_flies_and_logs(tmp_path):
 
 
 def test_bad_input_is_named(tmp_path):
+    with pytest.raises(EvdepthInputError, match="perception.depth_scale"):
+        fly_app.run(config(tmp_path, "perception.depth_scale=auto", "logger.enabled=false"), tmp_path / "s")
     with pytest.raises(EvdepthInputError, match="unknown mode 'ol'"):
         fly_app.run(config(tmp_path, "modes=[gt,ol]", "logger.enabled=false"), tmp_path / "a")
     with pytest.raises(EvdepthInputError, match="cannot start"):

@@ -21,10 +21,11 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import hydra
+import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
@@ -33,6 +34,7 @@ from evdepth.apps.cli import cli_errors, stop_on_sigterm
 from evdepth.atomic import atomic_path, write_csv_rows
 from evdepth.checks import check_int, check_positive
 from evdepth.components import build_backend, build_net
+from evdepth.errors import input_error
 from evdepth.fly.arena import ArenaConfig, build_arena
 from evdepth.fly.controller import ControllerConfig
 from evdepth.fly.dynamics import DroneConfig
@@ -58,6 +60,7 @@ SUMMARY_FILE = "summary.csv"
 RESULT_FILE = "result.json"
 FIGURES = "figures"
 BOXPLOT = "distance_between_interventions.png"
+CALIBRATE = "calibrate"  # perception.depth_scale: measured on a calibration flight
 
 
 @dataclass
@@ -71,8 +74,9 @@ class ModeResult:
     top_views: list[Path] = field(default_factory=list)
 
 
-def flight_setup(cfg: DictConfig, n_bins: int) -> FlightSetup:
-    """The settings every flight shares, validated (errors name the config key)."""
+def flight_setup(cfg: DictConfig, n_bins: int, depth_scale: float = 1.0) -> FlightSetup:
+    """The settings every flight shares, validated (errors name the config key); ``depth_scale``: the
+    network depth's scale to metres (``perception.depth_scale`` once resolved)."""
     return FlightSetup(
         sim=SimConfig.from_mapping(
             OmegaConf.to_container(cfg.dataset.sim, resolve=True), source="dataset.sim"
@@ -85,7 +89,19 @@ def flight_setup(cfg: DictConfig, n_bins: int) -> FlightSetup:
         min_events=check_int(
             "dataset.min_events_per_bin", "min_events_per_bin", cfg.dataset.min_events_per_bin, low=0
         ),
+        depth_scale=check_positive("perception.depth_scale", "depth_scale", depth_scale),
+        check_every=check_int("perception.check_every", "check_every", cfg.perception.check_every, low=1),
     )
+
+
+def configured_depth_scale(cfg: DictConfig) -> float | None:
+    """``perception.depth_scale`` as a number, or None for ``calibrate`` (errors name the key)."""
+    value = cfg.perception.depth_scale
+    if value == CALIBRATE:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise input_error("perception.depth_scale", "depth_scale", f"a number > 0 or {CALIBRATE!r}", value)
+    return check_positive("perception.depth_scale", "depth_scale", float(value))
 
 
 def arena_config(cfg: DictConfig) -> ArenaConfig:
@@ -106,13 +122,26 @@ class FlightStudy:
         duration = check_positive("duration", "duration", cfg.duration)
         self.height = check_int("dataset.height", "height", cfg.dataset.height, low=1)
         self.width = check_int("dataset.width", "width", cfg.dataset.width, low=1)
-        self.setup = flight_setup(cfg, max(1, round(duration / cfg.dataset.bin_duration)))
+        self.bins = max(1, round(duration / cfg.dataset.bin_duration))
+        scale = configured_depth_scale(cfg)
+        self.calibrating = scale is None and any(MODES[m].network for m in self.modes)
+        self.setup = flight_setup(cfg, self.bins, 1.0 if scale is None else scale)
+        calibration = cfg.perception.calibration
+        self.calibration_seed = check_int("perception.calibration.seed", "seed", calibration.seed, low=0)
+        self.calibration_bins = max(
+            1,
+            round(
+                check_positive("perception.calibration.duration", "duration", calibration.duration)
+                / cfg.dataset.bin_duration
+            ),
+        )
         self.arena_cfg = arena_config(cfg)
         self.keep = check_int("record.flights", "flights", cfg.record.flights, low=0, allow_none=True)
         self.top_views = check_int("plots.top_views", "top_views", cfg.plots.top_views, low=0)
         learning = [m for m in self.modes if MODES[m].learns]
         self.backend = build_backend(cfg.backend) if learning else None
         self.learning = learning_config(cfg.online) if learning else None
+        self.carry_over = bool(cfg.online.carry_over)
         self.random_checkpoint = cfg.ckpt is None and bool(cfg.allow_random_checkpoint)
         if any(MODES[m].checkpoint for m in self.modes):
             if self.random_checkpoint:
@@ -134,15 +163,46 @@ class FlightStudy:
         learning = self.learning if spec.learns else None
         return NetworkDepth(net, K, self.backend, learning, self.setup.min_events)
 
+    def calibrate(self) -> float | None:
+        """Resolve ``perception.depth_scale: calibrate`` (None when there is nothing to calibrate): fly the
+        checkpoint's network, frozen, in the arena of ``perception.calibration.seed`` (apart from the
+        study's seeds) for ``perception.calibration.duration`` s and take the median of its per-frame
+        median scales GT / prediction as the depth scale of every network mode. A monocular network's
+        depth is known up to scale only; the controller's α is in 1/m, so a user flying a real drone would
+        tune this one number once (or α) for the network, as this does from the simulator's GT."""
+        if not self.calibrating:
+            return None
+        seed = self.calibration_seed
+        arena = build_arena(self.setup.sim, self.arena_cfg, height=self.height, width=self.width, seed=seed)
+        network = self.network("pt", seed, arena.K)
+        setup = replace(self.setup, n_bins=self.calibration_bins, depth_scale=1.0)
+        record = fly(arena, setup, network, mode="calibration", seed=seed, keep_data=False)
+        if not record.depth_checks:
+            raise input_error(
+                "perception.calibration",
+                "duration",
+                f"a calibration flight with depth checks (one every {setup.check_every} bins)",
+                f"{self.calibration_bins} bins without any",
+            )
+        scale = float(np.median([c.scale for c in record.depth_checks]))
+        self.setup = replace(self.setup, depth_scale=scale)
+        self.calibrating = False
+        print(f"evdepth-fly: depth scale {scale:.4g} (calibration flight, arena seed {seed})", flush=True)
+        return scale
+
     def fly_mode(self, mode: str) -> ModeResult:
         records, times, wall = [], PhaseTimes(), 0.0
         top_views = []
+        network = None
         for i in range(self.flights):
             seed = self.seed + i
             arena = build_arena(
                 self.setup.sim, self.arena_cfg, height=self.height, width=self.width, seed=seed
             )
-            network = self.network(mode, seed, arena.K)
+            if network is not None and self.carry_over and MODES[mode].learns:
+                network.new_flight()  # the weights learned in the previous flights fly on
+            else:
+                network = self.network(mode, seed, arena.K)
             keep = self.keep is None or i < self.keep
             started = time.perf_counter()
             record = fly(arena, self.setup, network, mode=mode, seed=seed, keep_data=keep, times=times)
@@ -183,6 +243,9 @@ def _mode_metrics(result: ModeResult) -> dict[str, float]:
         metrics["fly/median_distance_m"] = s.median_m
     if math.isfinite(s.per_intervention_m):
         metrics["fly/m_per_intervention"] = s.per_intervention_m
+    for name in ("depth_abs_rel", "depth_abs_rel_flown", "depth_abs_rel_end", "depth_abs_rel_constant"):
+        if getattr(s, name) is not None:
+            metrics[f"fly/{name}"] = getattr(s, name)
     metrics |= {f"time/{k}_s": v for k, v in result.times.as_dict().items()}
     return metrics
 
@@ -200,6 +263,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
     if cfg.threads is not None:
         torch.set_num_threads(check_int("threads", "threads", cfg.threads, low=1))
     study = FlightStudy(cfg, run_dir)
+    calibrated = study.calibrate()
     parent = None
     if cfg.logger.enabled:
         from evdepth.tracking.sweep import sweep_parent
@@ -208,6 +272,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
         name = cfg.logger.run_name or f"fly-{'-'.join(study.modes)}"
         parent = _start_run(cfg, name, sweep.run_id if sweep else None, {"evdepth.role": "fly"})
         parent.log_config(cfg)
+        parent.log_metrics({"fly/depth_scale": study.setup.depth_scale})
     results: dict[str, ModeResult] = {}
     status = "FAILED"
     try:
@@ -240,6 +305,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
                 m: r.summary.as_row() | {"sim_s_per_wall_s": r.sim_s_per_wall_s} for m, r in results.items()
             },
             "times_s": {m: r.times.as_dict() for m, r in results.items()},
+            "depth_scale": study.setup.depth_scale,
+            "depth_scale_calibrated": calibrated is not None,
             "table": format_table(summaries),
             "config": OmegaConf.to_container(cfg, resolve=True),
         }

@@ -37,6 +37,25 @@ class Segment:
     xy: tuple[float, float]
 
 
+@dataclass(frozen=True)
+class DepthCheck:
+    """The network's depth against the GT at the end of one bin, over the pixels with GT depth.
+
+    Attributes:
+        bin: the bin index j.
+        scale: the per-frame median scale ``median(gt) / median(pred)`` of the raw network depth.
+        abs_rel: mean |s pred − gt| / gt with the per-frame median scale s (docs/design.md §8).
+        abs_rel_flown: the same with the flight's fixed ``depth_scale`` (the depth the controller used).
+        abs_rel_constant: the same for a constant prediction (the baseline of docs/design.md §8).
+    """
+
+    bin: int
+    scale: float
+    abs_rel: float
+    abs_rel_flown: float
+    abs_rel_constant: float
+
+
 @dataclass
 class FlightRecord:
     """One flight (n bins).
@@ -51,6 +70,8 @@ class FlightRecord:
         events, depth, cam_pose: per bin the events, (n + 1, H, W) GT z-depth [m] and (n + 1, 4, 4)
             camera-to-world poses at the edges (only kept when the flight is to be written).
         learning_steps: online learning steps taken.
+        depth_checks: the network's depth against the GT every ``check_every`` bins
+            (:class:`DepthCheck`; empty in mode ``gt``).
     """
 
     mode: str
@@ -64,6 +85,7 @@ class FlightRecord:
     collisions: int
     min_clearance: float
     learning_steps: int = 0
+    depth_checks: list[DepthCheck] = field(default_factory=list)
     events: list[Events] = field(default_factory=list)
     depth: np.ndarray | None = None
     cam_pose: np.ndarray | None = None

@@ -7,8 +7,11 @@
 | `pt_ol` | the network                              | the checkpoint          | yes           |
 | `tfs`   | the network                              | random (seeded)         | yes           |
 
-Every flight starts afresh (the checkpoint's weights, or a new random init seeded by the flight), so
-flights are independent samples. A checkpoint written for another sensor size than the flight camera's
+A frozen mode starts every flight afresh (the checkpoint's weights), so its flights are independent
+samples. A learning mode starts its first flight from its init (the checkpoint, or a random init seeded by
+the flight) and, with ``online.carry_over`` (the default), flies on with what it learned, flight after
+flight, as one drone learning over the whole test; without it every flight starts from its init. A
+checkpoint written for another sensor size than the flight camera's
 is refused: a :class:`~evdepth.model.DepthPoseNet` runs at any size, but what it learned holds only at
 the one it was trained on.
 """

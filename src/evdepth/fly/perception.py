@@ -7,7 +7,9 @@ keep their graph, and after every T-th bin the window's loss (:meth:`RecurrentSc
 λ·geometric consistency + guard, on the window's events) takes one learning step
 (:meth:`RecurrentSchedule.learning_step`: backward, clip, Adam, detach). The schedule runs under a
 single-process Lightning ``Fabric`` instead of a ``Trainer``, because the stream is produced by the flight
-itself. A frozen network (``pt``) runs without gradients.
+itself. A frozen network (``pt``) runs without gradients. One :class:`NetworkDepth` may fly several
+flights in a row (:meth:`NetworkDepth.new_flight`): the hidden state starts afresh, the weights and the
+Adam state learned so far carry on (``online.carry_over``).
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ class NetworkDepth:
         self._depths: list[torch.Tensor] = []
         self._poses: list[torch.Tensor] = []
         self.schedule: RecurrentSchedule | None = None
-        net.reset()
+        self.new_flight()
         if self.learns:
             self.schedule = RecurrentSchedule(net, backend, learning)
             self.fabric = Fabric(accelerator="cpu", devices=1)
@@ -69,6 +71,13 @@ class NetworkDepth:
             net.train()
         else:
             net.eval()
+
+    def new_flight(self) -> None:
+        """Start a flight: zero hidden state, no bins waiting, learning steps counted from 0 (weights and
+        Adam state are kept)."""
+        self.net.reset()
+        self.stats = LearningStats()
+        self._events, self._depths, self._poses = [], [], []
 
     def depth(self, frame: np.ndarray) -> np.ndarray:
         """(H, W) float32 predicted depth at the end of the bin of count ``frame`` (2, H, W)."""

@@ -35,12 +35,19 @@ from evdepth.viz import save_figure
 SEGMENT_FIELDS = ("mode", "flight", "segment", "ended_by", "distance_m", "t_start_s", "t_end_s", "x_m", "y_m")
 MODE_LABELS = {"gt": "GT", "pt": "PT", "pt_ol": "PT+OL", "tfs": "TFS"}
 AUTONOMOUS_COLOUR, PILOTED_COLOUR = "tab:blue", "tab:red"
+#: ``depth_abs_rel_end`` averages the depth checks from this fraction of a flight's bins on.
+END_FRACTION = 0.75
 
 
 @dataclass(frozen=True)
 class ModeSummary:
     """One mode over its flights: distances between interventions [m] (median, quartiles; None if no
-    intervention happened), counts, distance flown autonomously per intervention [m] (``inf`` if none)."""
+    intervention happened), counts, distance flown autonomously per intervention [m] (``inf`` if none),
+    and the network's depth against the GT in flight (means over the depth checks of all flights; None in
+    mode ``gt``): ``depth_abs_rel`` median-scaled per frame, ``depth_abs_rel_flown`` at the flight's fixed
+    depth scale, ``depth_abs_rel_end`` median-scaled over the last quarter of each flight (online
+    learning shows as ``depth_abs_rel_end`` < ``depth_abs_rel``), ``depth_abs_rel_constant`` of a constant
+    prediction on the same frames (the baseline)."""
 
     mode: str
     flights: int
@@ -52,6 +59,10 @@ class ModeSummary:
     autonomous_m: float
     per_intervention_m: float
     learning_steps: int
+    depth_abs_rel: float | None = None
+    depth_abs_rel_flown: float | None = None
+    depth_abs_rel_end: float | None = None
+    depth_abs_rel_constant: float | None = None
 
     def as_row(self) -> dict:
         return asdict(self)
@@ -88,6 +99,12 @@ def summarise(mode: str, records: Sequence[FlightRecord]) -> ModeSummary:
     distances = np.array([s.distance for r in records for s in r.interventions])
     autonomous = float(sum(r.autonomous_distance for r in records))
     quartiles = np.percentile(distances, [25, 50, 75]) if distances.size else [None] * 3
+    checks = [c for r in records for c in r.depth_checks]
+    late = [c for r in records for c in r.depth_checks if c.bin >= END_FRACTION * len(r.piloted)]
+
+    def mean(values: list[float]) -> float | None:
+        return float(np.mean(values)) if values else None
+
     return ModeSummary(
         mode=mode,
         flights=len(records),
@@ -99,25 +116,31 @@ def summarise(mode: str, records: Sequence[FlightRecord]) -> ModeSummary:
         autonomous_m=autonomous,
         per_intervention_m=autonomous / distances.size if distances.size else math.inf,
         learning_steps=int(sum(r.learning_steps for r in records)),
+        depth_abs_rel=mean([c.abs_rel for c in checks]),
+        depth_abs_rel_flown=mean([c.abs_rel_flown for c in checks]),
+        depth_abs_rel_end=mean([c.abs_rel for c in late]),
+        depth_abs_rel_constant=mean([c.abs_rel_constant for c in checks]),
     )
 
 
 def format_table(summaries: Sequence[ModeSummary]) -> str:
-    """The console table: per mode the median [IQR] distance between interventions, counts, and the
-    PT+OL / PT ratio of the medians when both modes ran."""
+    """The console table: per mode the median [IQR] distance between interventions [m], counts, the
+    distance per intervention [m], the in-flight depth AbsRel (all checks, last quarter), and the PT+OL /
+    PT ratio of the medians when both modes ran."""
 
-    def metres(v: float | None) -> str:
+    def two_decimals(v: float | None) -> str:
         return "-" if v is None else f"{v:.2f}"
 
     lines = [
         f"{'mode':<7} {'flights':>7} {'interv.':>7} {'collis.':>7} {'median m':>9} {'IQR m':>13} "
-        f"{'m/interv.':>10}"
+        f"{'m/interv.':>10} {'AbsRel':>7} {'AbsRel end':>10}"
     ]
     for s in summaries:
-        iqr = f"{metres(s.q1_m)}-{metres(s.q3_m)}"
+        iqr = f"{two_decimals(s.q1_m)}-{two_decimals(s.q3_m)}"
         lines.append(
             f"{MODE_LABELS.get(s.mode, s.mode):<7} {s.flights:>7} {s.interventions:>7} {s.collisions:>7} "
-            f"{metres(s.median_m):>9} {iqr:>13} {s.per_intervention_m:>10.2f}"
+            f"{two_decimals(s.median_m):>9} {iqr:>13} {s.per_intervention_m:>10.2f} "
+            f"{two_decimals(s.depth_abs_rel):>7} {two_decimals(s.depth_abs_rel_end):>10}"
         )
     by_mode = {s.mode: s for s in summaries}
     if "pt" in by_mode and "pt_ol" in by_mode and by_mode["pt"].median_m and by_mode["pt_ol"].median_m:

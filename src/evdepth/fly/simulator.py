@@ -6,9 +6,12 @@ Per bin j = 0 … n−1 (``bin_duration`` each, the drone starting at rest in ya
    the first-order response of :mod:`evdepth.fly.dynamics`, at constant speed and height;
 2. the event camera renders the view along that actually flown path and emits the bin's events
    (:class:`~evdepth.fly.event_camera.EventCamera`, the project's ESIM rule);
-3. the GT z-depth at the bin's end edge is rendered (mode ``gt`` steers by it; every mode records it);
+3. the GT z-depth at the bin's end edge is rendered where needed (mode ``gt`` steers by it, a recorded
+   flight keeps it, a depth check compares with it);
 4. the depth source gives the depth at the end of bin j: GT, or the network on the bin's count frame
-   (hidden state carried; online learning every T bins, :mod:`evdepth.fly.perception`);
+   (hidden state carried; online learning every T bins, :mod:`evdepth.fly.perception`) times the
+   configured ``depth_scale`` (a monocular network's depth has no metric scale; the controller's α is
+   in 1/m); every ``check_every`` bins the network's depth is compared with the GT (:class:`DepthCheck`);
 5. the controller turns it into ψ̇ (right positive, :mod:`evdepth.fly.controller`), the world command −ψ̇;
 6. the safety pilot checks the GT geometry ahead and may override it (:mod:`evdepth.fly.pilot`).
 
@@ -28,7 +31,7 @@ from evdepth.fly.arena import Arena
 from evdepth.fly.controller import ControllerConfig, yaw_rate_command
 from evdepth.fly.dynamics import DroneConfig, DroneState, Step, camera_pose
 from evdepth.fly.event_camera import EventCamera
-from evdepth.fly.flight import ENDED_BY_END, ENDED_BY_INTERVENTION, FlightRecord, Segment
+from evdepth.fly.flight import ENDED_BY_END, ENDED_BY_INTERVENTION, DepthCheck, FlightRecord, Segment
 from evdepth.fly.perception import NetworkDepth
 from evdepth.fly.pilot import PilotConfig, SafetyPilot
 from evdepth.sim.camera import RayGrid
@@ -37,7 +40,8 @@ from evdepth.sim.config import SimConfig
 
 @dataclass
 class PhaseTimes:
-    """Wall-clock seconds per phase of the loop (module docstring); ``esim`` excludes its renders."""
+    """Wall-clock seconds per phase of the loop (module docstring); ``esim`` excludes its renders,
+    ``gt_depth`` holds the GT depth renders and the depth checks."""
 
     render: float = 0.0
     esim: float = 0.0
@@ -66,6 +70,26 @@ class FlightSetup:
     bin_duration: float
     n_bins: int
     min_events: int = 10
+    depth_scale: float = 1.0
+    check_every: int = 5
+
+
+def check_depth(j: int, pred: np.ndarray, gt: np.ndarray, depth_scale: float) -> DepthCheck | None:
+    """:class:`DepthCheck` of the raw network depth ``pred`` (H, W) against ``gt`` (H, W) [m] (0 = no GT);
+    None where no pixel has GT and a positive prediction."""
+    valid = (gt > 0) & np.isfinite(pred) & (pred > 0)
+    if not np.any(valid):
+        return None
+    p, g = pred[valid].astype(np.float64), gt[valid].astype(np.float64)
+    median_gt = float(np.median(g))
+    scale = median_gt / float(np.median(p))
+    return DepthCheck(
+        j,
+        scale,
+        float(np.mean(np.abs(scale * p - g) / g)),
+        float(np.mean(np.abs(depth_scale * p - g) / g)),
+        float(np.mean(np.abs(median_gt - g) / g)),
+    )
 
 
 def fly(
@@ -103,6 +127,7 @@ def fly(
     poses = [pose] if keep_data else []
     events_kept = []
     segments: list[Segment] = []
+    checks: list[DepthCheck] = []
     segment_start, segment_distance = 0.0, 0.0
     world_command, in_contact, collisions = 0.0, False, 0
     min_clearance = float(arena.clearance(state.xy)[0])
@@ -121,9 +146,12 @@ def fly(
         if not flown_by_pilot:
             segment_distance += drone.speed * setup.bin_duration
 
-        started = time.perf_counter()
-        gt_depth = arena.renderer.depth(pose, depth_grid)
-        times.gt_depth += time.perf_counter() - started
+        checked = network is not None and (j + 1) % setup.check_every == 0
+        gt_depth = None
+        if network is None or keep_data or checked:
+            started = time.perf_counter()
+            gt_depth = arena.renderer.depth(pose, depth_grid)
+            times.gt_depth += time.perf_counter() - started
         if network is None:
             depth = gt_depth
         else:
@@ -131,9 +159,16 @@ def fly(
             frame = np.zeros((2, h, w), dtype=np.float32)
             if not is_empty_bin(events.t, setup.min_events):
                 frame = count_frame(events.x, events.y, events.p, h, w, source=f"flight {seed} bin {j}")
-            depth = network.depth(frame)
+            predicted = network.depth(frame)
             network.observe(events)
+            depth = predicted * np.float32(setup.depth_scale)
             times.network += time.perf_counter() - started
+            if checked:
+                started = time.perf_counter()
+                check = check_depth(j, predicted, gt_depth, setup.depth_scale)
+                if check is not None:
+                    checks.append(check)
+                times.gt_depth += time.perf_counter() - started
             if network.window_due():
                 started = time.perf_counter()
                 network.learn(f"in flight {mode}/{seed} at bin {j}")
@@ -183,6 +218,7 @@ def fly(
         collisions=collisions,
         min_clearance=min_clearance,
         learning_steps=0 if network is None else network.stats.steps,
+        depth_checks=checks,
         events=events_kept,
         depth=np.array(depths, dtype=np.float32) if keep_data else None,
         cam_pose=np.array(poses) if keep_data else None,
