@@ -3,6 +3,7 @@
 import csv
 import json
 
+import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_module
@@ -97,3 +98,24 @@ def test_bad_input_is_named(tmp_path):
         fly_app.run(config(tmp_path, "modes=[pt]", f"ckpt={ckpt}", "logger.enabled=false"), tmp_path / "c")
     with pytest.raises(EvdepthInputError, match="ckpt"):
         fly_app.run(cfg, tmp_path / "d")
+
+
+def test_learning_carries_over_between_flights(tmp_path):
+    """With online.carry_over the second flight starts from the weights the first one learned; without,
+    from the checkpoint again: the first flights agree, the second ones differ."""
+    runs = {}
+    for carry in (True, False):
+        cfg = config(
+            tmp_path,
+            "modes=[pt_ol]",
+            "flights=2",
+            f"online.carry_over={str(carry).lower()}",
+            "online.lr=1e-3",  # large enough that one flight's steps change the next flight's commands
+            "perception.depth_scale=1.0",
+            "record.flights=0",
+            "plots.top_views=0",
+            "logger.enabled=false",
+        )
+        runs[carry] = fly_app.run(cfg, tmp_path / f"carry_{carry}")["pt_ol"].records
+    assert np.array_equal(runs[True][0].command, runs[False][0].command)
+    assert not np.array_equal(runs[True][1].command, runs[False][1].command)

@@ -135,10 +135,11 @@ def fly(
         step = Step(state, float(t_edges[j]), world_command, drone, height)
         flown_by_pilot = pilot.active
         started = time.perf_counter()
-        renders_before = camera.renders.seconds
+        renders_before = camera.render_seconds
         events = camera.advance(step.pose, float(t_edges[j + 1]))
-        times.render += camera.renders.seconds - renders_before
-        times.esim += time.perf_counter() - started - (camera.renders.seconds - renders_before)
+        rendering = camera.render_seconds - renders_before
+        times.render += rendering
+        times.esim += time.perf_counter() - started - rendering
         state = step.state(float(t_edges[j + 1]))
         pose = camera_pose(state, height, drone.pitch_deg)
         xy[j + 1], heading[j + 1] = state.xy, state.heading

@@ -17,6 +17,8 @@ check. Steps aim at 90 % of the limits and grow by at most 2x per render.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -138,8 +140,9 @@ def background_activity(
     return Events(t[order], x[order], y[order], p[order])
 
 
-def _max_image_motion(frame: Frame, renderer: Renderer, pose0: np.ndarray, pose1: np.ndarray) -> float:
-    """Largest image displacement [px] of the 3-D points seen in ``frame`` (at pose0) as seen from pose1."""
+def max_image_motion(frame: Frame, renderer: Renderer, pose0: np.ndarray, pose1: np.ndarray) -> float:
+    """Largest image displacement [px] of the 3-D points seen in ``frame`` (at camera-to-world pose0 (4, 4))
+    as seen from pose1 (4, 4); inf if a point would be behind the camera."""
     m = (invert_pose(pose1) @ pose0).astype(np.float32)  # camera at pose0 -> camera at pose1
     grid = renderer.grid
     # Every other sample in each direction: image motion is smooth within a surface, and the check
@@ -163,76 +166,97 @@ def _same_surface(frame0: Frame, frame1: Frame, height: int, width: int, k: int)
     return same
 
 
+class EsimStepper:
+    """The adaptive render loop (module docstring) as a state that advances to any later time.
+
+    It keeps the per-pixel state (:class:`PixelArray`), the last accepted render and its pose, the next
+    step length and the counters, so that a path known only piecewise — a closed-loop flight, one bin
+    ahead — is simulated exactly as a whole trajectory known in advance: :func:`simulate_events` is one
+    :meth:`advance` to the end. The emitted events accumulate in ``pixels`` (read them with
+    ``pixels.events()``, then clear ``pixels.chunks``).
+
+    Args:
+        renderer: the scene's renderer.
+        cfg: thresholds, refractory period and adaptive step limits.
+        rng: generator of the per-pixel thresholds.
+        t0: start time [s]; pose0: camera-to-world pose (4, 4) at t0.
+    """
+
+    def __init__(
+        self, renderer: Renderer, cfg: SimConfig, rng: np.random.Generator, t0: float, pose0: np.ndarray
+    ) -> None:
+        self.renderer, self.cfg = renderer, cfg
+        c_pos, c_neg = sample_thresholds(cfg, renderer.height, renderer.width, rng)
+        self.inv_c = 1.0 / np.minimum(c_pos, c_neg)  # (H, W): log-intensity changes in thresholds
+        self.stats = EsimStats()
+        self.render_seconds = 0.0  # wall-clock time spent rendering (not in the stats: not reproducible)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.frame = self._render(pose0)
+        self.pixels = PixelArray(self.frame.log_intensity, c_pos, c_neg, cfg.refractory)
+        self.t, self.pose, self.dt = float(t0), pose0, cfg.max_time_step
+
+    def _render(self, pose: np.ndarray) -> Frame:
+        started = time.perf_counter()
+        frame = self.renderer.render(pose)
+        self.render_seconds += time.perf_counter() - started
+        self.stats.n_renders += 1
+        return frame
+
+    def advance(self, pose_at: Callable[[float], np.ndarray], t1: float) -> None:
+        """Simulate from the current time to ``t1`` [s] along ``pose_at`` (time [s] -> pose (4, 4)), which
+        must agree with the current pose at the current time; event times are clipped below ``t1``."""
+        cfg, renderer, stats = self.cfg, self.renderer, self.stats
+        h, w, k = renderer.height, renderer.width, renderer.grid.supersample
+        t, dt, pose0, frame0 = self.t, self.dt, self.pose, self.frame
+        with np.errstate(divide="ignore", invalid="ignore"):
+            while t < t1:
+                last = dt >= t1 - t
+                dt = t1 - t if last else dt
+                pose1 = pose_at(t1 if last else t + dt)
+                motion = max_image_motion(frame0, renderer, pose0, pose1)
+                while motion > cfg.max_px_step and dt > cfg.min_time_step:
+                    dt = max(dt * _STEP_TARGET * cfg.max_px_step / motion, cfg.min_time_step)
+                    last = False
+                    pose1 = pose_at(t + dt)
+                    motion = max_image_motion(frame0, renderer, pose0, pose1)
+                while True:
+                    frame1 = self._render(pose1)
+                    same = _same_surface(frame0, frame1, h, w, k)
+                    change = float(
+                        (np.abs(frame1.log_intensity - frame0.log_intensity) * self.inv_c * same).max()
+                    )
+                    if change <= cfg.max_log_step or dt <= cfg.min_time_step:
+                        break
+                    stats.n_rejected_renders += 1
+                    dt = max(dt * _STEP_TARGET * cfg.max_log_step / change, cfg.min_time_step)
+                    last = False
+                    pose1 = pose_at(t + dt)
+                    motion = max_image_motion(frame0, renderer, pose0, pose1)
+                if motion > cfg.max_px_step or change > cfg.max_log_step:
+                    stats.n_forced_steps += 1
+                t_next = t1 if last else t + dt
+                self.pixels.advance(t, frame0.log_intensity, t_next, frame1.log_intensity, t1)
+                stats.max_px_step = max(stats.max_px_step, motion)
+                stats.max_log_step = max(stats.max_log_step, change)
+                ratio = max(motion / cfg.max_px_step, change / cfg.max_log_step, 1e-6)
+                dt = min(dt * min(_MAX_GROWTH, _STEP_TARGET / ratio), cfg.max_time_step)
+                t, pose0, frame0 = t_next, pose1, frame1
+        self.t, self.dt, self.pose, self.frame = float(t1), dt, pose0, frame0
+
+
 def simulate_events(
     renderer: Renderer, trajectory: Trajectory, cfg: SimConfig, duration: float, rng: np.random.Generator
 ) -> tuple[Events, EsimStats]:
     """Events over [0, duration) of a camera moving along ``trajectory`` through the rendered scene."""
-    h, w = renderer.height, renderer.width
-    c_pos, c_neg = sample_thresholds(cfg, h, w, rng)
-    inv_c = 1.0 / np.minimum(c_pos, c_neg)
-    stats = EsimStats()
-    pose0 = trajectory.pose(0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frame0 = renderer.render(pose0)
-        stats.n_renders = 1
-        pixels = PixelArray(frame0.log_intensity, c_pos, c_neg, cfg.refractory)
-        _step_loop(renderer, trajectory, cfg, duration, pixels, stats, inv_c, pose0, frame0)
-    stats.n_refractory_suppressed = pixels.n_suppressed
-    events = pixels.events()
+    stepper = EsimStepper(renderer, cfg, rng, 0.0, trajectory.pose(0.0))
+    stepper.advance(trajectory.pose, duration)
+    stats = stepper.stats
+    stats.n_refractory_suppressed = stepper.pixels.n_suppressed
+    events = stepper.pixels.events()
     stats.n_events = len(events)
-    noise = background_activity(cfg, h, w, duration, rng)
+    noise = background_activity(cfg, renderer.height, renderer.width, duration, rng)
     stats.n_noise_events = len(noise)
     if len(noise):
         merged = Events.concatenate([events, noise])
         events = merged[np.argsort(merged.t, kind="stable")]
     return events, stats
-
-
-def _step_loop(
-    renderer: Renderer,
-    trajectory: Trajectory,
-    cfg: SimConfig,
-    duration: float,
-    pixels: PixelArray,
-    stats: EsimStats,
-    inv_c: np.ndarray,
-    pose0: np.ndarray,
-    frame0: Frame,
-) -> None:
-    """The adaptive render loop over [0, duration] (see the module docstring), feeding ``pixels``.
-
-    ``inv_c`` (H, W): 1 / min(C+, C-) per pixel, to measure log-intensity changes in thresholds.
-    """
-    h, w, k = renderer.height, renderer.width, renderer.grid.supersample
-    t, dt = 0.0, cfg.max_time_step
-    while t < duration:
-        last = dt >= duration - t
-        dt = duration - t if last else dt
-        pose1 = trajectory.pose(duration if last else t + dt)
-        motion = _max_image_motion(frame0, renderer, pose0, pose1)
-        while motion > cfg.max_px_step and dt > cfg.min_time_step:
-            dt = max(dt * _STEP_TARGET * cfg.max_px_step / motion, cfg.min_time_step)
-            last = False
-            pose1 = trajectory.pose(t + dt)
-            motion = _max_image_motion(frame0, renderer, pose0, pose1)
-        while True:
-            frame1 = renderer.render(pose1)
-            stats.n_renders += 1
-            same = _same_surface(frame0, frame1, h, w, k)
-            change = float((np.abs(frame1.log_intensity - frame0.log_intensity) * inv_c * same).max())
-            if change <= cfg.max_log_step or dt <= cfg.min_time_step:
-                break
-            stats.n_rejected_renders += 1
-            dt = max(dt * _STEP_TARGET * cfg.max_log_step / change, cfg.min_time_step)
-            last = False
-            pose1 = trajectory.pose(t + dt)
-            motion = _max_image_motion(frame0, renderer, pose0, pose1)
-        if motion > cfg.max_px_step or change > cfg.max_log_step:
-            stats.n_forced_steps += 1
-        t1 = duration if last else t + dt
-        pixels.advance(t, frame0.log_intensity, t1, frame1.log_intensity, duration)
-        stats.max_px_step = max(stats.max_px_step, motion)
-        stats.max_log_step = max(stats.max_log_step, change)
-        ratio = max(motion / cfg.max_px_step, change / cfg.max_log_step, 1e-6)
-        dt = min(dt * min(_MAX_GROWTH, _STEP_TARGET / ratio), cfg.max_time_step)
-        t, pose0, frame0 = t1, pose1, frame1
