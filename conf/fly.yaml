@@ -52,7 +52,9 @@ drone:
 pilot:                            # the safety pilot (GT geometry)
   distance: 0.4                   # m: intervene when the drone would come closer than this ...
   horizon: 2.0                    # s: ... within this time at its current yaw rate
-  turn_rate: 1.5                  # rad/s commanded towards free space while in control
+  turn_rate: 1.5                  # rad/s: the most it yaws while turning in place (stopped) to the escape heading
+  align_gain: 3.0                 # 1/s: yaw rate per rad of heading error while turning in place
+  escape_margin: 0.3              # m: clearance kept along the escape heading (the heading of most free space)
   handback_horizon: 3.0           # s: hand back once flying straight this long keeps `distance` clear
   min_bins: 10                    # bins in control at least
   heading_step_deg: 10.0          # candidate escape headings

@@ -59,3 +59,15 @@ def test_first_order_yaw_response_and_straight_motion():
     np.testing.assert_allclose(
         predicted_path(steady, math.pi / 2, math.pi / 2, 0.5)[-1], [0.5, 0.5], atol=1e-12
     )
+
+
+def test_pilot_stops_turns_then_flies_out(empty_arena_sim):
+    arena, record = head_on_flight(empty_arena_sim, 6.0)
+    j = int(np.argmax(record.piloted))  # the first bin the pilot flies
+    # It stops: the position holds over the first piloted bins while the heading turns ...
+    np.testing.assert_allclose(record.xy[j + 1], record.xy[j + 20], atol=1e-12)
+    assert abs(record.heading[j + 20] - record.heading[j + 1]) > 0.3
+    # ... to the freest heading, away from the wall ahead (x = 0): it then flies towards +x.
+    k = j + int(np.argmin(record.piloted[j:]))  # hand-back bin
+    assert k > j and record.xy[k, 0] > record.xy[j, 0]
+    assert math.cos(record.heading[k]) > 0.5

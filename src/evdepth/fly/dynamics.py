@@ -55,13 +55,15 @@ class DroneState:
 
 @dataclass(frozen=True)
 class Step:
-    """One step of the motion from ``start`` at time ``t0`` [s] under the world yaw-rate ``command``."""
+    """One step of the motion from ``start`` at time ``t0`` [s] under the world yaw-rate ``command``, at
+    forward ``speed`` [m/s] (None: the drone's cruise speed; the safety pilot stops the drone to turn)."""
 
     start: DroneState
     t0: float
     command: float
     drone: DroneConfig
     height: float
+    speed: float | None = None
 
     def heading(self, s: np.ndarray | float) -> np.ndarray | float:
         """ψ [rad] ``s`` [s] after the step's start."""
@@ -75,7 +77,8 @@ class Step:
         u = 0.5 * s * (_NODES + 1)
         psi = self.heading(u)
         weights = 0.5 * s * _WEIGHTS
-        xy = self.start.xy + self.drone.speed * np.array([weights @ np.cos(psi), weights @ np.sin(psi)])
+        speed = self.drone.speed if self.speed is None else self.speed
+        xy = self.start.xy + speed * np.array([weights @ np.cos(psi), weights @ np.sin(psi)])
         return DroneState(xy, float(self.heading(s)), float(c + (r0 - c) * math.exp(-s / tau)))
 
     def pose(self, t: float) -> np.ndarray:

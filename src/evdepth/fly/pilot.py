@@ -3,16 +3,26 @@
 Every control step (one bin) the pilot predicts the drone's path over ``horizon`` [s] at its current
 yaw rate (:func:`~evdepth.fly.dynamics.predicted_path`). If any predicted point, or the drone itself, is
 closer than ``distance`` [m] to an obstacle or wall (:meth:`~evdepth.fly.arena.Arena.clearance`), it
-**intervenes**: it picks the heading of most free space (:meth:`~evdepth.fly.arena.Arena.free_distance`,
-candidate headings every ``heading_step_deg``; among equals the smallest turn) and commands
-``turn_rate`` [rad/s] towards it (world convention: > 0 counter-clockwise), keeping that side for the
-whole intervention. It **hands back** once the straight path over ``handback_horizon`` [s] keeps
-``distance`` clear and it has held control for at least ``min_bins`` bins.
+**intervenes**, as a human safety pilot would — brake, turn, fly out:
+
+1. **turn**: the drone stops (forward speed 0) and yaws in place towards the escape heading, the heading
+   of most free space (:meth:`~evdepth.fly.arena.Arena.free_distance` keeping ``escape_margin`` [m],
+   candidates every ``heading_step_deg``; among equals the smallest turn), at a yaw rate of ``align_gain``
+   × the heading error, at most ``turn_rate`` [rad/s];
+2. **out**: once within half a heading step of it, the drone flies straight along it at cruise speed;
+   should the straight path over ``horizon`` come within ``escape_margin`` of something, it turns again
+   to a new escape heading.
+
+It **hands back** once it has held control for at least ``min_bins`` bins and the straight path over
+``handback_horizon`` [s] keeps ``distance`` clear. Stopping before turning makes the intervention itself
+collision-free: the drone only moves along headings with free space (an earlier pilot that turned at
+speed, on a turning circle of v / turn_rate, could sweep into a neighbouring obstacle).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -26,13 +36,16 @@ from evdepth.fly.dynamics import DroneState, predicted_path
 class PilotConfig:
     """The ``pilot`` block of ``conf/fly.yaml`` (module docstring; lengths [m], times [s], rates [rad/s]).
 
-    ``path_step``: time between predicted points [s]; ``ray_step`` and ``ray_reach``: sampling and reach
-    of the free-space rays [m].
+    ``align_gain`` [1/s]: yaw rate per radian of heading error while turning in place; ``path_step``: time
+    between predicted points [s]; ``ray_step`` and ``ray_reach``: sampling and reach of the free-space
+    rays [m].
     """
 
     distance: float = 0.4
     horizon: float = 2.0
     turn_rate: float = 1.5
+    align_gain: float = 3.0
+    escape_margin: float = 0.3
     handback_horizon: float = 3.0
     min_bins: int = 10
     heading_step_deg: float = 10.0
@@ -41,9 +54,9 @@ class PilotConfig:
     ray_reach: float = 4.0
 
     def __post_init__(self) -> None:
-        for name in ("distance", "horizon", "turn_rate", "handback_horizon", "heading_step_deg"):
+        for name in ("distance", "horizon", "turn_rate", "align_gain", "escape_margin", "handback_horizon"):
             check_positive(f"pilot.{name}", name, getattr(self, name))
-        for name in ("path_step", "ray_step", "ray_reach"):
+        for name in ("heading_step_deg", "path_step", "ray_step", "ray_reach"):
             check_positive(f"pilot.{name}", name, getattr(self, name))
         check_int("pilot.min_bins", "min_bins", self.min_bins, low=1)
         if self.heading_step_deg > 180:
@@ -52,12 +65,19 @@ class PilotConfig:
 
 @dataclass(frozen=True)
 class PilotDecision:
-    """``command``: the pilot's world yaw-rate command [rad/s] while in control, else None;
-    ``took_over``: this step started an intervention; ``handed_back``: this step ended one."""
+    """``command``: the pilot's world yaw-rate command [rad/s] while in control, else None; ``speed``: the
+    forward speed [m/s] it flies (None: the drone's cruise speed); ``took_over``: this step started an
+    intervention; ``handed_back``: this step ended one."""
 
     command: float | None
+    speed: float | None = None
     took_over: bool = False
     handed_back: bool = False
+
+
+def _wrap(angle: float) -> float:
+    """``angle`` [rad] wrapped into [−π, π)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class SafetyPilot:
@@ -66,42 +86,61 @@ class SafetyPilot:
     def __init__(self, arena: Arena, cfg: PilotConfig, speed: float) -> None:
         self.arena, self.cfg, self.speed = arena, cfg, speed
         self.active = False
-        self.side = 0.0
+        self.turning = False
+        self.target = 0.0
         self.bins_in_control = 0
         n = int(round(180 / cfg.heading_step_deg))
-        offsets = np.radians(cfg.heading_step_deg) * np.concatenate([np.arange(-n, 0), np.arange(1, n + 1)])
-        # Turns only (straight ahead is what got the drone here), the smallest first, so that argmax
-        # prefers them among equally free headings.
+        offsets = np.radians(cfg.heading_step_deg) * np.arange(-n, n + 1)
+        # The smallest turns first, so that argmax prefers them among equally free headings.
         self.offsets = offsets[np.argsort(np.abs(offsets), kind="stable")]
+        self.tolerance = 0.5 * math.radians(cfg.heading_step_deg)
 
-    def in_danger(self, state: DroneState, horizon: float, straight: bool) -> bool:
+    def in_danger(
+        self, state: DroneState, horizon: float, straight: bool, margin: float | None = None
+    ) -> bool:
         """Whether the drone, or its predicted path over ``horizon`` (at zero yaw rate if ``straight``),
-        comes closer than ``distance`` to an obstacle or wall."""
+        comes closer than ``margin`` (default ``distance``) to an obstacle or wall."""
         probe = DroneState(state.xy, state.heading, 0.0) if straight else state
         path = predicted_path(probe, horizon, self.cfg.path_step, self.speed)
         points = np.vstack([state.xy[None, :], path])
-        return bool(self.arena.clearance(points).min() < self.cfg.distance)
+        return bool(self.arena.clearance(points).min() < (self.cfg.distance if margin is None else margin))
 
-    def escape_side(self, state: DroneState) -> float:
-        """+1 (turn left) or −1 (turn right): the side of the heading with the most free space."""
+    def escape_heading(self, state: DroneState) -> float:
+        """The world heading [rad] of most free space keeping ``escape_margin`` (module docstring)."""
         free = self.arena.free_distance(
-            state.xy, state.heading + self.offsets, self.cfg.distance, self.cfg.ray_reach, self.cfg.ray_step
+            state.xy,
+            state.heading + self.offsets,
+            self.cfg.escape_margin,
+            self.cfg.ray_reach,
+            self.cfg.ray_step,
         )
-        return 1.0 if self.offsets[int(np.argmax(free))] > 0 else -1.0
+        return float(state.heading + self.offsets[int(np.argmax(free))])
+
+    def _turn(self, state: DroneState) -> PilotDecision:
+        """Yaw in place towards the target heading; fly out along it once aligned."""
+        error = _wrap(self.target - state.heading)
+        if self.turning and abs(error) > self.tolerance:
+            rate = float(np.clip(self.cfg.align_gain * error, -self.cfg.turn_rate, self.cfg.turn_rate))
+            return PilotDecision(rate, speed=0.0)
+        self.turning = False
+        return PilotDecision(self.cfg.align_gain * error)  # holds the heading while flying out
 
     def decide(self, state: DroneState) -> PilotDecision:
         """The pilot's decision for the next step from the drone's current state."""
+        cfg = self.cfg
         if not self.active:
-            if not self.in_danger(state, self.cfg.horizon, straight=False):
+            if not self.in_danger(state, cfg.horizon, straight=False):
                 return PilotDecision(None)
-            self.active, self.bins_in_control = True, 0
-            self.side = self.escape_side(state)
-            return PilotDecision(self.side * self.cfg.turn_rate, took_over=True)
+            self.active, self.turning, self.bins_in_control = True, True, 0
+            self.target = self.escape_heading(state)
+            return replace(self._turn(state), took_over=True)
         self.bins_in_control += 1
-        done = self.bins_in_control >= self.cfg.min_bins and not self.in_danger(
-            state, self.cfg.handback_horizon, straight=True
-        )
-        if done:
-            self.active = False
-            return PilotDecision(None, handed_back=True)
-        return PilotDecision(self.side * self.cfg.turn_rate)
+        if not self.turning:
+            if self.bins_in_control >= cfg.min_bins and not self.in_danger(
+                state, cfg.handback_horizon, straight=True
+            ):
+                self.active = False
+                return PilotDecision(None, handed_back=True)
+            if self.in_danger(state, cfg.horizon, straight=True, margin=cfg.escape_margin):
+                self.turning, self.target = True, self.escape_heading(state)
+        return self._turn(state)

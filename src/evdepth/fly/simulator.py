@@ -129,10 +129,10 @@ def fly(
     segments: list[Segment] = []
     checks: list[DepthCheck] = []
     segment_start, segment_distance = 0.0, 0.0
-    world_command, in_contact, collisions = 0.0, False, 0
+    world_command, speed, in_contact, collisions = 0.0, None, False, 0
     min_clearance = float(arena.clearance(state.xy)[0])
     for j in range(n):
-        step = Step(state, float(t_edges[j]), world_command, drone, height)
+        step = Step(state, float(t_edges[j]), world_command, drone, height, speed)
         flown_by_pilot = pilot.active
         started = time.perf_counter()
         renders_before = camera.render_seconds
@@ -199,6 +199,7 @@ def fly(
         if decision.handed_back:
             segment_start, segment_distance = float(t_edges[j + 1]), 0.0
         world_command = -commands[j] if decision.command is None else decision.command
+        speed = decision.speed
         times.pilot += time.perf_counter() - started
         if keep_data:
             events_kept.append(events)
