@@ -73,6 +73,7 @@ def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         study = FlightStudy(cfg, Path(tmp))
+        study.calibrate()  # the depth scale the study would fly (it sets how much the drone turns)
         for mode in study.modes:
             result = study.fly_mode(mode)
             simulated = result.records[0].t_edges[-1]
@@ -81,6 +82,7 @@ def main() -> None:
                 "height": cfg.dataset.height,
                 "width": cfg.dataset.width,
                 "threads": args.threads,
+                "render_threads": cfg.arena.render_threads,
                 "simulated_s": simulated,
                 "sim_s_per_wall_s": round(result.sim_s_per_wall_s, 4),
             }
