@@ -60,6 +60,7 @@ bench:
     base: 5                          # the training base (docs/design.md §4)
     padding_fraction: 0.0            # a stream has no padding events
     lr: 1.0e-5                       # the online schedule's learning rate
+    fused_adam: true                 # the schedules' Adam implementation (schedule.fused_adam)
     grad_clip: 1.0
     geo_weight: 0.05                 # λ of L_CM + λ·L_geo
     focal_px: null                   # null = 0.75 * width (the timing does not depend on it)

@@ -90,13 +90,14 @@ class Contender:
     loss_scale: float = (
         1.0  # multiplies the loss before backward (1: the schedule's step; see check_loss_curve)
     )
+    fused_adam: bool = True  # the schedules' default (schedule.fused_adam); False: PyTorch's default Adam
     timer: SplitTimer = field(default_factory=SplitTimer)
 
     def __post_init__(self) -> None:
         torch.manual_seed(self.seed)
         self.net = DepthPoseNet(**VARIANTS[self.variant])
         self.backend = get_backend(self.backend_name)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.lr)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.lr, fused=self.fused_adam)
         # B parallel streams (B = 1: online) over the same files, offset so the slices differ.
         self.streams = [iter(EventStream(self.files, self.window, passes=100)) for _ in range(self.batch)]
         for b, s in enumerate(self.streams):

@@ -4,17 +4,20 @@ steps with the default network path equals that of the unmodified reference path
 Both runs start from the same weights (seed), read the same stream and take the online schedule's step
 (:func:`bench_online.learning_step`: T forwards, CM + λ·geo loss, backward, clip, Adam); the reference is
 ``--reference`` (default ``per_bin``: T single-bin forwards in NCHW, ``DepthPoseNet(batch_over_time=False,
-channels_last=False)``), the candidate ``--candidate`` (default ``default``, the default path). Writes
-``<out>.csv`` (step, both runs' CM and geometric loss, the relative difference of the total) and ``<out>.png``
-(both curves and the differences).
+channels_last=False)``) with PyTorch's default Adam, the candidate ``--candidate`` (default ``default``, the
+default path) with the schedules' default Adam (``schedule.fused_adam``: the fused kernel). Writes
+``<out>.csv`` (step, the runs' total losses, the relative differences from the reference) and ``<out>.png``
+(the curves and the differences).
 
-Float tolerance, measured: a third run, the **control**, is the reference path with its loss scaled by
-``1 + 2**-20`` before the backward — a perturbation of the gradients at the level of float rounding, to which
-Adam is otherwise invariant. Adam's first steps normalise every gradient component, so rounding-level
-differences in near-zero components grow into parameter differences of about one learning rate; the
-control's divergence from the reference is the scale of "equal within float tolerance" for this stream.
-The check passes when the candidate's largest relative difference of the total loss is within ``--rtol``
-or within ``--control-factor`` times the control's.
+Float tolerance, measured: two more runs, the **controls**, are the reference path with its loss scaled
+by ``1 + 2**-20`` and by ``1 - 2**-20`` before the backward — perturbations of the gradients at the level of
+float rounding, to which Adam is otherwise invariant. Adam's first steps normalise every gradient component,
+so rounding-level differences in near-zero components grow into parameter differences of about one learning
+rate; the controls' divergence from the reference is the scale of "equal within float tolerance" for this
+stream. One control alone is a single draw of a chaotic growth: the two differed by a factor of about 3
+in one run (4.5e-4 and 1.5e-3 over 50 steps at 128x160), so the scale is the larger of the two. The check
+passes when the candidate's largest relative difference of the total loss is within ``--rtol`` or within
+``--control-factor`` times the controls'.
 
     python jobs/check_loss_curve.py                      # 50 steps at 128x160, kernel backend
     python jobs/check_loss_curve.py --steps 50 --rtol 1e-4 --backend batched
@@ -47,34 +50,38 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--lr", type=float, default=1e-5, help="the online schedule's learning rate")
     ap.add_argument("--rtol", type=float, default=1e-4, help="relative tolerance of the total loss per step")
-    ap.add_argument("--control-factor", type=float, default=3.0, help="or this many times the control's")
+    ap.add_argument("--control-factor", type=float, default=3.0, help="or this many times the controls'")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     files = dataset_files(args.dataset, args.cache_root, 2, args.height, args.width)
     make = functools.partial(Contender, args.backend, batch=1, lr=args.lr, files=files, window=10, base=5)
-    reference, candidate = make(args.reference), make(args.candidate)
-    control = make(args.reference, loss_scale=1.0 + 2.0**-20)
+    reference, candidate = make(args.reference, fused_adam=False), make(args.candidate)
+    control = make(args.reference, fused_adam=False, loss_scale=1.0 + 2.0**-20)
+    control_minus = make(args.reference, fused_adam=False, loss_scale=1.0 - 2.0**-20)
     rows = []
     for step in range(args.steps):
         totals = [
-            cm + GEO_WEIGHT * geo for cm, geo in (run.step() for run in (reference, candidate, control))
+            cm + GEO_WEIGHT * geo
+            for cm, geo in (run.step() for run in (reference, candidate, control, control_minus))
         ]
-        ref, cand, ctrl = totals
+        ref, cand, ctrl, ctrl_minus = totals
         rows.append(
             {
                 "step": step,
                 "reference_total": ref,
                 "candidate_total": cand,
                 "control_total": ctrl,
+                "control_minus_total": ctrl_minus,
                 "candidate_rel_diff": abs(cand - ref) / max(abs(ref), 1e-30),
                 "control_rel_diff": abs(ctrl - ref) / max(abs(ref), 1e-30),
+                "control_minus_rel_diff": abs(ctrl_minus - ref) / max(abs(ref), 1e-30),
             }
         )
     from evdepth.bench.table import write_table
 
     worst = max(r["candidate_rel_diff"] for r in rows)
-    control = max(r["control_rel_diff"] for r in rows)
+    control = max(max(r["control_rel_diff"], r["control_minus_rel_diff"]) for r in rows)
     csv_path = write_table(rows, args.out.with_suffix(".csv"))
     title = f"{args.reference} (reference) vs {args.candidate} (candidate), {args.backend}, "
     title += f"{args.height}x{args.width}"
@@ -82,8 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     passed = worst <= args.rtol or worst <= args.control_factor * control
     print(
         f"{'PASS' if passed else 'FAIL'}: over {args.steps} steps the largest relative difference of the "
-        f"total loss is {worst:.3g} for the candidate and {control:.3g} for the rounding-level control (rtol "
-        f"{args.rtol:g}, control factor {args.control_factor:g}); wrote {csv_path} and {png_path}"
+        f"total loss is {worst:.3g} for the candidate and {control:.3g} for the rounding-level controls "
+        f"(rtol {args.rtol:g}, control factor {args.control_factor:g}); wrote {csv_path} and {png_path}"
     )
     return 0 if passed else 1
 
@@ -96,7 +103,8 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
     fig = Figure(figsize=(9, 3.8), layout="constrained")
     curves, diffs = fig.subplots(1, 2)
     steps = [r["step"] for r in rows]
-    for key, style in (("reference_total", "-"), ("candidate_total", "--"), ("control_total", ":")):
+    styles = (("reference_total", "-"), ("candidate_total", "--"), ("control_total", ":"))
+    for key, style in (*styles, ("control_minus_total", "-.")):
         curves.plot(steps, [r[key] for r in rows], style, label=key.removesuffix("_total"))
     curves.set_xlabel("learning step")
     curves.set_ylabel("loss (CM + λ·geo)")
@@ -104,6 +112,7 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
     for key, label in (
         ("candidate_rel_diff", "candidate"),
         ("control_rel_diff", "control (loss × (1 + 2⁻²⁰))"),
+        ("control_minus_rel_diff", "control (loss × (1 − 2⁻²⁰))"),
     ):
         diffs.semilogy(steps, [max(r[key], 1e-12) for r in rows], ".-", label=label)
     diffs.set_xlabel("learning step")

@@ -6,8 +6,9 @@
 // taking part in a warp step, a reference or a flow map form one contiguous range per bin, so every loop below
 // is branch-free over a range, reads compact per-event arrays (x, y, z, plane = batch * 2 + polarity: 16 bytes
 // an event) and is vectorised: the warp and adjoint loops by the compiler (gathers for the flow and gradient
-// samples), the splat and scatter by hand with AVX-512 or AVX2 where the build targets it (cm_cpu_simd.h;
-// the compiler leaves their read-modify-writes scalar). cm_event.h clamps the bilinear cell so that masked events
+// samples), or by hand with row loads in AVX2 builds (cm_cpu_simd.h: GCC's generic tuning emulates the gathers),
+// the splat and scatter by hand with AVX-512 or AVX2 where the build targets it (cm_cpu_simd.h; the compiler
+// leaves their read-modify-writes scalar). cm_event.h clamps the bilinear cell so that masked events
 // read valid memory; their results are discarded. The flows are read in their public layout.
 //
 // Saved positions: the (T+1, N, 2) `positions` output holds, for every reference r, a row of the x and then a
@@ -352,6 +353,11 @@ void warp_steps(const S* __restrict flow, int32_t batch_stride, const int32_t* _
                 S* __restrict oy, uint8_t* __restrict alive, int64_t a, int64_t b) {
   const int32_t W = static_cast<int32_t>(d.W);
   const S* __restrict flow_v = flow + evdepth::plane_elems(d);
+#if EVDEPTH_SIMD_SAMPLE_LOOPS
+  if constexpr (std::is_same_v<S, float>) {
+    a = evdepth::simd::warp_events<START>(flow, batch_stride, plane, d, sx, sy, z, len, ox, oy, alive, a, b);
+  }
+#endif
 #pragma omp simd
   for (int64_t m = a; m < b; ++m) {
     const S x = sx[m], y = sy[m];
@@ -538,6 +544,12 @@ void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __
   const S* __restrict map_v = map + pe;
   const S* __restrict z = in.ev.z.get();
   const int32_t* __restrict plane = in.ev.plane.get();
+#if EVDEPTH_SIMD_SAMPLE_LOOPS
+  if constexpr (std::is_same_v<S, float>) {
+    a = evdepth::simd::adjoint_events<START, ACCUMULATE>(giwe, giwt, d, ps, ro, r, inv_base, qx, qy, z, plane, map, bs,
+                                                          sx, sy, len, ax, ay, gu, gv, a, b);
+  }
+#endif
 #pragma omp simd
   for (int64_t m = a; m < b; ++m) {
     S dx, dy;
@@ -801,9 +813,14 @@ bool events_range_valid(const S* xy, const S* z, const S* p, const int64_t* bin,
 #pragma omp simd reduction(& : good)
   for (int64_t e = e0; e < e1; ++e) {
     const int64_t i = bin[e], b = batch[e];
+    // The bin bounds as floats via int32: the same values as S(i), S(i + 1) wherever the bin passes its range
+    // check (T < 2^31 for any flows that fit in memory), and the event fails that check otherwise. int64 ->
+    // float has no AVX2 instruction (AVX-512DQ has one), so converting the int64 left this loop scalar in AVX2
+    // builds (NOTES.md, step 30).
+    const S lo = S(static_cast<int32_t>(i)), hi = S(static_cast<int32_t>(i + 1));
     const S x = xy[2 * e], y = xy[2 * e + 1], t = z[e], q = p[e];
-    good &= static_cast<int>((b >= 0) & (b < num_batch) & (i >= 0) & (i < num_bins) & (t >= S(i)) &
-                             (t <= S(i + 1)) & std::isfinite(x) & std::isfinite(y) & std::isfinite(q) & (q != S(0)));
+    good &= static_cast<int>((b >= 0) & (b < num_batch) & (i >= 0) & (i < num_bins) & (t >= lo) & (t <= hi) &
+                             std::isfinite(x) & std::isfinite(y) & std::isfinite(q) & (q != S(0)));
   }
   return good != 0;
 }

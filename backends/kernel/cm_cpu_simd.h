@@ -3,7 +3,8 @@
 // targets it (`-march=native` on such a CPU), else AVX2 (8 at a time; `-march=native` on an AVX2 CPU, or
 // EVDEPTH_KERNEL_CFLAGS="-mavx2 -mfma"), else none: cm_cpu.cpp then runs its scalar loops alone (the portable
 // reference). EVDEPTH_SIMD_ISA names the variant compiled ("avx512", "avx2" or "scalar"; the op reports it as `isa()`),
-// EVDEPTH_SIMD_LOOPS is 1 where splat_events / scatter_events exist.
+// EVDEPTH_SIMD_LOOPS is 1 where splat_events / scatter_events exist, EVDEPTH_SIMD_SAMPLE_LOOPS where the
+// AVX2 warp_events / adjoint_events exist (the sampling loops, below).
 //
 // Why: both loops add two cell rows of four interleaved scalars per event into L1/L2-resident planes. GCC
 // leaves them scalar; here the cell and the eight values are computed for a vector of events in registers and
@@ -21,12 +22,15 @@
 #if defined(__AVX512F__)
 #define EVDEPTH_SIMD_ISA "avx512"
 #define EVDEPTH_SIMD_LOOPS 1
+#define EVDEPTH_SIMD_SAMPLE_LOOPS 0
 #elif defined(__AVX2__)
 #define EVDEPTH_SIMD_ISA "avx2"
 #define EVDEPTH_SIMD_LOOPS 1
+#define EVDEPTH_SIMD_SAMPLE_LOOPS 1
 #else
 #define EVDEPTH_SIMD_ISA "scalar"
 #define EVDEPTH_SIMD_LOOPS 0
+#define EVDEPTH_SIMD_SAMPLE_LOOPS 0
 #endif
 
 #if EVDEPTH_SIMD_LOOPS
@@ -182,6 +186,7 @@ constexpr int kLanes = 8;
 // The bilinear cells of 8 positions (x, y): evdepth::cell_of lane by lane.
 struct Cells8 {
   __m256i x0, y0;
+  __m256 fx, fy;
   __m256 w00, w10, w01, w11;
 };
 
@@ -192,13 +197,13 @@ inline Cells8 cells_of(__m256 x, __m256 y, const Dims& d) {
   Cells8 c;
   c.x0 = _mm256_cvttps_epi32(cx);
   c.y0 = _mm256_cvttps_epi32(cy);
-  const __m256 fx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(c.x0));
-  const __m256 fy = _mm256_sub_ps(y, _mm256_cvtepi32_ps(c.y0));
-  const __m256 gx = _mm256_sub_ps(one, fx), gy = _mm256_sub_ps(one, fy);
+  c.fx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(c.x0));
+  c.fy = _mm256_sub_ps(y, _mm256_cvtepi32_ps(c.y0));
+  const __m256 gx = _mm256_sub_ps(one, c.fx), gy = _mm256_sub_ps(one, c.fy);
   c.w00 = _mm256_mul_ps(gx, gy);
-  c.w10 = _mm256_mul_ps(fx, gy);
-  c.w01 = _mm256_mul_ps(gx, fy);
-  c.w11 = _mm256_mul_ps(fx, fy);
+  c.w10 = _mm256_mul_ps(c.fx, gy);
+  c.w01 = _mm256_mul_ps(gx, c.fy);
+  c.w11 = _mm256_mul_ps(c.fx, c.fy);
   return c;
 }
 
@@ -306,6 +311,165 @@ inline int64_t scatter_events(float* __restrict scratch, const float* sx, const 
     add_cell_rows(scratch, corner_offsets(c, mo, d), rs, _mm256_mul_ps(w00, fu), _mm256_mul_ps(w00, fv),
                   _mm256_mul_ps(w10, fu), _mm256_mul_ps(w10, fv), _mm256_mul_ps(w01, fu), _mm256_mul_ps(w01, fv),
                   _mm256_mul_ps(w11, fu), _mm256_mul_ps(w11, fv));
+  }
+  return m;
+}
+
+// ---------------------------------------------------------------------------------------------------
+// The sampling loops (warp and adjoint), AVX2 only. GCC vectorises cm_cpu.cpp's warp_steps / adjoint_steps, but
+// under its generic tuning (what `-mavx2 -mfma` gets) it emulates every gather with per-lane extracts, scalar
+// loads and inserts, 8 of them per corner value and image: 2 x 4 for a flow sample, 4 x 4 for the adjoint's
+// splat gradient and flow Jacobian. Here each cell row of each image is one 8-byte load (its two corners are
+// adjacent in the planar layouts) and the corners of 8 events are transposed in registers (figures: NOTES.md,
+// steps 31-33). The AVX-512 build keeps the compiler's loops: its tuning uses hardware gathers, and row loads did
+// not pay there (step 22). Same IEEE operations in the same order as cm_event.h, lane by lane.
+
+// Corner values (a00, a10, a01, a11) of the bilinear cells of 8 events, in the order of evdepth::Cell.
+struct Corners8 {
+  __m256 a00, a10, a01, a11;
+};
+
+// The four corners of one cell at q (row length row_stride) as (a00, a10, a01, a11): two 8-byte loads.
+EVDEPTH_SIMD_INLINE __m128 cell_corners(const float* q, int32_t row_stride) {
+  const __m128 top = _mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(q)));
+  return _mm_loadh_pi(top, reinterpret_cast<const __m64*>(q + row_stride));
+}
+
+// The corners of lane k's cell at image + offsets[k]: lanes k and 4 + k share a vector (128-bit chunks 0 and 1),
+// and the 4 x 4 transposes of `transpose` turn the four per-lane vectors into one vector per corner.
+EVDEPTH_SIMD_INLINE Corners8 corners(const float* __restrict image, const int32_t* offsets, int32_t row_stride) {
+  __m256 lanes[4];
+  for (int k = 0; k < 4; ++k) {
+    lanes[k] = _mm256_set_m128(cell_corners(image + offsets[4 + k], row_stride),
+                               cell_corners(image + offsets[k], row_stride));
+  }
+  const Rows8 t = transpose(lanes[0], lanes[1], lanes[2], lanes[3]);
+  return {t.rows[0], t.rows[1], t.rows[2], t.rows[3]};
+}
+
+// Offset of each cell's top-left corner in planar [y][x] images of row length W, plus `plane_offset`.
+EVDEPTH_SIMD_INLINE __m256i pixel_offsets(const Cells8& c, __m256i plane_offset, const Dims& d) {
+  const __m256i row = _mm256_mullo_epi32(c.y0, _mm256_set1_epi32(static_cast<int32_t>(d.W)));
+  return _mm256_add_epi32(plane_offset, _mm256_add_epi32(row, c.x0));
+}
+
+// evdepth::bilinear lane by lane: ((w00 a00 + w10 a10) + w01 a01) + w11 a11.
+EVDEPTH_SIMD_INLINE __m256 bilinear(const Cells8& c, const Corners8& a) {
+  __m256 v = _mm256_add_ps(_mm256_mul_ps(c.w00, a.a00), _mm256_mul_ps(c.w10, a.a10));
+  v = _mm256_add_ps(v, _mm256_mul_ps(c.w01, a.a01));
+  return _mm256_add_ps(v, _mm256_mul_ps(c.w11, a.a11));
+}
+
+// evdepth::bilinear_gradient lane by lane.
+EVDEPTH_SIMD_INLINE void bilinear_gradient(const Cells8& c, const Corners8& a, __m256& ddx, __m256& ddy) {
+  const __m256 one = _mm256_set1_ps(1.0f);
+  ddx = _mm256_add_ps(_mm256_mul_ps(_mm256_sub_ps(one, c.fy), _mm256_sub_ps(a.a10, a.a00)),
+                      _mm256_mul_ps(c.fy, _mm256_sub_ps(a.a11, a.a01)));
+  ddy = _mm256_add_ps(_mm256_mul_ps(_mm256_sub_ps(one, c.fx), _mm256_sub_ps(a.a01, a.a00)),
+                      _mm256_mul_ps(c.fx, _mm256_sub_ps(a.a11, a.a10)));
+}
+
+// evdepth::inside lane by lane, as all-ones lanes.
+EVDEPTH_SIMD_INLINE __m256 inside(__m256 x, __m256 y, const Dims& d) {
+  const __m256 zero = _mm256_setzero_ps();
+  const __m256 in_x = _mm256_and_ps(_mm256_cmp_ps(x, zero, _CMP_GE_OQ),
+                                    _mm256_cmp_ps(x, _mm256_set1_ps(static_cast<float>(d.W - 1)), _CMP_LT_OQ));
+  const __m256 in_y = _mm256_and_ps(_mm256_cmp_ps(y, zero, _CMP_GE_OQ),
+                                    _mm256_cmp_ps(y, _mm256_set1_ps(static_cast<float>(d.H - 1)), _CMP_LT_OQ));
+  return _mm256_and_ps(in_x, in_y);
+}
+
+// flags[k] &= lane k of `keep` (all-ones or zero lanes) for the 8 bytes at flags (0 or 1 each).
+EVDEPTH_SIMD_INLINE void and_bytes(uint8_t* flags, __m256 keep) {
+  const __m256i k = _mm256_castps_si256(keep);
+  const __m128i words = _mm_packs_epi32(_mm256_castsi256_si128(k), _mm256_extracti128_si256(k, 1));
+  const __m128i bytes = _mm_packs_epi16(words, words);  // lane k's 0 / -1 in byte k
+  const __m128i old = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(flags));
+  _mm_storel_epi64(reinterpret_cast<__m128i*>(flags), _mm_and_si128(old, bytes));
+}
+
+// The warp steps of the sorted events [m, end) through one flow map, 8 at a time (see warp_steps in cm_cpu.cpp,
+// whose loop it replaces lane by lane: START, len, the rows and the mask as there); returns the first event not
+// done (end minus fewer than 8).
+template <bool START>
+inline int64_t warp_events(const float* __restrict flow, int32_t batch_stride, const int32_t* __restrict plane,
+                           const Dims& d, const float* __restrict sx, const float* __restrict sy,
+                           const float* __restrict z, float len, float* __restrict ox, float* __restrict oy,
+                           uint8_t* __restrict alive, int64_t m, int64_t end) {
+  const int32_t W = static_cast<int32_t>(d.W);
+  const float* __restrict flow_v = flow + plane_elems(d);
+  const __m256i bs = _mm256_set1_epi32(batch_stride);
+  const __m256 step = _mm256_set1_ps(len);
+  for (; m + kLanes <= end; m += kLanes) {
+    const __m256 x = _mm256_loadu_ps(sx + m), y = _mm256_loadu_ps(sy + m);
+    const Cells8 c = cells_of(x, y, d);
+    const __m256i planes = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(plane + m));
+    alignas(32) int32_t offsets[kLanes];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(offsets),
+                       pixel_offsets(c, _mm256_mullo_epi32(_mm256_srai_epi32(planes, 1), bs), d));
+    const __m256 u = bilinear(c, corners(flow, offsets, W));
+    const __m256 v = bilinear(c, corners(flow_v, offsets, W));
+    const __m256 s = START ? _mm256_sub_ps(step, _mm256_loadu_ps(z + m)) : step;
+    const __m256 nx = _mm256_add_ps(x, _mm256_mul_ps(s, u)), ny = _mm256_add_ps(y, _mm256_mul_ps(s, v));
+    _mm256_storeu_ps(ox + m, nx);
+    _mm256_storeu_ps(oy + m, ny);
+    and_bytes(alive + m, inside(nx, ny, d));
+  }
+  return m;
+}
+
+// One reversed reference of the adjoint for the sorted events [m, end), 8 at a time (see adjoint_steps in
+// cm_cpu.cpp, whose loop it replaces lane by lane; its arguments unpacked: giwe / giwt at the first (b, c) plane
+// stack, ps elements per stack, ro the offset of reference r, tw's r and inv_base, the position rows (qx, qy) at
+// reference r, the flow map and batch_stride as in warp_events). Returns the first event not done.
+template <bool START, bool ACCUMULATE>
+inline int64_t adjoint_events(const float* __restrict giwe, const float* __restrict giwt, const Dims& d, int32_t ps,
+                              int32_t ro, int64_t r, float inv_base, const float* __restrict qx,
+                              const float* __restrict qy, const float* __restrict z,
+                              const int32_t* __restrict plane, const float* __restrict map, int32_t batch_stride,
+                              const float* __restrict sx, const float* __restrict sy, float len,
+                              float* __restrict ax, float* __restrict ay, float* __restrict gu,
+                              float* __restrict gv, int64_t m, int64_t end) {
+  const int32_t W = static_cast<int32_t>(d.W);
+  const float* __restrict map_v = map + plane_elems(d);
+  const __m256 one = _mm256_set1_ps(1.0f), ref = _mm256_set1_ps(static_cast<float>(r));
+  const __m256 ib = _mm256_set1_ps(inv_base), step = _mm256_set1_ps(len);
+  const __m256 magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+  const __m256i stack = _mm256_set1_epi32(ps), reference = _mm256_set1_epi32(ro), bs = _mm256_set1_epi32(batch_stride);
+  for (; m + kLanes <= end; m += kLanes) {
+    // Splat gradient at reference r (splat_position_gradient).
+    const Cells8 c = cells_of(_mm256_loadu_ps(qx + m), _mm256_loadu_ps(qy + m), d);
+    const __m256i planes = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(plane + m));
+    alignas(32) int32_t offsets[kLanes];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(offsets),
+                       pixel_offsets(c, _mm256_add_epi32(_mm256_mullo_epi32(planes, stack), reference), d));
+    const __m256 zm = _mm256_loadu_ps(z + m);
+    const __m256 tw = _mm256_sub_ps(one, _mm256_mul_ps(_mm256_and_ps(_mm256_sub_ps(ref, zm), magnitude), ib));
+    const Corners8 e = corners(giwe, offsets, W), t = corners(giwt, offsets, W);
+    const Corners8 g = {_mm256_add_ps(e.a00, _mm256_mul_ps(tw, t.a00)), _mm256_add_ps(e.a10, _mm256_mul_ps(tw, t.a10)),
+                        _mm256_add_ps(e.a01, _mm256_mul_ps(tw, t.a01)), _mm256_add_ps(e.a11, _mm256_mul_ps(tw, t.a11))};
+    __m256 dx, dy;
+    bilinear_gradient(c, g, dx, dy);
+    __m256 x = _mm256_add_ps(_mm256_loadu_ps(ax + m), dx), y = _mm256_add_ps(_mm256_loadu_ps(ay + m), dy);
+    const __m256 s = START ? _mm256_sub_ps(step, zm) : step;
+    const __m256 u = _mm256_mul_ps(s, x), v = _mm256_mul_ps(s, y);
+    _mm256_storeu_ps(gu + m, ACCUMULATE ? _mm256_add_ps(_mm256_loadu_ps(gu + m), u) : u);
+    _mm256_storeu_ps(gv + m, ACCUMULATE ? _mm256_add_ps(_mm256_loadu_ps(gv + m), v) : v);
+    if (!START) {
+      // Undo the step: the flow Jacobian at its sample point (propagate_adjoint).
+      const Cells8 f = cells_of(_mm256_loadu_ps(sx + m), _mm256_loadu_ps(sy + m), d);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(offsets),
+                         pixel_offsets(f, _mm256_mullo_epi32(_mm256_srai_epi32(planes, 1), bs), d));
+      __m256 dudx, dudy, dvdx, dvdy;
+      bilinear_gradient(f, corners(map, offsets, W), dudx, dudy);
+      bilinear_gradient(f, corners(map_v, offsets, W), dvdx, dvdy);
+      const __m256 jx = _mm256_add_ps(_mm256_mul_ps(x, dudx), _mm256_mul_ps(y, dvdx));
+      const __m256 jy = _mm256_add_ps(_mm256_mul_ps(x, dudy), _mm256_mul_ps(y, dvdy));
+      x = _mm256_add_ps(x, _mm256_mul_ps(s, jx));
+      y = _mm256_add_ps(y, _mm256_mul_ps(s, jy));
+    }
+    _mm256_storeu_ps(ax + m, x);
+    _mm256_storeu_ps(ay + m, y);
   }
   return m;
 }

@@ -18,7 +18,8 @@ Flags of the CPU op: ``-O3 -fopenmp -ffp-contract=off`` always (the op paralleli
 ``at::parallel_for``, which torch backs with OpenMP; no floating-point contraction, so that a vectorised
 loop and its scalar remainder round alike and the results stay bit-identical for every thread count and
 grain), then the ISA flags: ``-march=native`` by default (the op's loops are written to be vectorised, and
-the splat and scatter have AVX-512 and AVX2 versions; figures against a baseline x86-64 build: ``NOTES.md``),
+the splat and scatter have AVX-512 and AVX2 versions, the warp and adjoint AVX2 ones; figures against a
+baseline x86-64 build: ``NOTES.md``),
 or env ``EVDEPTH_KERNEL_CFLAGS`` if set (space separated; it replaces ``-march=native``, e.g. ``-mavx2 -mfma``
 for the AVX2 variant, which also runs on CPUs without AVX-512, or an empty string for the compiler's default
 target: the portable scalar reference).

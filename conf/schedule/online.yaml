@@ -5,6 +5,7 @@ kind: online
 lr: 1.0e-5
 grad_clip: 1.0
 geo_weight: 0.05
+fused_adam: true        # Adam's fused kernel (same update up to float rounding, docs/design.md §12; false: default)
 window: ${backend.window}
 base: ${backend.base}   # half-width of the CM references (bins), the backend group's
 guard:                  # warp-out guard (docs/design.md §4.1), with the model's min_depth floor

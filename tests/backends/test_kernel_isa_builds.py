@@ -1,6 +1,7 @@
 """Every ISA build of the CPU op that this machine can run computes bit for bit what the portable build
 computes (``torch.equal`` on images, saved state and gradient): the hand-written AVX-512 and AVX2 splat and
-scatter (``cm_cpu_simd.h``) against the scalar loops of a build without ISA flags.
+scatter and the AVX2 warp and adjoint (``cm_cpu_simd.h``) against the scalar loops of a build without ISA
+flags.
 
 Each build runs in its own subprocess (the ISA flags are read when the op is built, once per process); the
 builds are cached on disk, in folders that name the ISA variant (``loader.build_isa``)."""

@@ -78,6 +78,7 @@ class PipelineConfig:
     base: int = 5
     padding_fraction: float = 0.0
     lr: float = 1e-5
+    fused_adam: bool = True
     grad_clip: float = 1.0
     geo_weight: float = 0.05
     focal_px: float | None = None

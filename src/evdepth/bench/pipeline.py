@@ -84,7 +84,7 @@ def learning_step_parts(
     )
     torch.manual_seed(cfg.seed)
     net = DepthPoseNet().to(device)
-    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=cfg.fused_adam)
     backend = get_backend(backend_name, cfg.motion)
     e = inputs.events
 

@@ -108,7 +108,13 @@ def geometric_consistency(
     height, width = depth_later.shape[-2:]
     pixels, z = rigid_warp(depth_later, pose, K, min_depth=min_depth)
     sampled = sample_bilinear(depth_earlier, pixels)
-    support = sample_bilinear((depth_earlier > 0).to(depth_earlier.dtype), pixels)
+    positive = depth_earlier > 0
+    if bool(positive.all()):
+        # Every corner holds valid depth (always so for a network's depth): the sampled support is 1 up to
+        # rounding everywhere, so the second sampling is skipped; the valid set is the same.
+        supported = torch.ones((), dtype=torch.bool, device=pixels.device)
+    else:
+        supported = sample_bilinear(positive.to(depth_earlier.dtype), pixels) >= _FULL_SUPPORT
     x, y = pixels[..., 0:1, :, :], pixels[..., 1:2, :, :]
     valid = (
         (x >= -BORDER_TOLERANCE)
@@ -117,7 +123,7 @@ def geometric_consistency(
         & (y <= height - 1 + BORDER_TOLERANCE)
         & (z > min_depth)
         & (depth_later > 0)
-        & (support >= _FULL_SUPPORT)
+        & supported
     )
     # Invalid pixels divide by 1 instead of a possibly zero sum, so no NaN reaches the gradient.
     denominator = torch.where(valid, z + sampled, torch.ones_like(z))

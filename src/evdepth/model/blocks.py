@@ -6,6 +6,8 @@ unless stated otherwise; the activation is ELU.
 
 from __future__ import annotations
 
+import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 
@@ -46,4 +48,15 @@ class ResidualDown(nn.Module):
         self.act = nn.ELU()
 
     def forward(self, x: Tensor) -> Tensor:
-        return self.act(self.conv2(self.conv1(x)) + self.skip(x))
+        # conv1's convolution and the skip are both 3x3 stride-2 convolutions of the same reflect-padded x:
+        # one padding and one convolution with the two weights stacked (2 · out channels), split after. Fewer,
+        # larger convolutions (and one padding backward instead of two); same values up to float rounding.
+        first = self.conv1[0]
+        both = F.conv2d(
+            F.pad(x, (1, 1, 1, 1), mode="reflect"),
+            torch.cat([first.weight, self.skip.weight]),
+            torch.cat([first.bias, self.skip.bias]),
+            stride=2,
+        )
+        main, skip = both.split(first.out_channels, dim=1)
+        return self.act(self.conv2(self.conv1[1](main)) + skip)

@@ -28,23 +28,34 @@ class ConvGRUCell(nn.Module):
 
     def update(self, a: Tensor, h: Tensor | None) -> Tensor:
         """The step from the input convolution ``a = conv_x(x)`` (B, 3 · hidden, H, W) and the state h."""
-        if h is None:
-            h = a.new_zeros(a.shape[0], self.hidden_channels, a.shape[2], a.shape[3])
         a_r, a_z, a_n = a.chunk(3, dim=1)
+        if h is None:
+            # Zeros in a's memory format (channels-last with channels-last weights): a state in another layout
+            # than the gates would make every later state, and each conv_h input, need a layout conversion.
+            h = torch.zeros_like(a_n)
         b_r, b_z, b_n = self.conv_h(h).chunk(3, dim=1)
         r = torch.sigmoid(a_r + b_r)
         z = torch.sigmoid(a_z + b_z)
         n = torch.tanh(a_n + r * b_n)
-        return (1 - z) * h + z * n
+        # lerp(h, n, z) = (1 − z) ⊙ h + z ⊙ n in one op (and one in the backward) instead of four; the
+        # values agree up to float rounding (docs/design.md §12).
+        return torch.lerp(h, n, z)
 
     def sequence(self, xs: Tensor, h: Tensor | None) -> Tensor:
         """The states after each of T steps: xs (B, T, input_channels, H, W), h as in :meth:`forward` ->
         (B, T, hidden_channels, H, W). The input convolution, which does not depend on the state, runs once
-        over all B · T inputs; only ``conv_h`` and the gates run step by step."""
+        over all B · T inputs; only ``conv_h`` and the gates run step by step. Channels-last states are
+        stacked so that ``flatten(0, 1)`` of the result is a channels-last (B · T, hidden, H, W) view."""
         batch, steps = xs.shape[:2]
         a = self.conv_x(xs.flatten(0, 1)).unflatten(0, (batch, steps))
+        # unbind, not a[:, k]: the backward of T selects would write each step's gradient into its own
+        # zero-filled copy of the whole (B, T, 3 · hidden, H, W) map and sum the T copies; unbind's backward
+        # stacks the T gradients once.
         states = []
-        for k in range(steps):
-            h = self.update(a[:, k], h)
+        for a_k in a.unbind(1):
+            h = self.update(a_k, h)
             states.append(h)
+        if h.dim() == 4 and not h.is_contiguous() and h.is_contiguous(memory_format=torch.channels_last):
+            # torch.stack would order the memory (B, H, W, T, C), which flatten(0, 1) has to copy into NCHW.
+            return torch.stack([s.permute(0, 2, 3, 1) for s in states], dim=1).permute(0, 1, 4, 2, 3)
         return torch.stack(states, dim=1)

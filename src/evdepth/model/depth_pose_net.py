@@ -95,7 +95,8 @@ class DepthPoseNet(nn.Module):
             ConvELU(head_channels, head_channels, stride=2),
             conv(head_channels, 6, bias=False),
         )
-        if channels_last:
+        self.channels_last = bool(channels_last)
+        if self.channels_last:
             self.to(memory_format=torch.channels_last)
         self._hidden: Tensor | None = None
 
@@ -118,7 +119,10 @@ class DepthPoseNet(nn.Module):
             raise input_error(
                 "DepthPoseNet", "hidden", f"a tensor of shape (B, {self.hidden_channels}, H/8, W/8)", found
             )
-        self._hidden = hidden.detach()
+        # In the weights' memory format: the gates keep the state's layout, so an NCHW state restored into a
+        # channels-last net would make every later step convert it.
+        memory_format = torch.channels_last if self.channels_last else torch.contiguous_format
+        self._hidden = hidden.detach().contiguous(memory_format=memory_format)
 
     def detach(self) -> None:
         """Cut the autograd graph behind the hidden state, keeping its value (truncated BPTT)."""

@@ -52,6 +52,7 @@ RESUME_FREE_KEYS = (
     "data.num_workers",
     "data.generate_workers",
     "schedule.init_checkpoint",
+    "schedule.fused_adam",  # the same Adam update and state, another implementation
     "trainer.max_steps",
     "trainer.max_epochs",
     "trainer.max_time",

@@ -18,10 +18,12 @@ def learning_config(schedule_cfg: DictConfig, **overrides: object) -> LearningCo
     """:class:`LearningConfig` from a ``schedule`` config (``overrides`` replace its keys).
 
     The warp-out guard comes from the ``guard`` sub-config (``weight``, ``max_rotation``,
-    ``max_translation``; absent: off, the paper's loss).
+    ``max_translation``; absent: off, the paper's loss); ``variant`` and ``fused_adam`` default to
+    ``self_supervised`` and true where a config lacks them (e.g. the ``online`` section of ``fly``).
     """
     values = {k: schedule_cfg.get(k) for k in ("lr", "grad_clip", "geo_weight", "window", "base")}
     values["variant"] = schedule_cfg.get("variant", "self_supervised")
+    values["fused_adam"] = schedule_cfg.get("fused_adam", True)
     guard = schedule_cfg.get("guard") or {}
     values["guard_weight"] = guard.get("weight", 0.0)
     for key in ("rotation", "translation"):

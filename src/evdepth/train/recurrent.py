@@ -57,6 +57,9 @@ class LearningConfig:
             the scale-invariant log error to GT depth, :func:`scale_invariant_depth_loss`; the CM terms are
             still computed and logged) or ``"gt_pose"`` (the poses of the CM loss are the GT relative poses,
             so only depth is learned from events).
+        fused_adam: Adam's fused kernel (``schedule.fused_adam``; ``torch.optim.Adam(fused=True)``, on CPU and
+            CUDA): one update over all parameters instead of a loop of per-tensor ops, the same update up to
+            float rounding (docs/design.md §12); False: PyTorch's default implementation.
         sources: the config key of each field, named by the errors (default ``schedule.<field>``; e.g. the
             pretrain stage's lr is ``schedule.pretrain.lr``). Not stored.
     """
@@ -70,6 +73,7 @@ class LearningConfig:
     guard_rotation: float = DEFAULT_GUARD_ROTATION
     guard_translation: float = DEFAULT_GUARD_TRANSLATION
     variant: str = "self_supervised"
+    fused_adam: bool = True
     sources: InitVar[Mapping[str, str] | None] = None
 
     def __post_init__(self, sources: Mapping[str, str] | None) -> None:
@@ -85,6 +89,8 @@ class LearningConfig:
         for name in ("window", "base"):
             check_int(key(name), name, getattr(self, name), low=1)
         check_choice(key("variant"), "variant", self.variant, VARIANTS)
+        if not isinstance(self.fused_adam, bool):
+            raise input_error(key("fused_adam"), "fused_adam", "true or false", repr(self.fused_adam))
 
 
 #: What a schedule can learn from (:attr:`LearningConfig.variant`).
@@ -147,7 +153,7 @@ class RecurrentSchedule(L.LightningModule):
         }
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
-        return torch.optim.Adam(self.net.parameters(), lr=self.learning.lr)
+        return torch.optim.Adam(self.net.parameters(), lr=self.learning.lr, fused=self.learning.fused_adam)
 
     def forward_window(self, frames: Tensor) -> tuple[Tensor, Tensor]:
         """Step the net through the T bins of ``frames`` (B, T, 2, H, W).
