@@ -42,7 +42,6 @@ arena:
   start_margin: 1.5               # m from the walls, for a drawn start
   start_clear: 1.5                # m straight ahead of the start kept free of obstacles
   height: 1.3                     # m, flight height
-  render_threads: 2               # threads rendering the camera's view (bands of image rows; bit-identical to 1)
 
 drone:
   speed: 0.5                      # m/s, constant forward speed

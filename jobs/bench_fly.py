@@ -82,7 +82,6 @@ def main() -> None:
                 "height": cfg.dataset.height,
                 "width": cfg.dataset.width,
                 "threads": args.threads,
-                "render_threads": cfg.arena.render_threads,
                 "simulated_s": simulated,
                 "sim_s_per_wall_s": round(result.sim_s_per_wall_s, 4),
             }

@@ -216,15 +216,3 @@ def test_supersampling_renders_the_mean_of_subpixel_intensities():
     sharp = Renderer(renderer.scene, renderer.texture, K, H, W, SimConfig())
     difference = np.abs(sharp.render(trajectory.pose(0.05)).log_intensity - frame.log_intensity)
     assert 0 < np.median(difference) < 0.1
-
-
-@pytest.mark.parametrize("supersample", [1, 2])
-def test_row_bands_on_threads_render_the_same_frame(supersample):
-    cfg = SimConfig(supersample=supersample)
-    renderer, trajectory, K, _ = build_world(cfg, height=H, width=W, duration=0.1, seed=1)
-    banded = Renderer(renderer.scene, renderer.texture, K, H, W, cfg, threads=3)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        one, three = renderer.render(trajectory.pose(0.05)), banded.render(trajectory.pose(0.05))
-    assert np.array_equal(one.log_intensity, three.log_intensity)
-    for name in ("depth", "surface", "dx", "dy", "dz"):
-        assert np.array_equal(getattr(one.hit, name), getattr(three.hit, name)), name

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evdepth.checks import check_int, check_number, check_positive
+from evdepth.checks import check_number, check_positive
 from evdepth.errors import input_error
 from evdepth.sim.camera import pinhole_intrinsics
 from evdepth.sim.config import SimConfig
@@ -40,14 +40,12 @@ class ArenaConfig:
         start_margin: distance [m] of a drawn start from the walls.
         start_clear: length [m] of the straight segment ahead of the start kept free of obstacles.
         height: flight height above the floor [m] (constant).
-        render_threads: threads rendering the camera's view (bands of rows, bit-identical to one).
     """
 
     start: tuple[float, float, float] | None = None
     start_margin: float = 1.0
     start_clear: float = 1.5
     height: float = 1.3
-    render_threads: int = 1
 
     def __post_init__(self) -> None:
         if self.start is not None and len(self.start) != 3:
@@ -55,7 +53,6 @@ class ArenaConfig:
         check_number(f"{_SOURCE}.start_margin", "start_margin", self.start_margin, low=0)
         check_number(f"{_SOURCE}.start_clear", "start_clear", self.start_clear, low=0)
         check_positive(f"{_SOURCE}.height", "height", self.height)
-        check_int(f"{_SOURCE}.render_threads", "render_threads", self.render_threads, low=1)
 
 
 @dataclass
@@ -142,8 +139,7 @@ def build_arena(sim: SimConfig, cfg: ArenaConfig, *, height: int, width: int, se
     scene = build_scene(sim, path, rng)
     K = pinhole_intrinsics(height, width, sim.fov_deg)
     texture = MipTexture(make_texture(sim.texture_family, sim, rng))
-    renderer = Renderer(scene, texture, K, height, width, sim, threads=cfg.render_threads)
-    arena = Arena(scene, renderer, K, start_xy, heading, cfg.height)
+    arena = Arena(scene, Renderer(scene, texture, K, height, width, sim), K, start_xy, heading, cfg.height)
     gap = float(arena.clearance(start_xy)[0])
     if gap < sim.obstacle_clearance:
         raise input_error(
