@@ -15,9 +15,12 @@ float rounding, to which Adam is otherwise invariant. Adam's first steps normali
 so rounding-level differences in near-zero components grow into parameter differences of about one learning
 rate; the controls' divergence from the reference is the scale of "equal within float tolerance" for this
 stream. One control alone is a single draw of a chaotic growth: the two differed by a factor of about 3
-in one run (4.5e-4 and 1.5e-3 over 50 steps at 128x160), so the scale is the larger of the two. The check
-passes when the candidate's largest relative difference of the total loss is within ``--rtol`` or within
-``--control-factor`` times the controls'.
+in one run (4.5e-4 and 1.5e-3 over 50 steps at 128x160), so the scale is the largest of the controls. A
+uniform scale of the loss is a weak perturbation for Adam, which normalises it away up to the rounding of the
+scaled gradients, so a third control runs the reference on one thread more: the same code, its convolutions'
+and reductions' sums split in another order, the kind of rounding difference a changed code path makes.
+The check passes when the candidate's largest relative difference of the total loss is within ``--rtol``
+or within ``--control-factor`` times the controls'.
 
     python jobs/check_loss_curve.py                      # 50 steps at 128x160, kernel backend
     python jobs/check_loss_curve.py --steps 50 --rtol 1e-4 --backend batched
@@ -35,6 +38,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import torch  # noqa: E402
 from bench_online import DEFAULT_DATASET, GEO_WEIGHT, REPO, VARIANTS, Contender, dataset_files  # noqa: E402
+
+#: The rounding-level controls: the reference with its loss scaled by 1 ± 2**-20, and run on one thread more.
+CONTROLS = ("control", "control_minus", "control_threads")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,29 +65,27 @@ def main(argv: list[str] | None = None) -> int:
     reference, candidate = make(args.reference, fused_adam=False), make(args.candidate)
     control = make(args.reference, fused_adam=False, loss_scale=1.0 + 2.0**-20)
     control_minus = make(args.reference, fused_adam=False, loss_scale=1.0 - 2.0**-20)
+    control_threads = make(args.reference, fused_adam=False)
+    runs = {"reference": reference, "candidate": candidate, "control": control}
+    runs |= {"control_minus": control_minus, "control_threads": control_threads}
     rows = []
     for step in range(args.steps):
-        totals = [
-            cm + GEO_WEIGHT * geo
-            for cm, geo in (run.step() for run in (reference, candidate, control, control_minus))
-        ]
-        ref, cand, ctrl, ctrl_minus = totals
-        rows.append(
-            {
-                "step": step,
-                "reference_total": ref,
-                "candidate_total": cand,
-                "control_total": ctrl,
-                "control_minus_total": ctrl_minus,
-                "candidate_rel_diff": abs(cand - ref) / max(abs(ref), 1e-30),
-                "control_rel_diff": abs(ctrl - ref) / max(abs(ref), 1e-30),
-                "control_minus_rel_diff": abs(ctrl_minus - ref) / max(abs(ref), 1e-30),
-            }
-        )
+        totals = {}
+        for name, run in runs.items():
+            # The same code summed in another order: oneDNN's and OpenMP's reductions split by thread count.
+            torch.set_num_threads(args.threads + 1 if name == "control_threads" else args.threads)
+            cm, geo = run.step()
+            totals[name] = cm + GEO_WEIGHT * geo
+        ref = totals["reference"]
+        row = {"step": step} | {f"{name}_total": value for name, value in totals.items()}
+        for name in CONTROLS + ("candidate",):
+            row[f"{name}_rel_diff"] = abs(totals[name] - ref) / max(abs(ref), 1e-30)
+        rows.append(row)
+    torch.set_num_threads(args.threads)
     from evdepth.bench.table import write_table
 
     worst = max(r["candidate_rel_diff"] for r in rows)
-    control = max(max(r["control_rel_diff"], r["control_minus_rel_diff"]) for r in rows)
+    control = max(r[f"{name}_rel_diff"] for r in rows for name in CONTROLS)
     csv_path = write_table(rows, args.out.with_suffix(".csv"))
     title = f"{args.reference} (reference) vs {args.candidate} (candidate), {args.backend}, "
     title += f"{args.height}x{args.width}"
@@ -104,7 +108,7 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
     curves, diffs = fig.subplots(1, 2)
     steps = [r["step"] for r in rows]
     styles = (("reference_total", "-"), ("candidate_total", "--"), ("control_total", ":"))
-    for key, style in (*styles, ("control_minus_total", "-.")):
+    for key, style in (*styles, ("control_minus_total", "-."), ("control_threads_total", ":")):
         curves.plot(steps, [r[key] for r in rows], style, label=key.removesuffix("_total"))
     curves.set_xlabel("learning step")
     curves.set_ylabel("loss (CM + λ·geo)")
@@ -113,6 +117,7 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
         ("candidate_rel_diff", "candidate"),
         ("control_rel_diff", "control (loss × (1 + 2⁻²⁰))"),
         ("control_minus_rel_diff", "control (loss × (1 − 2⁻²⁰))"),
+        ("control_threads_rel_diff", "control (one thread more)"),
     ):
         diffs.semilogy(steps, [max(r[key], 1e-12) for r in rows], ".-", label=label)
     diffs.set_xlabel("learning step")
