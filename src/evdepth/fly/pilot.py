@@ -13,8 +13,11 @@ closer than ``distance`` [m] to an obstacle or wall (:meth:`~evdepth.fly.arena.A
    should the straight path over ``horizon`` come within ``escape_margin`` of something, it turns again
    to a new escape heading.
 
-It **hands back** once it has held control for at least ``min_bins`` bins and the straight path over
-``handback_horizon`` [s] keeps ``distance`` clear. Stopping before turning makes the intervention itself
+It **hands back** once it has held control for at least ``min_bins`` bins, the straight path over
+``handback_horizon`` [s] keeps ``distance`` clear, and so does the arc the controller's current command would
+fly over ``horizon`` — the take-over test itself, so that the controller is not handed a path the pilot
+would take back at once (without it, 40–60 % of the autonomous segments of the first study were shorter
+than 0.1 m). Stopping before turning makes the intervention itself
 collision-free: the drone only moves along headings with free space (an earlier pilot that turned at
 speed, on a turning circle of v / turn_rate, could sweep into a neighbouring obstacle).
 """
@@ -125,8 +128,9 @@ class SafetyPilot:
         self.turning = False
         return PilotDecision(self.cfg.align_gain * error)  # holds the heading while flying out
 
-    def decide(self, state: DroneState) -> PilotDecision:
-        """The pilot's decision for the next step from the drone's current state."""
+    def decide(self, state: DroneState, controller_command: float = 0.0) -> PilotDecision:
+        """The pilot's decision for the next step from the drone's current state and the controller's world
+        yaw-rate command for it [rad/s] (what the drone would fly if handed back)."""
         cfg = self.cfg
         if not self.active:
             if not self.in_danger(state, cfg.horizon, straight=False):
@@ -136,8 +140,11 @@ class SafetyPilot:
             return replace(self._turn(state), took_over=True)
         self.bins_in_control += 1
         if not self.turning:
-            if self.bins_in_control >= cfg.min_bins and not self.in_danger(
-                state, cfg.handback_horizon, straight=True
+            commanded = DroneState(state.xy, state.heading, controller_command)
+            if (
+                self.bins_in_control >= cfg.min_bins
+                and not self.in_danger(state, cfg.handback_horizon, straight=True)
+                and not self.in_danger(commanded, cfg.horizon, straight=False)
             ):
                 self.active = False
                 return PilotDecision(None, handed_back=True)

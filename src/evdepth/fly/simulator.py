@@ -185,7 +185,7 @@ def fly(
         touching = clearance < drone.radius
         collisions += int(touching and not in_contact)
         in_contact = touching
-        decision = pilot.decide(state)
+        decision = pilot.decide(state, -commands[j])
         if decision.took_over:
             segments.append(
                 Segment(
