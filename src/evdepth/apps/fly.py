@@ -119,22 +119,19 @@ class FlightStudy:
         self.modes = check_modes(cfg.modes)
         self.flights = check_int("flights", "flights", cfg.flights, low=1)
         self.seed = check_int("seed", "seed", cfg.seed, low=0)
-        duration = check_positive("duration", "duration", cfg.duration)
         self.height = check_int("dataset.height", "height", cfg.dataset.height, low=1)
         self.width = check_int("dataset.width", "width", cfg.dataset.width, low=1)
-        self.bins = max(1, round(duration / cfg.dataset.bin_duration))
+
+        def bins(key: str, seconds: object) -> int:
+            """Bins of a duration [s] (at least one); ``key`` names it in errors."""
+            return max(1, round(check_positive(key, "duration", seconds) / cfg.dataset.bin_duration))
+
         scale = configured_depth_scale(cfg)
         self.calibrating = scale is None and any(MODES[m].network for m in self.modes)
-        self.setup = flight_setup(cfg, self.bins, 1.0 if scale is None else scale)
+        self.setup = flight_setup(cfg, bins("duration", cfg.duration), 1.0 if scale is None else scale)
         calibration = cfg.perception.calibration
         self.calibration_seed = check_int("perception.calibration.seed", "seed", calibration.seed, low=0)
-        self.calibration_bins = max(
-            1,
-            round(
-                check_positive("perception.calibration.duration", "duration", calibration.duration)
-                / cfg.dataset.bin_duration
-            ),
-        )
+        self.calibration_bins = bins("perception.calibration.duration", calibration.duration)
         self.arena_cfg = arena_config(cfg)
         self.keep = check_int("record.flights", "flights", cfg.record.flights, low=0, allow_none=True)
         self.top_views = check_int("plots.top_views", "top_views", cfg.plots.top_views, low=0)

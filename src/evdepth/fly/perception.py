@@ -58,10 +58,6 @@ class NetworkDepth:
         self.K = torch.as_tensor(K, dtype=torch.float32)[None]
         self.min_events = min_events
         self.learns = learning is not None
-        self.stats = LearningStats()
-        self._events: list[Events] = []
-        self._depths: list[torch.Tensor] = []
-        self._poses: list[torch.Tensor] = []
         self.schedule: RecurrentSchedule | None = None
         self.new_flight()
         if self.learns:
@@ -77,7 +73,9 @@ class NetworkDepth:
         Adam state are kept)."""
         self.net.reset()
         self.stats = LearningStats()
-        self._events, self._depths, self._poses = [], [], []
+        self._events: list[Events] = []
+        self._depths: list[torch.Tensor] = []
+        self._poses: list[torch.Tensor] = []
 
     def depth(self, frame: np.ndarray) -> np.ndarray:
         """(H, W) float32 predicted depth at the end of the bin of count ``frame`` (2, H, W)."""

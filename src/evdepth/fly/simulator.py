@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from evdepth.eval.metrics import median_scale
 from evdepth.events.bin_time import is_empty_bin
 from evdepth.events.frames import count_frame
 from evdepth.fly.arena import Arena
@@ -80,9 +81,9 @@ def check_depth(j: int, pred: np.ndarray, gt: np.ndarray, depth_scale: float) ->
     valid = (gt > 0) & np.isfinite(pred) & (pred > 0)
     if not np.any(valid):
         return None
+    scale = median_scale(pred, gt, valid)  # the evaluation's per-frame scale (docs/design.md §8)
     p, g = pred[valid].astype(np.float64), gt[valid].astype(np.float64)
     median_gt = float(np.median(g))
-    scale = median_gt / float(np.median(p))
     return DepthCheck(
         j,
         scale,
