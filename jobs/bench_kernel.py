@@ -58,7 +58,7 @@ def time_forward_backward(backend, inputs, repeats: int) -> TimingStats:
     def step() -> None:
         flows.grad = None
         iwe, iwt = backend.warp_splat(*args[:5], flows, inputs.base)
-        cm_loss(iwe, iwt).backward()
+        cm_loss(iwe, iwt, backend=backend).backward()
 
     return time_call(step, repeats, warmup=1)  # the warm-up call also JIT-builds the kernel
 

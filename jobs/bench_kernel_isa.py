@@ -90,7 +90,7 @@ def time_interleaved(
     def step(backend) -> None:
         flows.grad = None
         iwe, iwt = backend.warp_splat(*tensors[:5], flows, inputs.base)
-        cm_loss(iwe, iwt).backward()
+        cm_loss(iwe, iwt, backend=backend).backward()
 
     times: dict[str, list[float]] = {name: [] for name in contenders}
     for _ in range(rounds):

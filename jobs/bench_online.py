@@ -143,7 +143,7 @@ def learning_step(
     with timer.measure("forward"):
         depth, pose = c.net.forward_window(frames)
     with timer.measure("cm_loss"):
-        cm = cm_loss(*warp_window(window_flows(depth, pose, K), events, c.backend, c.base))
+        cm = cm_loss(*warp_window(window_flows(depth, pose, K), events, c.backend, c.base), backend=c.backend)
     with timer.measure("geo_loss"):
         geo = window_geometric_consistency(depth, pose, K.to(depth.dtype)).loss
     with timer.measure("backward"):

@@ -88,7 +88,7 @@ def window_losses(events, flows: dict[str, torch.Tensor], backend, base: int) ->
     out = {}
     for name, flow in flows.items():
         iwe, iwt = backend.warp_splat(*events.cm_args(torch.float64), flow[None], base)
-        out[name] = float(cm_loss(iwe, iwt))
+        out[name] = float(cm_loss(iwe, iwt, backend=backend))
     return out
 
 

@@ -51,6 +51,7 @@
 
 #include "cm_cpu_simd.h"
 #include "cm_event.h"
+#include "cm_loss_cpu.h"
 
 namespace {
 
@@ -862,6 +863,8 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("forward", &warp_splat_forward, "warp and splat: (iwe, iwt, positions, valid, order)");
   m.def("backward", &warp_splat_backward, "d loss / d flows");
   m.def("events_valid", &events_valid, "whether every event's values pass the checks of validate_cm_inputs");
+  m.def("cm_loss_forward", &evdepth_loss::cm_loss_forward, "CM loss per reference: (loss (B, T+1), count + eps)");
+  m.def("cm_loss_backward", &evdepth_loss::cm_loss_backward, "d loss / d iwe, d loss / d iwt");
   m.def("isa", [] { return std::string(EVDEPTH_SIMD_ISA); },
         "the vector variant of the splat and scatter compiled in: avx512, avx2 or scalar (cm_cpu_simd.h)");
 }

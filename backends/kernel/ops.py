@@ -1,4 +1,4 @@
-"""torch custom ops ``evdepth::warp_splat`` and ``evdepth::warp_splat_backward`` (docs/design.md §3).
+"""torch custom ops ``evdepth::warp_splat``, ``evdepth::cm_loss`` and their backwards (docs/design.md §3, §4).
 
 ``warp_splat(xy, z, bin, p, batch, flows, base, grain, linear) -> (iwe, iwt, positions, valid, order)``:
 
@@ -15,6 +15,10 @@ backward); the CPU op stores, per reference, a row of
   x and a row of y of its events in its processing order, and in ``order`` (N + T + 1 values) that order, the
   events sorted by bin and row band, then the bin offsets, so that its backward does not sort again (see
   ``cm_cpu.cpp``).
+
+``cm_loss(iwe, iwt, eps) -> (loss, count)``: the CM loss per reference (docs/design.md §4) on those images, in
+one compiled pass forward and one backward (CPU only; the kernel backend's ``own_cm_loss``), differentiable
+w.r.t. ``iwe`` and ``iwt`` (first order).
 
 The implementation runs the C++ op for CPU tensors and the CUDA op for CUDA tensors, both through the same
 interface (five outputs forward, ``order`` passed back to the backward); each is compiled on first use (see
@@ -140,3 +144,47 @@ def _backward(ctx, grad_iwe, grad_iwt, grad_positions, grad_valid, grad_order):
 
 
 warp_splat.register_autograd(_backward, setup_context=_setup_context)
+
+
+@torch.library.custom_op("evdepth::cm_loss", mutates_args=())
+def cm_loss(iwe: Tensor, iwt: Tensor, eps: float) -> tuple[Tensor, Tensor]:
+    """The CM loss per reference of docs/design.md §4 (the compiled ``cm_loss_cpu.h``, CPU tensors):
+    ``(loss, count)``, both (B, T+1); ``count`` (active pixels + eps) is saved for the backward."""
+    loss, count = loader.cpu_extension().cm_loss_forward(iwe.contiguous(), iwt.contiguous(), eps)
+    return loss, count
+
+
+@cm_loss.register_fake
+def _cm_loss_fake(iwe, iwt, eps):
+    per_reference = iwe.shape[:1] + iwe.shape[2:3]
+    return iwe.new_empty(per_reference), iwe.new_empty(per_reference)
+
+
+@torch.library.custom_op("evdepth::cm_loss_backward", mutates_args=())
+def cm_loss_backward(
+    grad: Tensor, iwe: Tensor, iwt: Tensor, count: Tensor, eps: float
+) -> tuple[Tensor, Tensor]:
+    saved = (grad, iwe, iwt, count)
+    grad_iwe, grad_iwt = loader.cpu_extension().cm_loss_backward(*[t.contiguous() for t in saved], eps)
+    return grad_iwe, grad_iwt
+
+
+@cm_loss_backward.register_fake
+def _cm_loss_backward_fake(grad, iwe, iwt, count, eps):
+    return torch.empty_like(iwe), torch.empty_like(iwt)
+
+
+def _loss_setup_context(ctx, inputs, output) -> None:
+    iwe, iwt, eps = inputs
+    ctx.save_for_backward(iwe, iwt, output[1])
+    ctx.eps = eps
+    ctx.mark_non_differentiable(output[1])
+
+
+def _loss_backward(ctx, grad_loss, grad_count):
+    iwe, iwt, count = ctx.saved_tensors
+    grad_iwe, grad_iwt = cm_loss_backward(grad_loss, iwe, iwt, count, ctx.eps)
+    return grad_iwe, grad_iwt, None
+
+
+cm_loss.register_autograd(_loss_backward, setup_context=_loss_setup_context)

@@ -1,7 +1,7 @@
 """Every ISA build of the CPU op that this machine can run computes bit for bit what the portable build
-computes (``torch.equal`` on images, saved state and gradient): the hand-written AVX-512 and AVX2 splat and
-scatter and the AVX2 warp and adjoint (``cm_cpu_simd.h``) against the scalar loops of a build without ISA
-flags.
+computes (``torch.equal`` on images, saved state and gradient, and the compiled CM loss and its gradients):
+the hand-written AVX-512 and AVX2 splat and scatter, the AVX2 warp and adjoint (``cm_cpu_simd.h``) and the
+loss's vectorised lanes (``cm_loss_cpu.h``) against the scalar loops of a build without ISA flags.
 
 Each build runs in its own subprocess (the ISA flags are read when the op is built, once per process); the
 builds are cached on disk, in folders that name the ISA variant (``loader.build_isa``)."""
@@ -18,8 +18,9 @@ import torch
 
 from evdepth.backends.kernel import KernelToolchainMissing, loader
 
-# Forward and backward of the op with seeded gradients, on a float32 case with two windows, masked events,
-# padding and bin ranges that are not multiples of 8 or 16 events; saved with the build's ISA variant.
+# Forward and backward of the op with seeded gradients, and the compiled CM loss on its images, on a float32
+# case with two windows, masked events, padding and bin ranges that are not multiples of 8 or 16 events;
+# saved with the build's ISA variant.
 _CASE = """
 import sys, torch
 from evdepth.backends.kernel import cpu_extension
@@ -31,7 +32,10 @@ iwe, iwt, positions, valid, order = ext.forward(xy, z, b, p, w, flows, 3, 64, Fa
 g = torch.Generator().manual_seed(0)
 grads = [torch.randn(iwe.shape, generator=g) for _ in range(2)]
 grad = ext.backward(*grads, xy, z, b, p, w, flows, positions, valid, order, 3, 64, False)
+loss, count = ext.cm_loss_forward(iwe, iwt, 1e-9)
+loss_grads = ext.cm_loss_backward(torch.rand(loss.shape, generator=g), iwe, iwt, count, 1e-9)
 torch.save({"iwe": iwe, "iwt": iwt, "positions": positions, "valid": valid, "order": order, "grad": grad,
+            "loss": loss, "loss_grad_iwe": loss_grads[0], "loss_grad_iwt": loss_grads[1],
             "isa": ext.isa()}, sys.argv[1])
 """
 

@@ -15,7 +15,7 @@ import torch
 from evdepth.backends.kernel import KernelBackend, KernelToolchainMissing, cpu_extension
 from evdepth.backends.kernel import ops as kernel_ops
 from evdepth.errors import EvdepthInputError
-from evdepth.loss import cm_loss
+from evdepth.loss import cm_loss, cm_loss_per_reference
 
 VECTORS = Path(__file__).resolve().parents[2] / ".." / "shared" / "vectors" / "cm_reference.npz"
 
@@ -82,7 +82,7 @@ def dense_case(
 def loss_and_grad(backend, xy, z, bin, p, batch, flows, base):
     flows = flows.detach().clone().requires_grad_(True)
     iwe, iwt = backend.warp_splat(xy, z, bin, p, batch, flows, base)
-    loss = cm_loss(iwe, iwt)
+    loss = cm_loss(iwe, iwt, backend=backend)  # the kernel backend's compiled loss
     loss.backward()
     return iwe.detach(), iwt.detach(), loss.detach(), flows.grad
 
@@ -319,3 +319,54 @@ def test_backward_refuses_an_order_that_is_not_the_forwards(kernel):
         backward(bad_offsets)
     with pytest.raises(RuntimeError, match=r"int32 \(N \+ T \+ 1,\)"):
         backward(order[:-1])
+
+
+def random_images(seed: int, shape: tuple[int, ...], dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """iwe, iwt with about 30 % empty pixels and iwt <= iwe (as splatted weights are)."""
+    g = torch.Generator().manual_seed(seed)
+    iwe = 3 * torch.rand(shape, generator=g, dtype=dtype) * (torch.rand(shape, generator=g) > 0.3)
+    return iwe, iwe * torch.rand(shape, generator=g, dtype=dtype)
+
+
+@pytest.mark.parametrize(("dtype", "rtol"), [(torch.float32, 1e-6), (torch.float64, 1e-13)])
+def test_compiled_cm_loss_matches_the_shared_loss(kernel, dtype, rtol):
+    """The compiled loss (one pass per direction) against the shared Python loss of loss/cm.py: values up to
+    the summation order, gradients bit for bit (the backward is the same arithmetic), on two windows and an
+    image size that is not a multiple of the 16 summation lanes."""
+    iwe, iwt = random_images(1, (2, 2, 5, 13, 17), dtype)
+    weights = torch.rand(2, 5, generator=torch.Generator().manual_seed(2), dtype=dtype)
+    results = []
+    for backend in (None, kernel):
+        inputs = [iwe.clone().requires_grad_(True), iwt.clone().requires_grad_(True)]
+        per_reference = cm_loss_per_reference(*inputs, backend=backend)
+        (per_reference * weights).sum().backward()
+        results.append((per_reference.detach(), inputs[0].grad, inputs[1].grad))
+    (shared, *shared_grads), (compiled, *compiled_grads) = results
+    assert compiled.dtype == dtype and compiled.shape == (2, 5)
+    assert torch.allclose(compiled, shared, rtol=rtol, atol=0)
+    for a, b in zip(compiled_grads, shared_grads, strict=True):
+        assert torch.equal(a, b)
+
+
+def test_compiled_cm_loss_gradcheck_and_opcheck(kernel):
+    iwe, iwt = random_images(3, (2, 2, 3, 5, 7), torch.float64)
+    shifted = [(iwe + 0.5).requires_grad_(True), iwt.clone().requires_grad_(True)]  # away from the kinks
+    assert torch.autograd.gradcheck(lambda e, t: kernel_ops.cm_loss(e, t, 1e-9)[0], shifted)
+    result = torch.library.opcheck(kernel_ops.cm_loss, (iwe.float(), iwt.float(), 1e-9))
+    assert set(result.values()) == {"SUCCESS"}
+
+
+def test_compiled_cm_loss_of_empty_images_is_zero(kernel):
+    iwe = torch.zeros(1, 2, 3, 4, 5, requires_grad=True)
+    iwt = torch.zeros(1, 2, 3, 4, 5, requires_grad=True)
+    loss = cm_loss(iwe, iwt, backend=kernel)
+    loss.backward()
+    assert float(loss.detach()) == 0.0 and torch.equal(iwe.grad, torch.zeros_like(iwe))
+    assert torch.equal(iwt.grad, torch.zeros_like(iwt))
+
+
+def test_kernel_backend_leaves_other_dtypes_to_the_shared_loss(kernel):
+    iwe, iwt = random_images(4, (1, 2, 3, 4, 5), torch.float64)
+    assert kernel.own_cm_loss(iwe.half(), iwt.half(), 1e-9) is None
+    assert kernel.own_cm_loss(iwe, iwt.float(), 1e-9) is None  # mixed dtypes: the shared loss's error
+    assert torch.allclose(cm_loss(iwe, iwt, backend=kernel), cm_loss(iwe, iwt), rtol=1e-13, atol=0)

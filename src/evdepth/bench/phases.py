@@ -55,10 +55,10 @@ def phases_for(backend_name: str, inputs: CMInputs, motion: str = "iterative") -
 
     def loss_graph() -> Any:
         clear_grad()
-        return cm_loss(*forward())
+        return cm_loss(*forward(), backend=backend)
 
     def total(_: None) -> None:
-        cm_loss(*forward()).backward()
+        cm_loss(*forward(), backend=backend).backward()
 
     phases: list[Phase] = []
     if backend_name == "batched":

@@ -101,7 +101,9 @@ def learning_step_parts(
         s["flows"] = flow_from_depth_pose(s["depths"], s["poses"], K)  # (B, T, 2, H, W)
 
     def cm(s: dict[str, Any]) -> None:
-        s["cm"] = cm_loss(*backend.warp_splat(e.xy, e.z, e.bin, e.p, e.batch, s["flows"], cfg.base))
+        s["cm"] = cm_loss(
+            *backend.warp_splat(e.xy, e.z, e.bin, e.p, e.batch, s["flows"], cfg.base), backend=backend
+        )
 
     def geo(s: dict[str, Any]) -> None:
         s["geo"] = window_geometric_consistency(s["depths"], s["poses"], K).loss

@@ -8,9 +8,14 @@ that sharper images (events from many times stacked on few pixels) give lower va
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 
 from evdepth.errors import input_error
+
+if TYPE_CHECKING:
+    from evdepth.backends import CMBackend
 
 #: Default numerical guard of docs/design.md §4 (added to iwe per pixel, to the active-pixel count and the
 #: RSAT denominator).
@@ -56,20 +61,29 @@ class _SquaredAverageTimestamps(torch.autograd.Function):
         return grad_iwe, grad_iwt if ctx.needs_input_grad[1] else None, None
 
 
-def cm_loss_per_reference(iwe: torch.Tensor, iwt: torch.Tensor, eps: float = DEFAULT_EPS) -> torch.Tensor:
+def cm_loss_per_reference(
+    iwe: torch.Tensor, iwt: torch.Tensor, eps: float = DEFAULT_EPS, backend: CMBackend | None = None
+) -> torch.Tensor:
     """``L[b, r]`` of docs/design.md §4, shape (B, T+1), from ``iwe``, ``iwt`` (B, 2, T+1, H, W).
 
     ``avg_c = iwt_c / (iwe_c + eps)``; ``n`` = number of pixels with ``iwe_0 + iwe_1 > 0`` (a constant for
     autograd); ``L = (Σ avg_0² + Σ avg_1²) / (n + eps)``. Differentiable w.r.t. ``iwe`` and ``iwt`` (first
-    order).
+    order). ``backend``, the backend that made the images, may compute it itself (``CMBackend.own_cm_loss``:
+    the kernel backend's compiled loss on CPU, equal up to the summation order); None: the shared loss.
     """
     _check_images(iwe, iwt)
+    if backend is not None:
+        own = backend.own_cm_loss(iwe, iwt, eps)
+        if own is not None:
+            return own
     return _SquaredAverageTimestamps.apply(iwe, iwt, eps)
 
 
-def cm_loss(iwe: torch.Tensor, iwt: torch.Tensor, eps: float = DEFAULT_EPS) -> torch.Tensor:
+def cm_loss(
+    iwe: torch.Tensor, iwt: torch.Tensor, eps: float = DEFAULT_EPS, backend: CMBackend | None = None
+) -> torch.Tensor:
     """The CM loss, a scalar: the mean of :func:`cm_loss_per_reference` over windows b and references r."""
-    return cm_loss_per_reference(iwe, iwt, eps).mean()
+    return cm_loss_per_reference(iwe, iwt, eps, backend).mean()
 
 
 def rsat(
@@ -100,9 +114,9 @@ def rsat(
         raise input_error("rsat", "flows", "a tensor of shape (B, T, 2, H, W)", found)
     base = int(flows.shape[1])  # base = T: every event of the window reaches the last reference
     # [:, -1] selects the last reference r = T.
-    predicted = cm_loss_per_reference(*backend.warp_splat(xy, z, bin, p, batch, flows, base))[:, -1]
+    iwe, iwt = backend.warp_splat(xy, z, bin, p, batch, flows, base)
+    predicted = cm_loss_per_reference(iwe, iwt, eps, backend)[:, -1]
     with torch.no_grad():
-        still = cm_loss_per_reference(
-            *backend.warp_splat(xy, z, bin, p, batch, torch.zeros_like(flows), base)
-        )[:, -1]
+        still_images = backend.warp_splat(xy, z, bin, p, batch, torch.zeros_like(flows), base)
+        still = cm_loss_per_reference(*still_images, eps, backend)[:, -1]
     return predicted / (still + eps)

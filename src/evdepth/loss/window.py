@@ -106,7 +106,7 @@ def window_loss(
         )
     flows = window_flows(depths, poses, K)
     iwe, iwt = warp_window(flows, events, backend, base)
-    cm = cm_loss(iwe, iwt)
+    cm = cm_loss(iwe, iwt, backend=backend)
     if geo_weight and depths.shape[1] >= 2:
         geo = window_geometric_consistency(depths, poses, K.to(depths.dtype)).loss
     else:
@@ -151,7 +151,7 @@ def warp_window(flows: Tensor, events: EventBatch, backend: CMBackend, base: int
 
 def window_cm(flows: Tensor, events: EventBatch, backend: CMBackend, base: int) -> Tensor:
     """The scalar CM loss of the window's events under ``flows`` (B, T, 2, H, W) [px/bin]."""
-    return cm_loss(*warp_window(flows, events, backend, base))
+    return cm_loss(*warp_window(flows, events, backend, base), backend=backend)
 
 
 @torch.no_grad()
