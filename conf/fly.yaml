@@ -18,6 +18,9 @@ modes: [gt, pt, pt_ol, tfs]       # any of gt, pt, pt_ol, tfs
 flights: 10                       # per mode; flight i flies in the arena of seed seed + i in every mode
 seed: 0
 duration: 60.0                    # simulated seconds per flight
+warmup: 0.5                       # s at the start of every flight (every mode) flown straight while the depth
+                                  # source runs: a recurrent network starts from zero hidden state, and ESIM
+                                  # from its first frame; these bins count for no autonomous segment
 ckpt: null                        # evdepth-train checkpoint (or state_dict) of pt and pt_ol, trained at dataset.height x width
 allow_random_checkpoint: false    # true: without ckpt, pt and pt_ol fly a random network (plumbing checks only)
 threads: null                     # torch CPU threads (intra-op; also the kernel's); null keeps torch's default
@@ -40,7 +43,8 @@ perception:                       # the network's depth for the controller (mode
 arena:
   start: null                     # null: drawn per flight; or [x m, y m, heading deg] for every flight
   start_margin: 1.5               # m from the walls, for a drawn start
-  start_clear: 1.5                # m straight ahead of the start kept free of obstacles
+  start_clear: 2.0                # m straight ahead of the start kept free of obstacles: more than the warm-up's
+                                  # path plus what the pilot checks ahead (0.25 + 1.0 + 0.4 m at the defaults)
   height: 1.3                     # m, flight height
 
 drone:

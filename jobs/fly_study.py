@@ -1,16 +1,18 @@
 """Closed-loop flight study (the paper's Figures 5 left and 6): pre-train, then fly gt / pt / pt_ol / tfs.
 
-1. Pre-training (skipped with --ckpt): the main job, ``evdepth-train experiment=main``, for --minutes on the
-   street world at the flight camera's size (128 x 160), in its own run folder; its ``last.ckpt`` is the
-   network of pt and pt_ol. The street world is where the CM loss sees depth (docs/design.md §13); the flight
-   arena is another domain (depth 0.5-10 m, 0.5 m/s), so pt flies a transferred network and pt_ol adapts it
-   in flight (the paper pre-trains on UZH-FPV and flies in its own arena).
+1. Pre-training (skipped with --ckpt): ``evdepth-train experiment=fly_pretrain`` for --minutes, the main job's
+   recipe on the flight world itself (the fly arena's obstacles, flown at 2-6 m/s, references 10 bins
+   apart: the CM loss sees its depth better there than at the flight's 0.5 m/s), at the flight camera's size
+   (128 x 160), in its own run folder; its ``last.ckpt`` is the network of pt and pt_ol, which then fly at
+   0.5 m/s (the paper pre-trains on fast UZH-FPV flights and flies slowly in its own arena). The first
+   study pre-trained on the street world (the main job), whose depth did not hold in the arena
+   (docs/design.md §15).
 2. Flights: ``evdepth-fly`` with --flights flights of --duration s per mode (one MLflow parent run in the
    experiment ``fly``, a child per mode), in --out/run_<time>.
 3. The table: per mode the median distance between interventions with its quartiles, interventions,
    collisions, and the PT+OL / PT ratio; the goals (GT > PT+OL > PT > TFS, PT+OL >= 1.2 PT) are checked.
 
-    python jobs/fly_study.py                                  # pre-train 11 min, then 10 x 30 s per mode
+    python jobs/fly_study.py                                  # pre-train 30 min, then 10 x 30 s per mode
     python jobs/fly_study.py --ckpt outputs/.../checkpoints/last.ckpt --flights 10
     python jobs/fly_study.py --minutes 2 --flights 2 --duration 10   # a quick look
 """
@@ -29,16 +31,14 @@ ORDER = ("gt", "pt_ol", "pt", "tfs")  # the expected ordering of the medians, be
 
 
 def pretrain(out: Path, minutes: int, overrides: list[str]) -> Path:
-    """Pre-train (the main job) at 128 x 160; returns the final checkpoint."""
+    """Pre-train (``experiment=fly_pretrain``) at 128 x 160; returns the final checkpoint."""
     run_dir = out / "pretrain"
     cmd = [
         sys.executable,
         "-m",
         "evdepth.apps.train",
-        "experiment=main",
-        f"trainer.max_time=00:00:{minutes:02d}:00",
-        "logger.experiment_name=fly",
-        "logger.run_name=fly-pretrain",
+        "experiment=fly_pretrain",
+        f"trainer.max_time=00:{minutes // 60:02d}:{minutes % 60:02d}:00",
         f"hydra.run.dir={run_dir}",
         *overrides,
     ]
@@ -72,7 +72,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("outputs/fly_study"))
     ap.add_argument("--ckpt", type=Path, default=None, help="skip pre-training: fly this checkpoint")
-    ap.add_argument("--minutes", type=int, default=11, help="pre-training budget")
+    ap.add_argument("--minutes", type=int, default=30, help="pre-training budget")
     ap.add_argument("--flights", type=int, default=10, help="flights per mode")
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per flight")
     ap.add_argument("--train-overrides", nargs="*", default=[], help="further evdepth-train overrides")

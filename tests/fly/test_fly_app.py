@@ -98,6 +98,12 @@ def test_bad_input_is_named(tmp_path):
         fly_app.run(config(tmp_path, "modes=[pt]", f"ckpt={ckpt}", "logger.enabled=false"), tmp_path / "c")
     with pytest.raises(EvdepthInputError, match="ckpt"):
         fly_app.run(cfg, tmp_path / "d")
+    # tfs alone has no checkpoint to calibrate the depth scale with: a number is asked for.
+    no_ckpt = config(tmp_path, "modes=[tfs]", "logger.enabled=false", "allow_random_checkpoint=false")
+    with pytest.raises(EvdepthInputError, match=r"perception.depth_scale.*a number when no ckpt"):
+        fly_app.run(no_ckpt, tmp_path / "e")
+    with pytest.raises(EvdepthInputError, match="warmup"):
+        fly_app.run(config(tmp_path, "modes=[gt]", "warmup=-1", "logger.enabled=false"), tmp_path / "f")
 
 
 def test_learning_carries_over_between_flights(tmp_path):

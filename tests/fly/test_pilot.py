@@ -71,3 +71,22 @@ def test_pilot_stops_turns_then_flies_out(empty_arena_sim):
     k = j + int(np.argmin(record.piloted[j:]))  # hand-back bin
     assert k > j and record.xy[k, 0] > record.xy[j, 0]
     assert math.cos(record.heading[k]) > 0.5
+
+
+def test_warmup_bins_fly_straight_and_count_for_no_segment(empty_arena_sim):
+    """In the warm-up the drone flies straight whatever the controller commands (here a controller that
+    steers to the freest of its bins), and the autonomous distance starts counting at its end."""
+    arena = build_arena(empty_arena_sim, ArenaConfig(start=(2.0, 1.0, 180.0)), height=16, width=20, seed=0)
+    steering = ControllerConfig(goal_gain=1.0, avoid_gain=1.0)
+    warmup = 20  # bins, 0.4 s
+    setup = FlightSetup(
+        empty_arena_sim, steering, DroneConfig(), PilotConfig(), 0.02, 150, warmup_bins=warmup
+    )
+    record = fly(arena, setup, None, mode="gt", seed=0, keep_data=False)
+    assert np.any(np.abs(record.command[: warmup - 1]) > 0.05)  # the controller wanted to turn ...
+    np.testing.assert_array_equal(record.heading[: warmup + 1], math.pi)  # ... and the drone flew straight
+    assert np.ptp(record.heading[warmup + 1 :]) > 0.01  # then the controller steers
+    assert not record.piloted.any()  # it turns away from the wall in time: one segment, to the end
+    (segment,) = record.segments
+    assert segment.t_start == pytest.approx(warmup * 0.02)
+    assert segment.distance == pytest.approx(0.5 * 0.02 * (150 - warmup))

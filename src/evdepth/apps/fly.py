@@ -32,7 +32,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from evdepth.apps.cli import cli_errors, stop_on_sigterm
 from evdepth.atomic import atomic_path, write_csv_rows
-from evdepth.checks import check_int, check_positive
+from evdepth.checks import check_int, check_number, check_positive
 from evdepth.components import build_backend, build_net
 from evdepth.errors import input_error
 from evdepth.fly.arena import ArenaConfig, build_arena
@@ -77,6 +77,8 @@ class ModeResult:
 def flight_setup(cfg: DictConfig, n_bins: int, depth_scale: float = 1.0) -> FlightSetup:
     """The settings every flight shares, validated (errors name the config key); ``depth_scale``: the
     network depth's scale to metres (``perception.depth_scale`` once resolved)."""
+    bin_duration = check_positive("dataset.bin_duration", "bin_duration", cfg.dataset.bin_duration)
+    warmup = check_number("warmup", "warmup", cfg.warmup, low=0.0)
     return FlightSetup(
         sim=SimConfig.from_mapping(
             OmegaConf.to_container(cfg.dataset.sim, resolve=True), source="dataset.sim"
@@ -84,13 +86,14 @@ def flight_setup(cfg: DictConfig, n_bins: int, depth_scale: float = 1.0) -> Flig
         controller=ControllerConfig(**cfg.controller),
         drone=DroneConfig(**cfg.drone),
         pilot=PilotConfig(**cfg.pilot),
-        bin_duration=check_positive("dataset.bin_duration", "bin_duration", cfg.dataset.bin_duration),
+        bin_duration=bin_duration,
         n_bins=n_bins,
         min_events=check_int(
             "dataset.min_events_per_bin", "min_events_per_bin", cfg.dataset.min_events_per_bin, low=0
         ),
         depth_scale=check_positive("perception.depth_scale", "depth_scale", depth_scale),
         check_every=check_int("perception.check_every", "check_every", cfg.perception.check_every, low=1),
+        warmup_bins=round(warmup / bin_duration),
     )
 
 
@@ -140,6 +143,13 @@ class FlightStudy:
         self.learning = learning_config(cfg.online) if learning else None
         self.carry_over = bool(cfg.online.carry_over)
         self.random_checkpoint = cfg.ckpt is None and bool(cfg.allow_random_checkpoint)
+        if self.calibrating and cfg.ckpt is None and not self.random_checkpoint:
+            raise input_error(
+                "perception.depth_scale",
+                "depth_scale",
+                f"a number when no ckpt is given ({CALIBRATE!r} flies the checkpoint's network)",
+                CALIBRATE,
+            )
         if any(MODES[m].checkpoint for m in self.modes):
             if self.random_checkpoint:
                 print("evdepth-fly: no ckpt: pt and pt_ol fly a random network (allow_random_checkpoint)")

@@ -1,6 +1,8 @@
 """The closed-loop flight: camera, events, depth, controller and safety pilot, one bin at a time.
 
-Per bin j = 0 … n−1 (``bin_duration`` each, the drone starting at rest in yaw at the arena's start):
+Per bin j = 0 … n−1 (``bin_duration`` each, the drone starting at rest in yaw at the arena's start; in the
+first ``warmup_bins`` bins it flies straight whatever the controller says, the depth source already running,
+so that a recurrent network has seen events before it steers; those bins count for no autonomous segment):
 
 1. the drone flies bin j under the yaw-rate command decided at the end of bin j − 1 (0 in bin 0), through
    the first-order response of :mod:`evdepth.fly.dynamics`, at constant speed and height;
@@ -73,6 +75,7 @@ class FlightSetup:
     min_events: int = 10
     depth_scale: float = 1.0
     check_every: int = 5
+    warmup_bins: int = 0
 
 
 def check_depth(j: int, pred: np.ndarray, gt: np.ndarray, depth_scale: float) -> DepthCheck | None:
@@ -129,7 +132,7 @@ def fly(
     events_kept = []
     segments: list[Segment] = []
     checks: list[DepthCheck] = []
-    segment_start, segment_distance = 0.0, 0.0
+    segment_start, segment_distance = float(t_edges[min(setup.warmup_bins, n)]), 0.0
     world_command, speed, in_contact, collisions = 0.0, None, False, 0
     min_clearance = float(arena.clearance(state.xy)[0])
     for j in range(n):
@@ -145,7 +148,7 @@ def fly(
         pose = camera_pose(state, height, drone.pitch_deg)
         xy[j + 1], heading[j + 1] = state.xy, state.heading
         piloted[j] = flown_by_pilot
-        if not flown_by_pilot:
+        if not flown_by_pilot and j >= setup.warmup_bins:
             segment_distance += drone.speed * setup.bin_duration
 
         checked = network is not None and (j + 1) % setup.check_every == 0
@@ -186,7 +189,9 @@ def fly(
         touching = clearance < drone.radius
         collisions += int(touching and not in_contact)
         in_contact = touching
-        decision = pilot.decide(state, -commands[j])
+        # The command decided now is flown in bin j + 1: straight while that bin is still a warm-up bin.
+        flown_command = 0.0 if j + 1 < setup.warmup_bins else -commands[j]
+        decision = pilot.decide(state, flown_command)
         if decision.took_over:
             segments.append(
                 Segment(
@@ -199,7 +204,7 @@ def fly(
             )
         if decision.handed_back:
             segment_start, segment_distance = float(t_edges[j + 1]), 0.0
-        world_command = -commands[j] if decision.command is None else decision.command
+        world_command = flown_command if decision.command is None else decision.command
         speed = decision.speed
         times.pilot += time.perf_counter() - started
         if keep_data:
