@@ -30,6 +30,8 @@ dataset:
     obstacle_distance_max: 30.0   # m: obstacles anywhere in the arena (the layout keeps them clear of the start only)
     max_time_step: 0.02           # s: adaptive render step ceiling of one bin; at 0.5 m/s the image-motion and
                                   # log-intensity limits (max_px_step, max_log_step) set the renders (about 5 per bin)
+    renderer: compiled            # the C++ renderer (built on first use, needs a C++ compiler; renderer=numpy without
+                                  # one): the same frames within float32 rounding, several times faster (design §9.3)
 
 perception:                       # the network's depth for the controller (modes pt, pt_ol, tfs)
   depth_scale: calibrate          # metres per unit of network depth (monocular depth has no scale; alpha is in 1/m):

@@ -1,11 +1,11 @@
 """Just-in-time build and loading of the C++ CPU and CUDA CM ops.
 
 The sources next to this file (``cm_event.h``, ``cm_cpu_simd.h``, ``cm_cpu.cpp``, ``cm_cuda.cu``) are
-compiled with ``torch.utils.cpp_extension.load`` on first use and cached:
+compiled with ``torch.utils.cpp_extension.load`` on first use and cached. The machinery every compiled part
+of the project shares (cache root, flags digest, stale locks, clear errors) is :mod:`evdepth.compiled`:
 
-- cache root: env ``EVDEPTH_KERNEL_CACHE`` if set, else ``<repo root>/.cache/evdepth/kernels`` when this
-  package lives in a source checkout (a ``pyproject.toml`` two folders up), else
-  ``$XDG_CACHE_HOME/evdepth/kernels`` (default ``~/.cache``) for a regular install;
+- cache root: env ``EVDEPTH_KERNEL_CACHE`` if set, else ``<repo root>/.cache/evdepth/kernels`` in a source
+  checkout, else ``$XDG_CACHE_HOME/evdepth/kernels`` (default ``~/.cache``) for a regular install;
 - one build folder per extension, torch version and Python version, e.g.
   ``evdepth_cm_cpu/torch2.13.0_cpu-py312-avx2-<hash>``, so different environments never share binaries. For
   the CPU op the name carries the vector variant the flags select (:func:`build_isa`: ``avx512``, ``avx2`` or
@@ -24,66 +24,46 @@ or env ``EVDEPTH_KERNEL_CFLAGS`` if set (space separated; it replaces ``-march=n
 for the AVX2 variant, which also runs on CPUs without AVX-512, or an empty string for the compiler's default
 target: the portable scalar reference).
 
-Stale locks: torch serialises builds with a ``lock`` file in the build folder and waits for it to
-disappear. A build killed half-way leaves that file and every later build would wait forever. Before
-building we therefore write ``owner.txt`` (host and pid of the builder); a ``lock`` whose owner process
-on this host is gone, or that is older than ``EVDEPTH_KERNEL_LOCK_STALE_MINUTES`` (default 30 minutes,
-far longer than a build), is removed.
+Stale locks of a build killed half-way are removed before building (:func:`remove_stale_lock`, owner gone
+or older than ``EVDEPTH_KERNEL_LOCK_STALE_MINUTES``, default 30 minutes).
 """
 
 from __future__ import annotations
 
 import functools
-import hashlib
 import os
-import platform
-import re
-import shutil
-import socket
 import subprocess
-import sys
-import time
 import types
 from pathlib import Path
 
 import torch
 
-CACHE_ENV = "EVDEPTH_KERNEL_CACHE"
+from evdepth import compiled
+
+# The shared build machinery under this module's earlier names (jobs, tests and the package import them here).
+from evdepth.compiled import (  # noqa: F401
+    CACHE_ENV,
+    DEFAULT_STALE_LOCK_MINUTES,
+    STALE_LOCK_ENV,
+    cpu_identity,
+    remove_stale_lock,
+)
+from evdepth.compiled import CompiledBuildError as KernelBuildError  # noqa: F401
+from evdepth.compiled import ToolchainMissing as KernelToolchainMissing
+from evdepth.compiled import cache_dir as kernel_cache_dir
+
 CFLAGS_ENV = "EVDEPTH_KERNEL_CFLAGS"
-STALE_LOCK_ENV = "EVDEPTH_KERNEL_LOCK_STALE_MINUTES"
-DEFAULT_STALE_LOCK_MINUTES = 30.0
 CPU_NAME = "evdepth_cm_cpu"
 CUDA_NAME = "evdepth_cm_cuda"
 
 SOURCE_DIR = Path(__file__).resolve().parent
 CPU_SOURCES = ("cm_cpu.cpp",)
 CUDA_SOURCES = ("cm_cuda.cu",)
-HEADERS = ("cm_event.h", "cm_cpu_simd.h")
+HEADERS = ("cm_event.h", "cm_cpu_simd.h", "cm_loss_cpu.h")
 BASE_CFLAGS = ("-O3", "-fopenmp", "-ffp-contract=off")
 DEFAULT_ISA_CFLAGS = ("-march=native",)
 BASE_LDFLAGS = ("-fopenmp",)
 CUDA_FLAGS = ("-O3", "--expt-relaxed-constexpr")
-
-
-class KernelBuildError(RuntimeError):
-    """The C++/CUDA op could not be built; the message says what is missing and how to fix it."""
-
-
-class KernelToolchainMissing(KernelBuildError):
-    """No C++ compiler, ninja or CUDA setup here: the op cannot be built on this machine at all (as opposed
-    to a build that was tried and failed, which is a bug to report)."""
-
-
-def kernel_cache_dir() -> Path:
-    """Root folder of the kernel build cache (see the module docstring for the resolution order)."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env).expanduser().resolve()
-    repo_root = SOURCE_DIR.parents[1]
-    if (repo_root / "pyproject.toml").is_file():
-        return repo_root / ".cache" / "evdepth" / "kernels"
-    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(xdg) / "evdepth" / "kernels"
 
 
 def isa_cflags() -> list[str]:
@@ -98,31 +78,10 @@ def cpu_cflags() -> list[str]:
     return [*BASE_CFLAGS, *isa_cflags()]
 
 
-def cpu_identity() -> str:
-    """This CPU's model and ISA feature flags (Linux: the first processor of ``/proc/cpuinfo``), or the
-    platform's machine and processor names elsewhere."""
-    try:
-        lines = Path("/proc/cpuinfo").read_text().splitlines()
-    except OSError:
-        lines = []
-    fields = {}
-    for line in lines:
-        key, _, value = line.partition(":")
-        key = key.strip()
-        if key in ("vendor_id", "model name", "flags", "Features", "CPU part") and key not in fields:
-            fields[key] = " ".join(sorted(value.split())) if key in ("flags", "Features") else value.strip()
-    if fields:
-        return "; ".join(f"{k}: {v}" for k, v in sorted(fields.items()))
-    return f"{platform.machine()} {platform.processor()}"
-
-
 def build_fingerprint(cflags: list[str]) -> str:
     """Digest (12 hex digits) of the compiler flags, plus :func:`cpu_identity` if any flag targets the build
     machine (``native``)."""
-    parts = [" ".join(cflags)]
-    if any("native" in flag for flag in cflags):
-        parts.append(cpu_identity())
-    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:12]
+    return compiled.build_fingerprint(cflags, cpu_identity)
 
 
 @functools.cache
@@ -153,93 +112,22 @@ def build_isa(cflags: tuple[str, ...]) -> str:
 def build_directory(name: str) -> Path:
     """Build folder of extension ``name`` for the running torch and Python versions (and, for the CPU op, its
     ISA variant, its flags and this CPU: see the module docstring)."""
-    tag = f"torch{torch.__version__}-py{sys.version_info.major}{sys.version_info.minor}"
+    tag = compiled.version_tag()
     if name == CPU_NAME:
         cflags = cpu_cflags()
         tag += f"-{build_isa(tuple(cflags))}-{build_fingerprint(cflags)}"
-    return kernel_cache_dir() / name / re.sub(r"[^A-Za-z0-9_.-]", "_", tag)
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # exists, owned by someone else
-        return True
-    return True
-
-
-def remove_stale_lock(build_dir: Path, stale_minutes: float | None = None) -> bool:
-    """Remove torch's ``lock`` file in ``build_dir`` if its builder is gone; return True if removed.
-
-    The lock is stale when ``owner.txt`` names a process on this host that no longer exists, or when the
-    lock is older than ``stale_minutes`` (default: env ``EVDEPTH_KERNEL_LOCK_STALE_MINUTES`` or 30).
-    """
-    lock = build_dir / "lock"
-    if not lock.exists():
-        return False
-    if stale_minutes is None:
-        stale_minutes = float(os.environ.get(STALE_LOCK_ENV, DEFAULT_STALE_LOCK_MINUTES))
-    owner_gone = False
-    owner = build_dir / "owner.txt"
-    try:
-        host, pid = owner.read_text().split()
-        owner_gone = host == socket.gethostname() and not _pid_alive(int(pid))
-    except (OSError, ValueError):
-        pass
-    try:
-        too_old = time.time() - lock.stat().st_mtime > 60.0 * stale_minutes
-    except FileNotFoundError:
-        return False
-    if not (owner_gone or too_old):
-        return False
-    try:
-        lock.unlink()
-    except FileNotFoundError:
-        return False
-    return True
+    return kernel_cache_dir() / name / compiled.folder_name(tag)
 
 
 def _check_compiler() -> None:
-    compiler = os.environ.get("CXX", "c++")
-    if shutil.which(compiler) is None:
-        raise KernelToolchainMissing(
-            f"no C++ compiler found: looked for '{compiler}' (env CXX, default 'c++') on PATH. "
-            "Install one (Debian/Ubuntu: apt-get install g++; conda: conda install gxx) or set CXX to the "
-            "compiler's path; or use another CM backend (backend=batched)."
-        )
-    from torch.utils.cpp_extension import is_ninja_available
-
-    if not is_ninja_available():
-        raise KernelToolchainMissing("the 'ninja' build tool is missing: pip install ninja")
+    compiled.check_toolchain("use another CM backend (backend=batched)")
 
 
 def _build(name: str, sources: tuple[str, ...], **kwargs: object) -> types.ModuleType:
-    from torch.utils.cpp_extension import load
-
     _check_compiler()
-    build_dir = build_directory(name)
-    build_dir.mkdir(parents=True, exist_ok=True)
-    remove_stale_lock(build_dir)
-    owner = build_dir / "owner.txt"
-    tmp = owner.with_name(f"owner.txt.{os.getpid()}.tmp")
-    tmp.write_text(f"{socket.gethostname()} {os.getpid()}\n")
-    os.replace(tmp, owner)
-    try:
-        return load(
-            name=name,
-            sources=[str(SOURCE_DIR / s) for s in sources],
-            extra_include_paths=[str(SOURCE_DIR)],
-            build_directory=str(build_dir),
-            verbose=os.environ.get("EVDEPTH_KERNEL_VERBOSE", "") == "1",
-            **kwargs,
-        )
-    except (RuntimeError, OSError, ImportError) as exc:
-        raise KernelBuildError(
-            f"building the evdepth kernel '{name}' in {build_dir} failed ({platform.system()}, "
-            f"torch {torch.__version__}): {exc}. Set EVDEPTH_KERNEL_VERBOSE=1 to see the compiler output."
-        ) from exc
+    return compiled.build(
+        name, [SOURCE_DIR / s for s in sources], build_directory(name), SOURCE_DIR, **kwargs
+    )
 
 
 @functools.cache

@@ -70,6 +70,7 @@ sim:
   mip_bias: 0.5  # log2 offset of the mip level: > 0 blurs more and keeps ESIM from aliasing
   min_cos_incidence: 0.25  # clamp of |cos| of the viewing angle in the texture footprint
   supersample: 1  # s x s rays per pixel, averaged in linear intensity
+  renderer: numpy  # numpy (vectorised reference) or compiled (C++, built on first use; needs a C++ compiler)
   fov_deg: 90.0  # horizontal field of view; fx = fy = (W / 2) / tan(fov / 2)
   motion: random6dof  # one of MOTIONS
   linear_speed: 1.5  # m/s, RMS camera speed of random6dof motion

@@ -12,6 +12,7 @@ from evdepth.data.cache import (
     ensure_dataset,
     load_dataset,
     sequence_seed,
+    source_digest,
     validate_dataset_config,
 )
 from evdepth.data.format import SequenceFile
@@ -272,3 +273,17 @@ def test_split_is_empty_reads_every_kind_of_split_declaration() -> None:
     assert not split_is_empty({"sequences": {"train": ["a"], "val": ["b"]}}, "val")
     assert split_is_empty({"split": "train", "path": "rec.aedat4"}, "val")
     assert not split_is_empty({"split": "val", "path": "rec.aedat4"}, "val")
+
+
+def test_source_digest_follows_python_and_cpp_sources(tmp_path, monkeypatch):
+    """An edit of a generator's C++ (the compiled renderer) changes its digest, as one of its Python does."""
+    package = tmp_path / "fake_generator"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "render.cpp").write_text("int a;\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    first = source_digest("fake_generator")
+    (package / "render.cpp").write_text("int b;\n")
+    second = source_digest("fake_generator")
+    (package / "__init__.py").write_text("x = 1\n")
+    assert len({first, second, source_digest("fake_generator")}) == 3

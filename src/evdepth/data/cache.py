@@ -172,8 +172,13 @@ def split_is_empty(cfg: Mapping, split: str) -> bool:
     return cfg.get("split", "train") != split
 
 
+#: The files of a generator package whose edits change what it generates.
+SOURCE_PATTERNS = ("*.py", "*.cpp", "*.h")
+
+
 def source_digest(package: str) -> str:
-    """SHA-256 (16 hex digits) of the Python sources of ``package``: changes with any edit of its code."""
+    """SHA-256 (16 hex digits) of the sources of ``package`` (Python, and the C++ of a compiled part such as
+    the synthetic world's renderer): changes with any edit of its code."""
     spec = importlib.util.find_spec(package)
     if spec is None or not spec.submodule_search_locations:
         raise input_error(
@@ -181,7 +186,7 @@ def source_digest(package: str) -> str:
         )
     root = Path(next(iter(spec.submodule_search_locations)))
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
+    for path in sorted(p for pattern in SOURCE_PATTERNS for p in root.rglob(pattern)):
         digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()[:16]
 

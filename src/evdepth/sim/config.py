@@ -29,6 +29,8 @@ SCENE_FAMILIES: dict[str, tuple[str, str]] = {
     "street_checker": ("checker", "street"),
 }
 MOTIONS = ("random6dof", "drone", "forward")
+# Implementations of the renderer (sim/render.py): the same images within float32 rounding (design §9.3).
+RENDERERS = ("numpy", "compiled")
 # Layouts that place their obstacles around a forward path and need that motion.
 FORWARD_LAYOUTS = ("flight", "street")
 
@@ -102,6 +104,9 @@ class SimConfig:
     mip_bias: float = 0.5  # log2 offset of the mip level: > 0 blurs more and keeps ESIM from aliasing
     min_cos_incidence: float = 0.25  # clamp of |cos| of the viewing angle in the texture footprint
     supersample: int = 1  # s x s rays per pixel, averaged in linear intensity
+    # numpy (the vectorised reference) or compiled (sim/render_cpu.cpp, built on first use, needs a C++
+    # compiler; 7x faster on 1 thread, 10x on 2 (torch's intra-op threads); equal within float32 rounding)
+    renderer: str = "numpy"
     # --- camera and motion -------------------------------------------------------------------
     fov_deg: float = 90.0  # horizontal field of view; fx = fy = (W / 2) / tan(fov / 2)
     motion: str = "random6dof"  # one of MOTIONS
@@ -143,6 +148,8 @@ class SimConfig:
             raise input_error(_SOURCE, "scene", f"one of {sorted(SCENE_FAMILIES)}", repr(self.scene))
         if self.motion not in MOTIONS:
             raise input_error(_SOURCE, "motion", f"one of {list(MOTIONS)}", repr(self.motion))
+        if self.renderer not in RENDERERS:
+            raise input_error(_SOURCE, "renderer", f"one of {list(RENDERERS)}", repr(self.renderer))
         for f in fields(self):
             value = getattr(self, f.name)
             if f.type in ("float", float):

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evdepth.sim.camera import RayGrid
+from evdepth.sim.compiled_render import CompiledRenderer
 from evdepth.sim.config import SimConfig
 from evdepth.sim.scene import Hit, Scene, cast_rays, cast_rays_unchecked, surface_coordinates
 from evdepth.sim.textures import MipTexture
@@ -29,6 +30,10 @@ class Renderer:
     log-intensity gradient (hence event rate) in dark and bright parts; an untextured surface (contrast 0)
     shows its albedo. The texture is sampled trilinearly at the mip level of the sample's footprint on the
     surface.
+
+    ``cfg.renderer`` picks the implementation of :meth:`render`: ``numpy`` (below) or ``compiled``
+    (:mod:`evdepth.sim.compiled_render`, built here on first use), which computes the same frame within
+    float32 rounding. :meth:`depth` (ground truth) always casts with numpy.
     """
 
     def __init__(
@@ -43,6 +48,22 @@ class Renderer:
         self.log_eps = np.float32(cfg.log_eps)
         self.lod_bias = np.float32(cfg.mip_bias - np.log2(cfg.texel))
         self.min_cos = np.float32(cfg.min_cos_incidence)
+        self.compiled = (
+            CompiledRenderer(
+                scene,
+                texture,
+                self.grid,
+                height,
+                width,
+                self.focal,
+                self.log_contrast,
+                self.log_eps,
+                self.lod_bias,
+                self.min_cos,
+            )
+            if cfg.renderer == "compiled"
+            else None
+        )
 
     def render(self, pose: np.ndarray) -> Frame:
         """Render at camera-to-world ``pose`` (4, 4).
@@ -50,6 +71,8 @@ class Renderer:
         Call it inside ``np.errstate(divide="ignore", invalid="ignore")``: rays parallel to a plane give
         harmless infinities (the context is not entered per frame because that is costly).
         """
+        if self.compiled is not None:
+            return Frame(*self.compiled.render(pose))
         rotation, origin = pose[:3, :3], pose[:3, 3]
         hit = cast_rays_unchecked(self.scene, rotation, origin, self.grid)
         s, t, footprint, cos, albedo, contrast = surface_coordinates(

@@ -127,8 +127,9 @@ class MipTexture:
 
     Level l has N / 2^l texels per side, each the mean of 2 x 2 texels of level l - 1; levels go down to
     4 x 4. All levels sit side by side in one atlas image, each padded by one wrapped texel on every side so
-    that bilinear interpolation (OpenCV ``remap``, whose interpolation weights are quantised to 1/32
-    texel) never reads across levels.
+    that bilinear interpolation (OpenCV ``remap``) never reads across levels. OpenCV 5 (5.1 checked)
+    interpolates float images with float weights (two lerps along x, one along y, fused multiply-adds), which
+    the compiled renderer reproduces; older releases quantise the weights to 1/32 texel.
     """
 
     def __init__(self, image: np.ndarray) -> None:
@@ -149,6 +150,11 @@ class MipTexture:
             self.atlas[: p.shape[0], x0 : x0 + p.shape[1]] = p
         self._offset = (offsets + 1).astype(np.float32)  # atlas column of texel 0 of each level
         self._inv_size = np.float32(1.0 / n)
+
+    @property
+    def level_columns(self) -> np.ndarray:
+        """(n_levels,) float32 atlas column of texel 0 of each level (the atlas layout, for compiled code)."""
+        return self._offset
 
     def _bilinear(self, s: np.ndarray, t: np.ndarray, level: np.ndarray) -> np.ndarray:
         """Bilinear sample of per-sample mip ``level`` (int32) at wrapped level-0 coordinates in [0, N)."""
