@@ -91,6 +91,7 @@ class Contender:
         1.0  # multiplies the loss before backward (1: the schedule's step; see check_loss_curve)
     )
     fused_adam: bool = True  # the schedules' default (schedule.fused_adam); False: PyTorch's default Adam
+    own_loss: bool = True  # the backend's own CM loss (the kernel's compiled one); False: the shared loss
     timer: SplitTimer = field(default_factory=SplitTimer)
 
     def __post_init__(self) -> None:
@@ -143,7 +144,8 @@ def learning_step(
     with timer.measure("forward"):
         depth, pose = c.net.forward_window(frames)
     with timer.measure("cm_loss"):
-        cm = cm_loss(*warp_window(window_flows(depth, pose, K), events, c.backend, c.base), backend=c.backend)
+        images = warp_window(window_flows(depth, pose, K), events, c.backend, c.base)
+        cm = cm_loss(*images, backend=c.backend if c.own_loss else None)
     with timer.measure("geo_loss"):
         geo = window_geometric_consistency(depth, pose, K.to(depth.dtype)).loss
     with timer.measure("backward"):

@@ -4,8 +4,9 @@ steps with the default network path equals that of the unmodified reference path
 Both runs start from the same weights (seed), read the same stream and take the online schedule's step
 (:func:`bench_online.learning_step`: T forwards, CM + λ·geo loss, backward, clip, Adam); the reference is
 ``--reference`` (default ``per_bin``: T single-bin forwards in NCHW, ``DepthPoseNet(batch_over_time=False,
-channels_last=False)``) with PyTorch's default Adam, the candidate ``--candidate`` (default ``default``, the
-default path) with the schedules' default Adam (``schedule.fused_adam``: the fused kernel). Writes
+channels_last=False)``) with PyTorch's default Adam and the shared CM loss of ``loss/cm.py``, the candidate
+``--candidate`` (default ``default``, the default path) with the schedules' default Adam
+(``schedule.fused_adam``: the fused kernel) and the backend's own CM loss (the kernel's compiled one). Writes
 ``<out>.csv`` (step, the runs' total losses, the relative differences from the reference) and ``<out>.png``
 (the curves and the differences).
 
@@ -62,10 +63,12 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     files = dataset_files(args.dataset, args.cache_root, 2, args.height, args.width)
     make = functools.partial(Contender, args.backend, batch=1, lr=args.lr, files=files, window=10, base=5)
-    reference, candidate = make(args.reference, fused_adam=False), make(args.candidate)
-    control = make(args.reference, fused_adam=False, loss_scale=1.0 + 2.0**-20)
-    control_minus = make(args.reference, fused_adam=False, loss_scale=1.0 - 2.0**-20)
-    control_threads = make(args.reference, fused_adam=False)
+    # The reference path: the reference network, PyTorch's default Adam and the shared CM loss.
+    make_reference = functools.partial(make, args.reference, fused_adam=False, own_loss=False)
+    reference, candidate = make_reference(), make(args.candidate)
+    control = make_reference(loss_scale=1.0 + 2.0**-20)
+    control_minus = make_reference(loss_scale=1.0 - 2.0**-20)
+    control_threads = make_reference()
     runs = {"reference": reference, "candidate": candidate, "control": control}
     runs |= {"control_minus": control_minus, "control_threads": control_threads}
     rows = []
