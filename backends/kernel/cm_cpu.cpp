@@ -25,7 +25,8 @@
 //                         interleaved [y][x][iwe, iwt] planes (a cell row is one 16-byte read-modify-write),
 //                         then copies them to the public layout;
 //   backward 1. adjoint — parallel over sorted event ranges; a range is reversed reference by reference,
-//                         writing each event's flow gradient per warp step, G[j][m] (2 scalars);
+//                         writing each event's flow gradient per warp step, G[j][m] (2 scalars); it reads
+//                         d loss / d iwe and d loss / d iwt planar or interleaved per pixel (AdjointInputs);
 //            2. scatter — parallel over flow maps j; each task spreads G[j][m] of every live event over the
 //                         four cells of an interleaved [y][x][u, v] map, then copies it to the public layout.
 // No per-thread images and no reduction are needed, and the results are bit-identical across runs and
@@ -497,12 +498,16 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
   }
 }
 
-// The read-only state of the adjoint loops.
+// The read-only state of the adjoint loops. The splat gradients are read in one of two layouts, the adjoint
+// loops' template parameter GS (elements per pixel): planar (GS = 1, the public layout of each) or interleaved
+// per pixel (GS = 2, [b][c][r][y][x][iwe, iwt] as the compiled CM loss's backward writes them: giwt = giwe + 1),
+// pixel o of the (b, c, r) planes at giwe[GS * o] and giwt[GS * o]. The values read and the arithmetic on them
+// are the same in both, so are the results, bit for bit.
 template <typename S>
 struct AdjointInputs {
   const SortedEvents<S>& ev;
   const S* flow;   // [b][j][k][y][x], the public layout (k = 0: u, 1: v)
-  const S* giwe;   // d loss / d iwe, public layout
+  const S* giwe;   // d loss / d iwe
   const S* giwt;   // d loss / d iwt
   const S* px;     // positions rows [r][m]
   const S* py;
@@ -511,24 +516,25 @@ struct AdjointInputs {
 
 // d loss / d (position at reference r) of one sorted event at (qx, qy) with time z in plane `plane`: the
 // bilinear-splat gradient of d/d iwe + w_r(z) d/d iwt over its cell (docs/design.md §3.5). Shared by both adjoint
-// loops; inlined there, so they still vectorise. ps: elements per (b, c) plane stack, ro: offset of reference r.
-template <typename S>
+// loops; inlined there, so they still vectorise. ps: elements per (b, c) plane stack, ro: offset of reference r
+// (both in pixels); GS: the gradients' layout (AdjointInputs).
+template <int GS, typename S>
 inline void splat_position_gradient(const S* __restrict giwe, const S* __restrict giwt, const Dims& d, S qx, S qy,
                                     S z, int32_t plane, int64_t r, int32_t ps, int32_t ro, S inv_base, S& dx, S& dy) {
   const int32_t W = static_cast<int32_t>(d.W);
   const evdepth::Cell<S> c = evdepth::cell_of(qx, qy, d);
-  const int32_t o = plane * ps + ro + corner_offset(c, W, 1);
+  const int32_t o = GS * (plane * ps + ro + corner_offset(c, W, 1)), x1 = GS, y1 = GS * W;
   const S tw = evdepth::time_weight(r, z, inv_base);
-  evdepth::bilinear_gradient(c, giwe[o] + tw * giwt[o], giwe[o + 1] + tw * giwt[o + 1],
-                             giwe[o + W] + tw * giwt[o + W], giwe[o + W + 1] + tw * giwt[o + W + 1], dx, dy);
+  evdepth::bilinear_gradient(c, giwe[o] + tw * giwt[o], giwe[o + x1] + tw * giwt[o + x1],
+                             giwe[o + y1] + tw * giwt[o + y1], giwe[o + y1 + x1] + tw * giwt[o + y1 + x1], dx, dy);
 }
 
 // One reversed reference of the adjoint for the sorted events [a, b) (ax, ay indexed by m): the splat
 // gradient at reference r is added to the adjoint, then warp step j is undone, whose flow gradient is stored
 // in (gu, gv) (added to it if accumulate). START: step j is the event's first (its sample is at the event, its
 // length len - z[m], the chain ends: no propagation); otherwise the step has length len and its sample is at
-// the source rows (sx, sy).
-template <bool START, bool ACCUMULATE, typename S>
+// the source rows (sx, sy). GS: the gradients' layout (AdjointInputs).
+template <bool START, bool ACCUMULATE, int GS, typename S>
 void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __restrict sx, const S* __restrict sy,
                    S len, S* __restrict ax, S* __restrict ay, S* __restrict gu, S* __restrict gv, int64_t a,
                    int64_t b) {
@@ -547,14 +553,14 @@ void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __
   const int32_t* __restrict plane = in.ev.plane.get();
 #if EVDEPTH_SIMD_SAMPLE_LOOPS
   if constexpr (std::is_same_v<S, float>) {
-    a = evdepth::simd::adjoint_events<START, ACCUMULATE>(giwe, giwt, d, ps, ro, r, inv_base, qx, qy, z, plane, map, bs,
-                                                          sx, sy, len, ax, ay, gu, gv, a, b);
+    a = evdepth::simd::adjoint_events<START, ACCUMULATE, GS>(giwe, giwt, d, ps, ro, r, inv_base, qx, qy, z, plane, map,
+                                                              bs, sx, sy, len, ax, ay, gu, gv, a, b);
   }
 #endif
 #pragma omp simd
   for (int64_t m = a; m < b; ++m) {
     S dx, dy;
-    splat_position_gradient(giwe, giwt, d, qx[m], qy[m], z[m], plane[m], r, ps, ro, inv_base, dx, dy);
+    splat_position_gradient<GS>(giwe, giwt, d, qx[m], qy[m], z[m], plane[m], r, ps, ro, inv_base, dx, dy);
     S x = ax[m] + dx, y = ay[m] + dy;
     const S s = START ? len - z[m] : len;
     const S u = s * x, v = s * y;
@@ -579,7 +585,7 @@ void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __
 }
 
 // Linear model: adds (r - z) times the splat gradient at reference r to (ax, ay) for the sorted events [a, b).
-template <typename S>
+template <int GS, typename S>
 void linear_adjoint(const AdjointInputs<S>& in, int64_t r, S* __restrict ax, S* __restrict ay, int64_t a, int64_t b) {
   const Dims& d = in.d;
   const int64_t PS = in.ev.pos_stride, pe = evdepth::plane_elems(d), R = d.T + 1;
@@ -594,7 +600,7 @@ void linear_adjoint(const AdjointInputs<S>& in, int64_t r, S* __restrict ax, S* 
 #pragma omp simd
   for (int64_t m = a; m < b; ++m) {
     S dx, dy;
-    splat_position_gradient(giwe, giwt, d, qx[m], qy[m], z[m], plane[m], r, ps, ro, inv_base, dx, dy);
+    splat_position_gradient<GS>(giwe, giwt, d, qx[m], qy[m], z[m], plane[m], r, ps, ro, inv_base, dx, dy);
     const S dz = S(r) - z[m];
     ax[m] += dz * dx;
     ay[m] += dz * dy;
@@ -602,8 +608,8 @@ void linear_adjoint(const AdjointInputs<S>& in, int64_t r, S* __restrict ax, S* 
 }
 
 // Flow gradients G (rows gu[j * M + m], gv[j * M + m]) of every active warp step of the sorted live events
-// [m0, m1); this is the loop order of evdepth::event_flow_grads with events innermost.
-template <typename S>
+// [m0, m1); this is the loop order of evdepth::event_flow_grads with events innermost. GS: the gradients' layout.
+template <int GS, typename S>
 void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t m1, S* gu, S* gv) {
   const Dims& d = in.d;
   const SortedEvents<S>& ev = in.ev;
@@ -614,7 +620,7 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
   if (linear) {
     for (int64_t r = 0; r <= T; ++r) {
       for_bins(ev, T, r - d.base, r + d.base - 1, m0, m1,
-               [&](int64_t, int64_t a, int64_t b) { linear_adjoint(in, r, ax, ay, a, b); });
+               [&](int64_t, int64_t a, int64_t b) { linear_adjoint<GS>(in, r, ax, ay, a, b); });
     }
     for_bins(ev, T, 0, T - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
       std::copy(ax + a, ax + b, gu + i * M + a);
@@ -630,9 +636,9 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
     S* g_v = gv + j * M;
     for_bins(ev, T, r - d.base, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
       if (i == j) {
-        adjoint_steps<true, false>(in, r, j, ev.x.get(), ev.y.get(), S(j + 1), ax, ay, g_u, g_v, a, b);
+        adjoint_steps<true, false, GS>(in, r, j, ev.x.get(), ev.y.get(), S(j + 1), ax, ay, g_u, g_v, a, b);
       } else {
-        adjoint_steps<false, false>(in, r, j, in.px + j * PS, in.py + j * PS, S(1), ax, ay, g_u, g_v, a, b);
+        adjoint_steps<false, false, GS>(in, r, j, in.px + j * PS, in.py + j * PS, S(1), ax, ay, g_u, g_v, a, b);
       }
     });
   }
@@ -644,10 +650,10 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
     S* g_v = gv + r * M;
     for_bins(ev, T, r, r + d.base - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
       if (i == r) {
-        adjoint_steps<true, true>(in, r, r, ev.x.get(), ev.y.get(), S(r), ax, ay, g_u, g_v, a, b);
+        adjoint_steps<true, true, GS>(in, r, r, ev.x.get(), ev.y.get(), S(r), ax, ay, g_u, g_v, a, b);
       } else {
-        adjoint_steps<false, false>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS, S(-1), ax, ay, g_u, g_v, a,
-                                    b);
+        adjoint_steps<false, false, GS>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS, S(-1), ax, ay, g_u, g_v,
+                                        a, b);
       }
     });
   }
@@ -755,25 +761,28 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
   return {iwe, iwt, positions, valid, order};
 }
 
-// Backward: d loss / d flows (B, T, 2, H, W) from d loss / d iwe and d loss / d iwt (B, 2, T+1, H, W).
-at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, const at::Tensor& xy,
-                               const at::Tensor& z, const at::Tensor& bin, const at::Tensor& p,
-                               const at::Tensor& batch, const at::Tensor& flows, const at::Tensor& positions,
-                               const at::Tensor& valid, const at::Tensor& order, int64_t base, int64_t grain,
-                               bool linear) {
+// The backward's checks of every input but the splat gradients (the two entries below check those).
+void check_backward_inputs(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& bin, const at::Tensor& p,
+                           const at::Tensor& batch, const at::Tensor& flows, const at::Tensor& positions,
+                           const at::Tensor& valid, int64_t base, int64_t grain) {
   check_inputs(xy, z, bin, p, batch, flows, base);
   TORCH_CHECK(grain >= 1, "evdepth::warp_splat_backward: grain must be >= 1");
-  const int64_t B = flows.size(0), T = flows.size(1), H = flows.size(3), W = flows.size(4), R = T + 1;
-  const int64_t n = xy.size(0);
-  for (const at::Tensor* g : {&grad_iwe, &grad_iwt}) {
-    TORCH_CHECK(g->sizes() == at::IntArrayRef({B, 2, R, H, W}) && g->scalar_type() == flows.scalar_type() &&
-                    g->is_contiguous() && g->device().is_cpu(),
-                "evdepth::warp_splat_backward: gradients must be contiguous (B, 2, T+1, H, W) of flows' dtype");
-  }
+  const int64_t R = flows.size(1) + 1, n = xy.size(0);
   TORCH_CHECK(positions.sizes() == at::IntArrayRef({R, n, 2}) && positions.is_contiguous() &&
                   positions.scalar_type() == flows.scalar_type() && valid.sizes() == at::IntArrayRef({n}) &&
                   valid.scalar_type() == at::kBool && valid.is_contiguous(),
               "evdepth::warp_splat_backward: positions (T+1, N, 2) of flows' dtype and valid (N,) bool expected");
+}
+
+// d loss / d flows from the splat gradients `grad_iwe`, `grad_iwt` of layout GS (AdjointInputs; interleaved: both
+// the one (B, 2, T+1, H, W, 2) tensor), the other inputs checked.
+template <int GS>
+at::Tensor flow_gradient(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, const at::Tensor& xy,
+                         const at::Tensor& z, const at::Tensor& p, const at::Tensor& batch, const at::Tensor& flows,
+                         const at::Tensor& positions, const at::Tensor& valid, const at::Tensor& order, int64_t base,
+                         int64_t grain, bool linear) {
+  const int64_t B = flows.size(0), T = flows.size(1), H = flows.size(3), W = flows.size(4);
+  const int64_t n = xy.size(0);
   const Dims d{T, H, W, base};
   auto grad_flows = at::empty({B, T, 2, H, W}, flows.options());
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_backward_cpu", [&] {
@@ -792,8 +801,11 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
     // Per-step flow gradients G[j][m] of sorted live event m; only the active steps are written and read.
     auto gu = buffer<S>(T * M);
     auto gv = buffer<S>(T * M);
-    const AdjointInputs<S> in{ev, flows.data_ptr<S>(), grad_iwe.data_ptr<S>(), grad_iwt.data_ptr<S>(), px, py, d};
-    at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) { adjoint_range(in, linear, m0, m1, gu.get(), gv.get()); });
+    const S* giwe = grad_iwe.data_ptr<S>();
+    const S* giwt = GS == 2 ? giwe + 1 : grad_iwt.data_ptr<S>();
+    const AdjointInputs<S> in{ev, flows.data_ptr<S>(), giwe, giwt, px, py, d};
+    at::parallel_for(0, M, grain,
+                     [&](int64_t m0, int64_t m1) { adjoint_range<GS>(in, linear, m0, m1, gu.get(), gv.get()); });
     S* g_p = grad_flows.data_ptr<S>();
     at::parallel_for(0, T, M >= grain ? 1 : T, [&](int64_t j0, int64_t j1) {
       auto scratch = buffer<S>(B * 2 * H * W);
@@ -803,6 +815,42 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
     });
   });
   return grad_flows;
+}
+
+// Backward: d loss / d flows (B, T, 2, H, W) from d loss / d iwe and d loss / d iwt (B, 2, T+1, H, W).
+at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, const at::Tensor& xy,
+                               const at::Tensor& z, const at::Tensor& bin, const at::Tensor& p,
+                               const at::Tensor& batch, const at::Tensor& flows, const at::Tensor& positions,
+                               const at::Tensor& valid, const at::Tensor& order, int64_t base, int64_t grain,
+                               bool linear) {
+  check_backward_inputs(xy, z, bin, p, batch, flows, positions, valid, base, grain);
+  const int64_t B = flows.size(0), R = flows.size(1) + 1, H = flows.size(3), W = flows.size(4);
+  for (const at::Tensor* g : {&grad_iwe, &grad_iwt}) {
+    TORCH_CHECK(g->sizes() == at::IntArrayRef({B, 2, R, H, W}) && g->scalar_type() == flows.scalar_type() &&
+                    g->is_contiguous() && g->device().is_cpu(),
+                "evdepth::warp_splat_backward: gradients must be contiguous (B, 2, T+1, H, W) of flows' dtype");
+  }
+  return flow_gradient<1>(grad_iwe, grad_iwt, xy, z, p, batch, flows, positions, valid, order, base, grain, linear);
+}
+
+// Backward from d loss / d iwe and d loss / d iwt interleaved per pixel, `pairs` (B, 2, T+1, H, W, 2) with
+// [..., 0] = d loss / d iwe, as the compiled CM loss's backward returns them (cm_loss_cpu.h): the same result as
+// warp_splat_backward on the two halves, bit for bit.
+at::Tensor warp_splat_backward_interleaved(const at::Tensor& pairs, const at::Tensor& xy, const at::Tensor& z,
+                                           const at::Tensor& bin, const at::Tensor& p, const at::Tensor& batch,
+                                           const at::Tensor& flows, const at::Tensor& positions,
+                                           const at::Tensor& valid, const at::Tensor& order, int64_t base,
+                                           int64_t grain, bool linear) {
+  check_backward_inputs(xy, z, bin, p, batch, flows, positions, valid, base, grain);
+  const int64_t B = flows.size(0), R = flows.size(1) + 1, H = flows.size(3), W = flows.size(4);
+  TORCH_CHECK(pairs.sizes() == at::IntArrayRef({B, 2, R, H, W, 2}) && pairs.scalar_type() == flows.scalar_type() &&
+                  pairs.is_contiguous() && pairs.device().is_cpu(),
+              "evdepth::warp_splat_backward_interleaved: gradients must be contiguous (B, 2, T+1, H, W, 2) of flows' "
+              "dtype");
+  // The loops index the pairs with 32-bit offsets.
+  TORCH_CHECK(pairs.numel() < std::numeric_limits<int32_t>::max(),
+              "evdepth::warp_splat_backward_interleaved: the gradients must have fewer than 2^31 elements");
+  return flow_gradient<2>(pairs, pairs, xy, z, p, batch, flows, positions, valid, order, base, grain, linear);
 }
 
 // Whether the events [e0, e1) pass the conditions of evdepth.backends.inputs.validate_cm_inputs: batch in
@@ -862,9 +910,12 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.doc() = "evdepth CM warp-and-splat, C++ CPU op (docs/design.md §3)";
   m.def("forward", &warp_splat_forward, "warp and splat: (iwe, iwt, positions, valid, order)");
   m.def("backward", &warp_splat_backward, "d loss / d flows");
+  m.def("backward_interleaved", &warp_splat_backward_interleaved,
+        "d loss / d flows from d loss / d iwe and d loss / d iwt interleaved per pixel (B, 2, T+1, H, W, 2)");
   m.def("events_valid", &events_valid, "whether every event's values pass the checks of validate_cm_inputs");
   m.def("cm_loss_forward", &evdepth_loss::cm_loss_forward, "CM loss per reference: (loss (B, T+1), count + eps)");
-  m.def("cm_loss_backward", &evdepth_loss::cm_loss_backward, "d loss / d iwe, d loss / d iwt");
+  m.def("cm_loss_backward", &evdepth_loss::cm_loss_backward,
+        "d loss / d iwe and d loss / d iwt interleaved per pixel (B, 2, T+1, H, W, 2)");
   m.def("isa", [] { return std::string(EVDEPTH_SIMD_ISA); },
         "the vector variant of the splat and scatter compiled in: avx512, avx2 or scalar (cm_cpu_simd.h)");
 }

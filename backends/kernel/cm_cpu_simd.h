@@ -321,8 +321,10 @@ inline int64_t scatter_events(float* __restrict scratch, const float* sx, const 
 // loads and inserts, 8 of them per corner value and image: 2 x 4 for a flow sample, 4 x 4 for the adjoint's
 // splat gradient and flow Jacobian. Here each cell row of each image is one 8-byte load (its two corners are
 // adjacent in the planar layouts) and the corners of 8 events are transposed in registers (figures: NOTES.md,
-// steps 31-33). The AVX-512 build keeps the compiler's loops: its tuning uses hardware gathers, and row loads did
-// not pay there (step 22). Same IEEE operations in the same order as cm_event.h, lane by lane.
+// steps 31-33); the splat gradients as the compiled CM loss writes them, interleaved per pixel, cost one 16-byte
+// load per cell row for both images (`paired_corners`, step 35). The AVX-512 build keeps the compiler's loops:
+// its tuning uses hardware gathers, and row loads did not pay there (step 22). Same IEEE operations in the same
+// order as cm_event.h, lane by lane.
 
 // Corner values (a00, a10, a01, a11) of the bilinear cells of 8 events, in the order of evdepth::Cell.
 struct Corners8 {
@@ -345,6 +347,25 @@ EVDEPTH_SIMD_INLINE Corners8 corners(const float* __restrict image, const int32_
   }
   const Rows8 t = transpose(lanes[0], lanes[1], lanes[2], lanes[3]);
   return {t.rows[0], t.rows[1], t.rows[2], t.rows[3]};
+}
+
+// The corners of lane k's cell in both splat gradients, read interleaved per pixel ([y][x][iwe, iwt], row length
+// row_stride = 2W) at pairs + offsets[k]: each cell row of both is one 16-byte load, (e00, t00, e10, t10) and a row
+// below (e01, t01, e11, t11); lanes k and 4 + k share a vector and `transpose` sorts the values by corner (half
+// the loads and inserts of two `corners` calls).
+EVDEPTH_SIMD_INLINE void paired_corners(const float* __restrict pairs, const int32_t* offsets, int32_t row_stride,
+                                        Corners8& e, Corners8& t) {
+  __m256 top[4], bottom[4];
+  for (int k = 0; k < 4; ++k) {
+    const float* lo = pairs + offsets[k];
+    const float* hi = pairs + offsets[4 + k];
+    top[k] = _mm256_loadu2_m128(hi, lo);
+    bottom[k] = _mm256_loadu2_m128(hi + row_stride, lo + row_stride);
+  }
+  const Rows8 a = transpose(top[0], top[1], top[2], top[3]);
+  const Rows8 b = transpose(bottom[0], bottom[1], bottom[2], bottom[3]);
+  e = {a.rows[0], a.rows[2], b.rows[0], b.rows[2]};
+  t = {a.rows[1], a.rows[3], b.rows[1], b.rows[3]};
 }
 
 // Offset of each cell's top-left corner in planar [y][x] images of row length W, plus `plane_offset`.
@@ -420,9 +441,10 @@ inline int64_t warp_events(const float* __restrict flow, int32_t batch_stride, c
 
 // One reversed reference of the adjoint for the sorted events [m, end), 8 at a time (see adjoint_steps in
 // cm_cpu.cpp, whose loop it replaces lane by lane; its arguments unpacked: giwe / giwt at the first (b, c) plane
-// stack, ps elements per stack, ro the offset of reference r, tw's r and inv_base, the position rows (qx, qy) at
-// reference r, the flow map and batch_stride as in warp_events). Returns the first event not done.
-template <bool START, bool ACCUMULATE>
+// stack in layout GS (AdjointInputs in cm_cpu.cpp; GS = 2: giwe points at the interleaved pairs), ps pixels per
+// stack, ro the offset of reference r, tw's r and inv_base, the position rows (qx, qy) at reference r, the flow
+// map and batch_stride as in warp_events). Returns the first event not done.
+template <bool START, bool ACCUMULATE, int GS>
 inline int64_t adjoint_events(const float* __restrict giwe, const float* __restrict giwt, const Dims& d, int32_t ps,
                               int32_t ro, int64_t r, float inv_base, const float* __restrict qx,
                               const float* __restrict qy, const float* __restrict z,
@@ -441,11 +463,17 @@ inline int64_t adjoint_events(const float* __restrict giwe, const float* __restr
     const Cells8 c = cells_of(_mm256_loadu_ps(qx + m), _mm256_loadu_ps(qy + m), d);
     const __m256i planes = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(plane + m));
     alignas(32) int32_t offsets[kLanes];
-    _mm256_store_si256(reinterpret_cast<__m256i*>(offsets),
-                       pixel_offsets(c, _mm256_add_epi32(_mm256_mullo_epi32(planes, stack), reference), d));
+    const __m256i pixel = pixel_offsets(c, _mm256_add_epi32(_mm256_mullo_epi32(planes, stack), reference), d);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(offsets), GS == 2 ? _mm256_slli_epi32(pixel, 1) : pixel);
     const __m256 zm = _mm256_loadu_ps(z + m);
     const __m256 tw = _mm256_sub_ps(one, _mm256_mul_ps(_mm256_and_ps(_mm256_sub_ps(ref, zm), magnitude), ib));
-    const Corners8 e = corners(giwe, offsets, W), t = corners(giwt, offsets, W);
+    Corners8 e, t;
+    if constexpr (GS == 2) {
+      paired_corners(giwe, offsets, 2 * W, e, t);
+    } else {
+      e = corners(giwe, offsets, W);
+      t = corners(giwt, offsets, W);
+    }
     const Corners8 g = {_mm256_add_ps(e.a00, _mm256_mul_ps(tw, t.a00)), _mm256_add_ps(e.a10, _mm256_mul_ps(tw, t.a10)),
                         _mm256_add_ps(e.a01, _mm256_mul_ps(tw, t.a01)), _mm256_add_ps(e.a11, _mm256_mul_ps(tw, t.a11))};
     __m256 dx, dy;

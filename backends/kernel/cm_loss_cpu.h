@@ -8,6 +8,10 @@
 // The sum runs over a fixed arrangement of kLossLanes partial sums (pixel i into lane i mod kLossLanes), each
 // accumulated in double, then combined in lane order: the compiler vectorises the lanes without reordering
 // any addition, so the result is the same in every ISA build (and for any thread count: one task per (b, r)).
+//
+// The backward writes both gradients interleaved per pixel, one (B, 2, R, H, W, 2) tensor [..][iwe, iwt]: the
+// op's adjoint reads a cell row of both with one 16-byte load (NOTES.md, step 35), and writing them so costs
+// the loss nothing (the same stores), where a copy into that layout cost the op its gain (step 32).
 #pragma once
 
 #include <torch/extension.h>
@@ -57,23 +61,24 @@ void loss_forward(const S* iwe, const S* iwt, int64_t B, int64_t R, int64_t P, S
   });
 }
 
-// dL/d iwe and dL/d iwt (B, 2, R, H, W) from the upstream gradient g (B, R) and count = n + eps (B, R).
+// dL/d iwe and dL/d iwt, interleaved per pixel as `pairs` (B, 2, R, H, W, 2), from the upstream gradient g (B, R)
+// and count = n + eps (B, R).
 template <typename S>
 void loss_backward(const S* grad, const S* iwe, const S* iwt, const S* count, int64_t B, int64_t R, int64_t P,
-                   S eps, S* grad_iwe, S* grad_iwt) {
+                   S eps, S* pairs) {
   at::parallel_for(0, B * 2 * R, 1, [&](int64_t q0, int64_t q1) {
     for (int64_t q = q0; q < q1; ++q) {
       const int64_t b = q / (2 * R), r = q % R;
       const S scale = S(2) * grad[b * R + r] / count[b * R + r];
       const S *e = iwe + q * P, *t = iwt + q * P;
-      S *ge = grad_iwe + q * P, *gt = grad_iwt + q * P;
+      S* g = pairs + q * 2 * P;
 #pragma omp simd
       for (int64_t i = 0; i < P; ++i) {
         const S denominator = e[i] + eps;
         const S average = t[i] / denominator;
         const S g_t = average / denominator * scale;
-        gt[i] = g_t;
-        ge[i] = -(g_t * average);
+        g[2 * i] = -(g_t * average);
+        g[2 * i + 1] = g_t;
       }
     }
   });
@@ -99,9 +104,9 @@ inline std::vector<at::Tensor> cm_loss_forward(const at::Tensor& iwe, const at::
   return {loss, count};
 }
 
-// (dL/d iwe, dL/d iwt) for the upstream gradient (B, R).
-inline std::vector<at::Tensor> cm_loss_backward(const at::Tensor& grad, const at::Tensor& iwe, const at::Tensor& iwt,
-                                                const at::Tensor& count, double eps) {
+// dL/d iwe and dL/d iwt for the upstream gradient (B, R), interleaved: (B, 2, T+1, H, W, 2), [..., 0] = dL/d iwe.
+inline at::Tensor cm_loss_backward(const at::Tensor& grad, const at::Tensor& iwe, const at::Tensor& iwt,
+                                   const at::Tensor& count, double eps) {
   check_images(iwe, iwt, "evdepth::cm_loss_backward");
   const int64_t B = iwe.size(0), R = iwe.size(2), P = iwe.size(3) * iwe.size(4);
   for (const at::Tensor* t : {&grad, &count}) {
@@ -109,14 +114,12 @@ inline std::vector<at::Tensor> cm_loss_backward(const at::Tensor& grad, const at
                     t->is_contiguous() && t->device().is_cpu(),
                 "evdepth::cm_loss_backward: grad and count must be contiguous CPU (B, T+1) of the images' dtype");
   }
-  auto grad_iwe = at::empty_like(iwe);
-  auto grad_iwt = at::empty_like(iwt);
+  auto pairs = at::empty({B, 2, R, iwe.size(3), iwe.size(4), 2}, iwe.options());
   AT_DISPATCH_FLOATING_TYPES(iwe.scalar_type(), "evdepth_cm_loss_backward_cpu", [&] {
     loss_backward<scalar_t>(grad.data_ptr<scalar_t>(), iwe.data_ptr<scalar_t>(), iwt.data_ptr<scalar_t>(),
-                            count.data_ptr<scalar_t>(), B, R, P, scalar_t(eps), grad_iwe.data_ptr<scalar_t>(),
-                            grad_iwt.data_ptr<scalar_t>());
+                            count.data_ptr<scalar_t>(), B, R, P, scalar_t(eps), pairs.data_ptr<scalar_t>());
   });
-  return {grad_iwe, grad_iwt};
+  return pairs;
 }
 
 }  // namespace evdepth_loss

@@ -18,7 +18,10 @@ backward); the CPU op stores, per reference, a row of
 
 ``cm_loss(iwe, iwt, eps) -> (loss, count)``: the CM loss per reference (docs/design.md §4) on those images, in
 one compiled pass forward and one backward (CPU only; the kernel backend's ``own_cm_loss``), differentiable
-w.r.t. ``iwe`` and ``iwt`` (first order).
+w.r.t. ``iwe`` and ``iwt`` (first order). Its backward writes both gradients interleaved per pixel into one
+(B, 2, T+1, H, W, 2) tensor and passes on its two halves (strided views); ``warp_splat``'s backward
+recognises such a pair and reads it in place (``warp_splat_backward_interleaved``: the CPU adjoint reads a
+cell row of both with one load; NOTES.md, step 35). Any other pair of gradients is read planar, as before.
 
 The implementation runs the C++ op for CPU tensors and the CUDA op for CUDA tensors, both through the same
 interface (five outputs forward, ``order`` passed back to the backward); each is compiled on first use (see
@@ -104,6 +107,51 @@ def _warp_splat_backward_fake(
     return flows.new_empty(flows.shape)
 
 
+@torch.library.custom_op("evdepth::warp_splat_backward_interleaved", mutates_args=())
+def warp_splat_backward_interleaved(
+    grad_pairs: Tensor,
+    xy: Tensor,
+    z: Tensor,
+    bin: Tensor,
+    p: Tensor,
+    batch: Tensor,
+    flows: Tensor,
+    positions: Tensor,
+    valid: Tensor,
+    order: Tensor,
+    base: int,
+    grain: int,
+    linear: bool,
+) -> Tensor:
+    """``warp_splat_backward`` from d loss / d iwe and d loss / d iwt interleaved per pixel, ``grad_pairs``
+    (B, 2, T+1, H, W, 2), ``[..., 0]`` = d loss / d iwe (CPU): the same result, bit for bit."""
+    saved = (grad_pairs, xy, z, bin, p, batch, flows, positions, valid, order)
+    return loader.cpu_extension().backward_interleaved(*[t.contiguous() for t in saved], base, grain, linear)
+
+
+@warp_splat_backward_interleaved.register_fake
+def _warp_splat_backward_interleaved_fake(
+    grad_pairs, xy, z, bin, p, batch, flows, positions, valid, order, base, grain, linear
+):
+    return flows.new_empty(flows.shape)
+
+
+#: Interleaved gradients have fewer elements than this: the CPU op indexes them with 32-bit offsets.
+_PAIR_ELEMENT_LIMIT = 2**31 - 1
+
+
+def _interleaved_pairs(grad_iwe: Tensor, grad_iwt: Tensor) -> Tensor | None:
+    """The (B, 2, T+1, H, W, 2) CPU tensor whose two halves ``[..., 0]``, ``[..., 1]`` are ``grad_iwe`` and
+    ``grad_iwt`` (the compiled CM loss's backward returns them so), or None for any other pair."""
+    base = grad_iwe._base
+    if base is None or grad_iwt._base is not base or base.device.type != "cpu" or not base.is_contiguous():
+        return None
+    halves = base.shape == (*grad_iwe.shape, 2) and grad_iwt.shape == grad_iwe.shape
+    strides = grad_iwe.stride() == grad_iwt.stride() == base.stride()[:-1]
+    offsets = grad_iwe.storage_offset() == base.storage_offset() == grad_iwt.storage_offset() - 1
+    return base if halves and strides and offsets and base.numel() < _PAIR_ELEMENT_LIMIT else None
+
+
 def _setup_context(ctx, inputs, output) -> None:
     xy, z, bin, p, batch, flows, base, grain, linear = inputs
     _, _, positions, valid, order = output
@@ -124,22 +172,12 @@ def _backward(ctx, grad_iwe, grad_iwt, grad_positions, grad_valid, grad_order):
             grad_iwe = flows.new_zeros(image)
         if grad_iwt is None:
             grad_iwt = flows.new_zeros(image)
-        grad_flows = warp_splat_backward(
-            grad_iwe,
-            grad_iwt,
-            xy,
-            z,
-            bin,
-            p,
-            batch,
-            flows,
-            positions,
-            valid,
-            order,
-            ctx.base,
-            ctx.grain,
-            ctx.linear,
-        )
+        state = (xy, z, bin, p, batch, flows, positions, valid, order, ctx.base, ctx.grain, ctx.linear)
+        pairs = _interleaved_pairs(grad_iwe, grad_iwt)
+        if pairs is not None:
+            grad_flows = warp_splat_backward_interleaved(pairs, *state)
+        else:
+            grad_flows = warp_splat_backward(grad_iwe, grad_iwt, *state)
     return None, None, None, None, None, grad_flows, None, None, None
 
 
@@ -161,17 +199,16 @@ def _cm_loss_fake(iwe, iwt, eps):
 
 
 @torch.library.custom_op("evdepth::cm_loss_backward", mutates_args=())
-def cm_loss_backward(
-    grad: Tensor, iwe: Tensor, iwt: Tensor, count: Tensor, eps: float
-) -> tuple[Tensor, Tensor]:
+def cm_loss_backward(grad: Tensor, iwe: Tensor, iwt: Tensor, count: Tensor, eps: float) -> Tensor:
+    """d loss / d iwe and d loss / d iwt interleaved per pixel, (B, 2, T+1, H, W, 2) with ``[..., 0]`` =
+    d loss / d iwe (one tensor: a custom op may not return outputs that alias each other)."""
     saved = (grad, iwe, iwt, count)
-    grad_iwe, grad_iwt = loader.cpu_extension().cm_loss_backward(*[t.contiguous() for t in saved], eps)
-    return grad_iwe, grad_iwt
+    return loader.cpu_extension().cm_loss_backward(*[t.contiguous() for t in saved], eps)
 
 
 @cm_loss_backward.register_fake
 def _cm_loss_backward_fake(grad, iwe, iwt, count, eps):
-    return torch.empty_like(iwe), torch.empty_like(iwt)
+    return iwe.new_empty((*iwe.shape, 2))
 
 
 def _loss_setup_context(ctx, inputs, output) -> None:
@@ -183,8 +220,9 @@ def _loss_setup_context(ctx, inputs, output) -> None:
 
 def _loss_backward(ctx, grad_loss, grad_count):
     iwe, iwt, count = ctx.saved_tensors
-    grad_iwe, grad_iwt = cm_loss_backward(grad_loss, iwe, iwt, count, ctx.eps)
-    return grad_iwe, grad_iwt, None
+    pairs = cm_loss_backward(grad_loss, iwe, iwt, count, ctx.eps)
+    # The two halves, views of one storage: warp_splat's backward reads them in place (_interleaved_pairs).
+    return pairs[..., 0], pairs[..., 1], None
 
 
 cm_loss.register_autograd(_loss_backward, setup_context=_loss_setup_context)

@@ -18,9 +18,9 @@ import torch
 
 from evdepth.backends.kernel import KernelToolchainMissing, loader
 
-# Forward and backward of the op with seeded gradients, and the compiled CM loss on its images, on a float32
-# case with two windows, masked events, padding and bin ranges that are not multiples of 8 or 16 events;
-# saved with the build's ISA variant.
+# Forward and backward of the op with seeded gradients, planar and interleaved per pixel (both motion models),
+# and the compiled CM loss on its images, on a float32 case with two windows, masked events, padding and bin
+# ranges that are not multiples of 8 or 16 events; saved with the build's ISA variant.
 _CASE = """
 import sys, torch
 from evdepth.backends.kernel import cpu_extension
@@ -31,12 +31,16 @@ ext = cpu_extension()
 iwe, iwt, positions, valid, order = ext.forward(xy, z, b, p, w, flows, 3, 64, False)
 g = torch.Generator().manual_seed(0)
 grads = [torch.randn(iwe.shape, generator=g) for _ in range(2)]
-grad = ext.backward(*grads, xy, z, b, p, w, flows, positions, valid, order, 3, 64, False)
+result = {"iwe": iwe, "iwt": iwt, "positions": positions, "valid": valid, "order": order}
+for linear in (False, True):
+    state = (xy, z, b, p, w, flows, *ext.forward(xy, z, b, p, w, flows, 3, 64, linear)[2:], 3, 64, linear)
+    key = "grad_linear" if linear else "grad"
+    result[key] = ext.backward(*grads, *state)
+    result[key + "_interleaved"] = ext.backward_interleaved(torch.stack(grads, -1), *state)
 loss, count = ext.cm_loss_forward(iwe, iwt, 1e-9)
 loss_grads = ext.cm_loss_backward(torch.rand(loss.shape, generator=g), iwe, iwt, count, 1e-9)
-torch.save({"iwe": iwe, "iwt": iwt, "positions": positions, "valid": valid, "order": order, "grad": grad,
-            "loss": loss, "loss_grad_iwe": loss_grads[0], "loss_grad_iwt": loss_grads[1],
-            "isa": ext.isa()}, sys.argv[1])
+result.update(loss=loss, loss_grad_iwe=loss_grads[..., 0], loss_grad_iwt=loss_grads[..., 1], isa=ext.isa())
+torch.save(result, sys.argv[1])
 """
 
 # ISA builds: (test id, EVDEPTH_KERNEL_CFLAGS or None for the default -march=native, the ISA variant it must
@@ -78,6 +82,8 @@ def portable(tmp_path_factory) -> dict:
         pytest.skip(f"the kernel CPU op cannot be built here: {exc}")
     result = _run_case(tmp_path_factory.mktemp("portable") / "portable.pt", "")
     assert result["isa"] == "scalar"
+    for key in ("grad", "grad_linear"):
+        assert torch.equal(result[key + "_interleaved"], result[key]), key
     return result
 
 
@@ -92,6 +98,8 @@ def test_isa_build_matches_the_portable_build(portable, tmp_path, cflags, isa, n
         pytest.skip(f"-march=native does not select the {isa} variant on this CPU")
     result = _run_case(tmp_path / "isa.pt", cflags)
     assert result.pop("isa") == isa
+    for key in ("grad", "grad_linear"):  # the gradients' layout does not change a bit
+        assert torch.equal(result[key + "_interleaved"], result[key]), key
     assert bool(result["valid"].any()) and not bool(
         result["valid"].all()
     )  # live and masked events both present

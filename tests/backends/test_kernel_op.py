@@ -14,6 +14,7 @@ import torch
 
 from evdepth.backends.kernel import KernelBackend, KernelToolchainMissing, cpu_extension
 from evdepth.backends.kernel import ops as kernel_ops
+from evdepth.bench.inputs import synthetic_cm_inputs
 from evdepth.errors import EvdepthInputError
 from evdepth.loss import cm_loss, cm_loss_per_reference
 
@@ -154,6 +155,10 @@ def test_opcheck(kernel):
         torch.library.opcheck(
             torch.ops.evdepth.warp_splat_backward.default,
             (*grads, xy, z, bin, p, batch, fixed, *state, 2, 64, linear),
+        )
+        torch.library.opcheck(
+            torch.ops.evdepth.warp_splat_backward_interleaved.default,
+            (torch.stack(grads, -1), xy, z, bin, p, batch, fixed, *state, 2, 64, linear),
         )
 
 
@@ -346,6 +351,40 @@ def test_compiled_cm_loss_matches_the_shared_loss(kernel, dtype, rtol):
     assert torch.allclose(compiled, shared, rtol=rtol, atol=0)
     for a, b in zip(compiled_grads, shared_grads, strict=True):
         assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_the_compiled_loss_gradients_reach_the_op_interleaved(kernel, monkeypatch, dtype):
+    """In a real autograd step with the kernel backend's own loss, the op's backward reads the loss's two
+    gradients in place, interleaved per pixel (warp_splat_backward_interleaved on the very tensor the loss's
+    backward wrote: no copy), and d loss / d flows is bit for bit the one from the shared loss's planar
+    gradients (which take warp_splat_backward)."""
+    calls: dict[str, list[torch.Tensor]] = {"loss": [], "interleaved": [], "planar": []}
+
+    def spy(name, attribute):
+        op = getattr(kernel_ops, attribute)
+
+        def call(*args):
+            result = op(*args)
+            calls[name].append(result if name == "loss" else args[0])
+            return result
+
+        monkeypatch.setattr(kernel_ops, attribute, call)
+
+    spy("loss", "cm_loss_backward")
+    spy("interleaved", "warp_splat_backward_interleaved")
+    spy("planar", "warp_splat_backward")
+    inputs = synthetic_cm_inputs(300, batch_size=2, num_bins=4, height=24, width=30, dtype=dtype)
+    xy, z, bin, p, batch, flows = [t.detach() for t in inputs.args()]
+    grads = []
+    for loss_backend in (kernel, None):
+        leaf = flows.clone().requires_grad_(True)
+        iwe, iwt = kernel.warp_splat(xy, z, bin, p, batch, leaf, inputs.base)
+        cm_loss(iwe, iwt, backend=loss_backend).backward()
+        grads.append(leaf.grad)
+    assert [len(calls[k]) for k in ("loss", "interleaved", "planar")] == [1, 1, 1]
+    assert calls["interleaved"][0].data_ptr() == calls["loss"][0].data_ptr()
+    assert grads[0].abs().sum() > 0 and torch.equal(grads[0], grads[1])
 
 
 def test_compiled_cm_loss_gradcheck_and_opcheck(kernel):
