@@ -59,7 +59,6 @@ CUDA_NAME = "evdepth_cm_cuda"
 SOURCE_DIR = Path(__file__).resolve().parent
 CPU_SOURCES = ("cm_cpu.cpp",)
 CUDA_SOURCES = ("cm_cuda.cu",)
-HEADERS = ("cm_event.h", "cm_cpu_simd.h", "cm_loss_cpu.h")
 BASE_CFLAGS = ("-O3", "-fopenmp", "-ffp-contract=off")
 DEFAULT_ISA_CFLAGS = ("-march=native",)
 BASE_LDFLAGS = ("-fopenmp",)

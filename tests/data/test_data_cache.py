@@ -88,6 +88,13 @@ def test_key_follows_the_generator_code(monkeypatch):
     assert dataset_key(config()) != base
 
 
+def test_key_follows_the_renderer():
+    def key(renderer: str) -> str:
+        return dataset_key(config(sim={"scene": "room_noise", "renderer": renderer}))
+
+    assert key("compiled") != key("numpy")
+
+
 def test_seeds_are_deterministic_and_distinct():
     seeds = {sequence_seed(7, s, i) for s in ("train", "val", "test") for i in range(50)}
     assert len(seeds) == 150

@@ -16,7 +16,6 @@ from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
 from evdepth.compiled import ToolchainMissing
-from evdepth.data.cache import dataset_key, validate_dataset_config
 from evdepth.errors import EvdepthInputError
 from evdepth.fly.event_camera import EventCamera
 from evdepth.sim import compiled_render
@@ -156,30 +155,9 @@ def test_events_of_the_compiled_renderer_match_numpy():
     assert renders["compiled"] == pytest.approx(renders["numpy"], rel=0.05)
 
 
-def test_renderer_field_is_validated_and_keys_the_dataset_cache():
+def test_renderer_field_is_validated():
     with pytest.raises(EvdepthInputError, match="'renderer'"):
         SimConfig(renderer="opengl")
-
-    def key(renderer: str) -> str:
-        return dataset_key(
-            validate_dataset_config(
-                {
-                    "kind": "synthetic",
-                    "name": "toy",
-                    "height": 8,
-                    "width": 10,
-                    "bin_duration": 0.01,
-                    "bin_cap": None,
-                    "min_events_per_bin": 10,
-                    "sequence_duration": 0.1,
-                    "splits": {"train": 1, "val": 0, "test": 0},
-                    "seed": 7,
-                    "sim": {"scene": "room_noise", "renderer": renderer},
-                }
-            )
-        )
-
-    assert key("compiled") != key("numpy")
 
 
 def test_missing_compiler_names_the_field_and_the_fix(monkeypatch):
