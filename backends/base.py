@@ -42,10 +42,13 @@ class CMBackend(abc.ABC):
         base = check_base(base)
         return self._warp_splat(xy.detach(), z.detach(), bin, p.detach(), batch, flows, base, shape)
 
-    def own_cm_loss(self, iwe: torch.Tensor, iwt: torch.Tensor, eps: float) -> torch.Tensor | None:
-        """The backend's own implementation of the CM loss per reference, (B, T+1), on images it made
-        (:func:`evdepth.loss.cm_loss_per_reference` calls it when given the backend), or None for the shared
-        one. Any implementation computes docs/design.md §4 exactly, up to float rounding."""
+    def own_cm_loss(
+        self, iwe: torch.Tensor, iwt: torch.Tensor, eps: float, mean: bool = False
+    ) -> torch.Tensor | None:
+        """The backend's own implementation of the CM loss per reference, (B, T+1), or with ``mean`` of its
+        mean over windows and references (0-dim), on images it made (``cm_loss_per_reference`` and
+        ``cm_loss`` of :mod:`evdepth.loss` call it when given the backend), or None for the shared one. Any
+        implementation computes docs/design.md §4 exactly, up to float rounding."""
         return None
 
     def _validate_inputs(self, xy, z, bin, p, batch, flows, base) -> CMShape:

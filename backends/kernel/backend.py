@@ -42,13 +42,15 @@ class KernelBackend(CMBackend):
             validate_cm_inputs(xy, z, bin, p, batch, flows, base)
         return shape
 
-    def own_cm_loss(self, iwe: torch.Tensor, iwt: torch.Tensor, eps: float) -> torch.Tensor | None:
-        """The compiled CM loss (one pass forward, one backward) for float32/float64 CPU images; None (the
-        shared loss) elsewhere."""
+    def own_cm_loss(
+        self, iwe: torch.Tensor, iwt: torch.Tensor, eps: float, mean: bool = False
+    ) -> torch.Tensor | None:
+        """The compiled CM loss (one pass forward, one backward; the mean in the same op) for float32/float64
+        CPU images; None (the shared loss) elsewhere."""
         compiled = iwe.device.type == "cpu" and iwe.dtype in (torch.float32, torch.float64)
         if not compiled or iwt.dtype != iwe.dtype:
             return None
-        return ops.cm_loss(iwe, iwt, eps)[0]
+        return ops.cm_loss(iwe, iwt, eps, mean)[0]
 
     def _warp_splat(self, xy, z, bin, p, batch, flows, base: int, shape: CMShape):
         """The compiled op (float32 or float64 flows)."""

@@ -22,8 +22,8 @@
 //                         through map j before map j + 1, so the map stays in cache), writing the position
 //                         rows and the mask;
 //            2. splat   — parallel over references r; each task splats every contributing live event into
-//                         interleaved [y][x][iwe, iwt] planes (a cell row is one 16-byte read-modify-write),
-//                         then copies them to the public layout;
+//                         the planes of reference r of the images, interleaved [b][c][r][y][x][iwe, iwt] (a
+//                         cell row is one 16-byte read-modify-write); iwe and iwt are the two halves;
 //   backward 1. adjoint — parallel over sorted event ranges; a range is reversed reference by reference,
 //                         writing each event's flow gradient per warp step, G[j][m] (2 scalars); it reads
 //                         d loss / d iwe and d loss / d iwt planar or interleaved per pixel (AdjointInputs);
@@ -157,11 +157,12 @@ void check_inputs(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& b
     TORCH_CHECK(t->device().is_cpu() && t->is_contiguous(),
                 "evdepth::warp_splat (CPU): inputs must be contiguous CPU tensors");
   }
-  // The loops index flows and images with 32-bit offsets (vector gathers).
-  const int64_t image = flows.size(0) * 2 * (flows.size(1) + 1) * flows.size(3) * flows.size(4);
-  TORCH_CHECK(flows.numel() < std::numeric_limits<int32_t>::max() && image < std::numeric_limits<int32_t>::max() &&
+  // The loops index flows and the interleaved images (two values per pixel) with 32-bit offsets.
+  const int64_t images = flows.size(0) * 2 * (flows.size(1) + 1) * flows.size(3) * flows.size(4) * 2;
+  TORCH_CHECK(flows.numel() < std::numeric_limits<int32_t>::max() && images < std::numeric_limits<int32_t>::max() &&
                   n < std::numeric_limits<int32_t>::max(),
-              "evdepth::warp_splat (CPU): flows, images and N must each have fewer than 2^31 elements");
+              "evdepth::warp_splat (CPU): flows, the interleaved images (B, 2, T+1, H, W, 2) and N must each have "
+              "fewer than 2^31 elements");
 }
 
 // The selected events of one call sorted by bin (stable: original order within a bin), as compact arrays.
@@ -445,21 +446,24 @@ void warp_range(const SortedEvents<S>& ev, const S* flow, const Dims& d, bool li
 }
 
 // Splats every live sorted event that contributes to reference r into the iwe and iwt planes (b, c, r) of
-// every batch element b and polarity c. The splat accumulates into `scratch`, 2B interleaved planes
-// [b * 2 + c][y][x][iwe, iwt] (zeroed here): the two corners of a cell row are then four adjacent scalars,
-// one vector read-modify-write instead of four scalar ones in two planes. The planes are then copied out
-// to the public layout.
+// every batch element b and polarity c, in the op's images: one (B, 2, R, H, W, 2) tensor [b][c][r][y][x][iwe,
+// iwt] (the public iwe and iwt are its two halves). Interleaved, the two corners of a cell row are four
+// adjacent scalars: one vector read-modify-write instead of four scalar ones in two planes. The planes of
+// reference r are zeroed here.
 template <typename S>
 void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, int64_t r, const S* px,
-                     const S* py, const uint8_t* alive, S* scratch, S* iwe, S* iwt) {
+                     const S* py, const uint8_t* alive, S* images) {
   const int64_t pe = evdepth::plane_elems(d), R = d.T + 1, PS = ev.pos_stride;
-  std::fill_n(scratch, 2 * num_batch * 2 * pe, S(0));
+  // Plane (b, c) of reference r starts at images + (bc * R + r) * 2 pe: base r * 2 pe, stride R * 2 pe.
+  S* __restrict planes = images + r * 2 * pe;
+  const int32_t ps = static_cast<int32_t>(R * 2 * pe);
+  for (int64_t bc = 0; bc < 2 * num_batch; ++bc) std::fill_n(planes + bc * ps, 2 * pe, S(0));
   const S inv_base = S(1) / S(d.base);
   const S* qx = px + r * PS;
   const S* qy = py + r * PS;
   const S* z = ev.z.get();
   const int32_t* plane = ev.plane.get();
-  const int32_t W = static_cast<int32_t>(d.W), ps = static_cast<int32_t>(2 * pe), rs = 2 * W;
+  const int32_t W = static_cast<int32_t>(d.W), rs = 2 * W;
   // Bins i with i - base + 1 <= r <= i + base.
   const int64_t a = ev.first_of_bins(std::max<int64_t>(0, r - d.base));
   const int64_t b = ev.end_of_bins(std::min<int64_t>(d.T - 1, r + d.base - 1));
@@ -469,7 +473,7 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
   int64_t m = a;
 #if EVDEPTH_SIMD_LOOPS
   if constexpr (std::is_same_v<S, float>) {
-    m = evdepth::simd::splat_events(scratch, qx, qy, z, plane, alive, d, r, inv_base, ps, m, b);
+    m = evdepth::simd::splat_events(planes, qx, qy, z, plane, alive, d, r, inv_base, ps, m, b);
   }
 #endif
   for (; m < b; ++m) {
@@ -477,7 +481,7 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
     const bool keep = alive[m] != 0;
     const S tw = evdepth::time_weight(r, z[m], inv_base);
     const S w00 = keep ? c.w00 : S(0), w10 = keep ? c.w10 : S(0), w01 = keep ? c.w01 : S(0), w11 = keep ? c.w11 : S(0);
-    S* __restrict q = scratch + plane[m] * ps + corner_offset(c, W, 2);
+    S* __restrict q = planes + plane[m] * ps + corner_offset(c, W, 2);
     q[0] += w00;
     q[1] += w00 * tw;
     q[2] += w10;
@@ -486,15 +490,6 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
     q[rs + 1] += w01 * tw;
     q[rs + 2] += w11;
     q[rs + 3] += w11 * tw;
-  }
-  for (int64_t bc = 0; bc < 2 * num_batch; ++bc) {
-    const S* __restrict q = scratch + bc * ps;
-    S* __restrict e = iwe + (bc * R + r) * pe;
-    S* __restrict t = iwt + (bc * R + r) * pe;
-    for (int64_t k = 0; k < pe; ++k) {
-      e[k] = q[2 * k];
-      t[k] = q[2 * k + 1];
-    }
   }
 }
 
@@ -710,7 +705,8 @@ void scatter_map(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, bo
   }
 }
 
-// Forward: returns (iwe, iwt, positions, valid, order) — iwe, iwt (B, 2, T+1, H, W); positions (T+1, N, 2),
+// Forward: returns (iwe, iwt, positions, valid, order) — iwe, iwt (B, 2, T+1, H, W), the two halves of one
+// (B, 2, T+1, H, W, 2) tensor (splat_reference: the splat's own layout, so no copy); positions (T+1, N, 2),
 // the rows of the file comment; valid (N,) bool (false: masked, or outside at the start); order (N + T + 1,)
 // int32, the sort (sort_by_bin).
 std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& bin,
@@ -724,8 +720,7 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
   auto positions = at::empty({R, n, 2}, flows.options());
   auto valid = at::empty({n}, flows.options().dtype(at::kBool));
   auto order = at::empty({n + T + 1}, flows.options().dtype(at::kInt));
-  auto iwe = at::empty({B, 2, R, H, W}, flows.options());
-  auto iwt = at::empty({B, 2, R, H, W}, flows.options());
+  auto images = at::empty({B, 2, R, H, W, 2}, flows.options());  // [..., 0]: iwe, [..., 1]: iwt
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_forward_cpu", [&] {
     using S = scalar_t;
     SortedEvents<S> ev =
@@ -740,25 +735,27 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
     at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) {
       warp_range(ev, flow_p, d, linear, m0, m1, px, py, alive.get());
     });
-    // The mask in the public event order, and zeros in the unused slots m >= M (a deterministic output).
-    at::parallel_for(0, n, grain, [&](int64_t m0, int64_t m1) {
-      for (int64_t m = m0; m < m1; ++m) valid_p[ev.order[m]] = m < M && alive[m];
-    });
-    for (int64_t r = 0; r < R; ++r) {
-      std::fill(px + r * 2 * n + M, px + r * 2 * n + n, S(0));
-      std::fill(py + r * 2 * n + M, py + r * 2 * n + n, S(0));
-    }
-    S* iwe_p = iwe.data_ptr<S>();
-    S* iwt_p = iwt.data_ptr<S>();
-    // Small calls stay on the calling thread: waking the pool would cost more than the work.
-    at::parallel_for(0, R, n >= grain ? 1 : R, [&](int64_t r0, int64_t r1) {
-      auto scratch = buffer<S>(2 * B * 2 * H * W);
+    S* images_p = images.data_ptr<S>();
+    // One task per reference r, and task R: the mask in the public event order and zeros in the position
+    // slots m >= M (a deterministic output). With the tasks split evenly over the threads, task R goes to the
+    // last thread, which has fewer references when R does not divide evenly (T + 1 = 11 on two threads: 6
+    // and 5 + task R), instead of running on its own, partly serial, before the splat. Small calls stay on
+    // the calling thread: waking the pool would cost more than the work.
+    at::parallel_for(0, R + 1, n >= grain ? 1 : R + 1, [&](int64_t r0, int64_t r1) {
       for (int64_t r = r0; r < r1; ++r) {
-        splat_reference(ev, d, B, r, px, py, alive.get(), scratch.get(), iwe_p, iwt_p);
+        if (r < R) {
+          splat_reference(ev, d, B, r, px, py, alive.get(), images_p);
+          continue;
+        }
+        for (int64_t m = 0; m < n; ++m) valid_p[ev.order[m]] = m < M && alive[m];
+        for (int64_t q = 0; q < R; ++q) {
+          std::fill(px + q * 2 * n + M, px + q * 2 * n + n, S(0));
+          std::fill(py + q * 2 * n + M, py + q * 2 * n + n, S(0));
+        }
       }
     });
   });
-  return {iwe, iwt, positions, valid, order};
+  return {images.select(-1, 0), images.select(-1, 1), positions, valid, order};
 }
 
 // The backward's checks of every input but the splat gradients (the two entries below check those).
@@ -774,8 +771,8 @@ void check_backward_inputs(const at::Tensor& xy, const at::Tensor& z, const at::
               "evdepth::warp_splat_backward: positions (T+1, N, 2) of flows' dtype and valid (N,) bool expected");
 }
 
-// d loss / d flows from the splat gradients `grad_iwe`, `grad_iwt` of layout GS (AdjointInputs; interleaved: both
-// the one (B, 2, T+1, H, W, 2) tensor), the other inputs checked.
+// d loss / d flows from the splat gradients `grad_iwe`, `grad_iwt` of layout GS (AdjointInputs), the inputs
+// checked.
 template <int GS>
 at::Tensor flow_gradient(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, const at::Tensor& xy,
                          const at::Tensor& z, const at::Tensor& p, const at::Tensor& batch, const at::Tensor& flows,
@@ -801,8 +798,8 @@ at::Tensor flow_gradient(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt,
     // Per-step flow gradients G[j][m] of sorted live event m; only the active steps are written and read.
     auto gu = buffer<S>(T * M);
     auto gv = buffer<S>(T * M);
-    const S* giwe = grad_iwe.data_ptr<S>();
-    const S* giwt = GS == 2 ? giwe + 1 : grad_iwt.data_ptr<S>();
+    const S* giwe = grad_iwe.data_ptr<S>();  // interleaved (GS = 2): giwt is giwe + 1
+    const S* giwt = grad_iwt.data_ptr<S>();
     const AdjointInputs<S> in{ev, flows.data_ptr<S>(), giwe, giwt, px, py, d};
     at::parallel_for(0, M, grain,
                      [&](int64_t m0, int64_t m1) { adjoint_range<GS>(in, linear, m0, m1, gu.get(), gv.get()); });
@@ -817,7 +814,9 @@ at::Tensor flow_gradient(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt,
   return grad_flows;
 }
 
-// Backward: d loss / d flows (B, T, 2, H, W) from d loss / d iwe and d loss / d iwt (B, 2, T+1, H, W).
+// Backward: d loss / d flows (B, T, 2, H, W) from d loss / d iwe and d loss / d iwt (B, 2, T+1, H, W), both
+// contiguous or the two halves of one (B, 2, T+1, H, W, 2) tensor, as the compiled CM loss's backward returns
+// them (evdepth_loss::image_layout): the same result in either layout, bit for bit.
 at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, const at::Tensor& xy,
                                const at::Tensor& z, const at::Tensor& bin, const at::Tensor& p,
                                const at::Tensor& batch, const at::Tensor& flows, const at::Tensor& positions,
@@ -825,32 +824,12 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
                                bool linear) {
   check_backward_inputs(xy, z, bin, p, batch, flows, positions, valid, base, grain);
   const int64_t B = flows.size(0), R = flows.size(1) + 1, H = flows.size(3), W = flows.size(4);
-  for (const at::Tensor* g : {&grad_iwe, &grad_iwt}) {
-    TORCH_CHECK(g->sizes() == at::IntArrayRef({B, 2, R, H, W}) && g->scalar_type() == flows.scalar_type() &&
-                    g->is_contiguous() && g->device().is_cpu(),
-                "evdepth::warp_splat_backward: gradients must be contiguous (B, 2, T+1, H, W) of flows' dtype");
+  TORCH_CHECK(grad_iwe.sizes() == at::IntArrayRef({B, 2, R, H, W}) && grad_iwe.scalar_type() == flows.scalar_type(),
+              "evdepth::warp_splat_backward: gradients must be (B, 2, T+1, H, W) of flows' dtype");
+  if (evdepth_loss::image_layout(grad_iwe, grad_iwt, "evdepth::warp_splat_backward") == 2) {
+    return flow_gradient<2>(grad_iwe, grad_iwt, xy, z, p, batch, flows, positions, valid, order, base, grain, linear);
   }
   return flow_gradient<1>(grad_iwe, grad_iwt, xy, z, p, batch, flows, positions, valid, order, base, grain, linear);
-}
-
-// Backward from d loss / d iwe and d loss / d iwt interleaved per pixel, `pairs` (B, 2, T+1, H, W, 2) with
-// [..., 0] = d loss / d iwe, as the compiled CM loss's backward returns them (cm_loss_cpu.h): the same result as
-// warp_splat_backward on the two halves, bit for bit.
-at::Tensor warp_splat_backward_interleaved(const at::Tensor& pairs, const at::Tensor& xy, const at::Tensor& z,
-                                           const at::Tensor& bin, const at::Tensor& p, const at::Tensor& batch,
-                                           const at::Tensor& flows, const at::Tensor& positions,
-                                           const at::Tensor& valid, const at::Tensor& order, int64_t base,
-                                           int64_t grain, bool linear) {
-  check_backward_inputs(xy, z, bin, p, batch, flows, positions, valid, base, grain);
-  const int64_t B = flows.size(0), R = flows.size(1) + 1, H = flows.size(3), W = flows.size(4);
-  TORCH_CHECK(pairs.sizes() == at::IntArrayRef({B, 2, R, H, W, 2}) && pairs.scalar_type() == flows.scalar_type() &&
-                  pairs.is_contiguous() && pairs.device().is_cpu(),
-              "evdepth::warp_splat_backward_interleaved: gradients must be contiguous (B, 2, T+1, H, W, 2) of flows' "
-              "dtype");
-  // The loops index the pairs with 32-bit offsets.
-  TORCH_CHECK(pairs.numel() < std::numeric_limits<int32_t>::max(),
-              "evdepth::warp_splat_backward_interleaved: the gradients must have fewer than 2^31 elements");
-  return flow_gradient<2>(pairs, pairs, xy, z, p, batch, flows, positions, valid, order, base, grain, linear);
 }
 
 // Whether the events [e0, e1) pass the conditions of evdepth.backends.inputs.validate_cm_inputs: batch in
@@ -909,11 +888,11 @@ bool events_valid(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& b
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.doc() = "evdepth CM warp-and-splat, C++ CPU op (docs/design.md §3)";
   m.def("forward", &warp_splat_forward, "warp and splat: (iwe, iwt, positions, valid, order)");
-  m.def("backward", &warp_splat_backward, "d loss / d flows");
-  m.def("backward_interleaved", &warp_splat_backward_interleaved,
-        "d loss / d flows from d loss / d iwe and d loss / d iwt interleaved per pixel (B, 2, T+1, H, W, 2)");
+  m.def("backward", &warp_splat_backward,
+        "d loss / d flows from d loss / d iwe and d loss / d iwt (planar, or interleaved per pixel)");
   m.def("events_valid", &events_valid, "whether every event's values pass the checks of validate_cm_inputs");
-  m.def("cm_loss_forward", &evdepth_loss::cm_loss_forward, "CM loss per reference: (loss (B, T+1), count + eps)");
+  m.def("cm_loss_forward", &evdepth_loss::cm_loss_forward,
+        "CM loss: (loss per reference (B, T+1), or its mean if `mean`, count + eps)");
   m.def("cm_loss_backward", &evdepth_loss::cm_loss_backward,
         "d loss / d iwe and d loss / d iwt interleaved per pixel (B, 2, T+1, H, W, 2)");
   m.def("isa", [] { return std::string(EVDEPTH_SIMD_ISA); },

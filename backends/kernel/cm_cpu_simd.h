@@ -134,7 +134,7 @@ inline __mmask16 nonzero_bytes(const uint8_t* flags) {
 
 // The splat of the sorted events [m, end) at reference r, 16 at a time (see splat_reference in cm_cpu.cpp,
 // whose scalar loop it replaces lane by lane); returns the first event not done (end minus fewer than 16).
-inline int64_t splat_events(float* __restrict scratch, const float* qx, const float* qy, const float* z,
+inline int64_t splat_events(float* __restrict planes, const float* qx, const float* qy, const float* z,
                             const int32_t* plane, const uint8_t* alive, const Dims& d, int64_t r, float inv_base,
                             int32_t plane_stride, int64_t m, int64_t end) {
   const __m512 one = _mm512_set1_ps(1.0f), ref = _mm512_set1_ps(static_cast<float>(r));
@@ -149,7 +149,7 @@ inline int64_t splat_events(float* __restrict scratch, const float* qx, const fl
     const __m512 w00 = _mm512_maskz_mov_ps(keep, c.w00), w10 = _mm512_maskz_mov_ps(keep, c.w10);
     const __m512 w01 = _mm512_maskz_mov_ps(keep, c.w01), w11 = _mm512_maskz_mov_ps(keep, c.w11);
     const __m512i po = _mm512_mullo_epi32(_mm512_loadu_si512(plane + m), ps);
-    add_cell_rows(scratch, corner_offsets(c, po, d), rs, w00, _mm512_mul_ps(w00, tw), w10, _mm512_mul_ps(w10, tw), w01,
+    add_cell_rows(planes, corner_offsets(c, po, d), rs, w00, _mm512_mul_ps(w00, tw), w10, _mm512_mul_ps(w10, tw), w01,
                   _mm512_mul_ps(w01, tw), w11, _mm512_mul_ps(w11, tw));
   }
   return m;
@@ -269,7 +269,7 @@ EVDEPTH_SIMD_INLINE __m256 select(__m256 keep, __m256 value) { return _mm256_and
 
 // The splat of the sorted events [m, end) at reference r, 8 at a time (see splat_reference in cm_cpu.cpp);
 // returns the first event not done (end minus fewer than 8).
-inline int64_t splat_events(float* __restrict scratch, const float* qx, const float* qy, const float* z,
+inline int64_t splat_events(float* __restrict planes, const float* qx, const float* qy, const float* z,
                             const int32_t* plane, const uint8_t* alive, const Dims& d, int64_t r, float inv_base,
                             int32_t plane_stride, int64_t m, int64_t end) {
   const __m256 one = _mm256_set1_ps(1.0f), ref = _mm256_set1_ps(static_cast<float>(r));
@@ -286,7 +286,7 @@ inline int64_t splat_events(float* __restrict scratch, const float* qx, const fl
     const __m256 w00 = select(keep, c.w00), w10 = select(keep, c.w10);
     const __m256 w01 = select(keep, c.w01), w11 = select(keep, c.w11);
     const __m256i po = _mm256_mullo_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(plane + m)), ps);
-    add_cell_rows(scratch, corner_offsets(c, po, d), rs, w00, _mm256_mul_ps(w00, tw), w10, _mm256_mul_ps(w10, tw), w01,
+    add_cell_rows(planes, corner_offsets(c, po, d), rs, w00, _mm256_mul_ps(w00, tw), w10, _mm256_mul_ps(w10, tw), w01,
                   _mm256_mul_ps(w01, tw), w11, _mm256_mul_ps(w11, tw));
   }
   return m;

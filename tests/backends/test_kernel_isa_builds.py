@@ -19,7 +19,7 @@ import torch
 from evdepth.backends.kernel import KernelToolchainMissing, loader
 
 # Forward and backward of the op with seeded gradients, planar and interleaved per pixel (both motion models),
-# and the compiled CM loss on its images, on a float32 case with two windows, masked events, padding and bin
+# and the compiled CM loss on its images (per reference and its mean), on a float32 case with two windows, masked events, padding and bin
 # ranges that are not multiples of 8 or 16 events; saved with the build's ISA variant.
 _CASE = """
 import sys, torch
@@ -36,10 +36,14 @@ for linear in (False, True):
     state = (xy, z, b, p, w, flows, *ext.forward(xy, z, b, p, w, flows, 3, 64, linear)[2:], 3, 64, linear)
     key = "grad_linear" if linear else "grad"
     result[key] = ext.backward(*grads, *state)
-    result[key + "_interleaved"] = ext.backward_interleaved(torch.stack(grads, -1), *state)
-loss, count = ext.cm_loss_forward(iwe, iwt, 1e-9)
+    pairs = torch.stack(grads, -1)
+    result[key + "_interleaved"] = ext.backward(pairs[..., 0], pairs[..., 1], *state)
+loss, count = ext.cm_loss_forward(iwe, iwt, 1e-9, False)
 loss_grads = ext.cm_loss_backward(torch.rand(loss.shape, generator=g), iwe, iwt, count, 1e-9)
+mean = ext.cm_loss_forward(iwe, iwt, 1e-9, True)[0]
+mean_grads = ext.cm_loss_backward(torch.rand((), generator=g), iwe, iwt, count, 1e-9)
 result.update(loss=loss, loss_grad_iwe=loss_grads[..., 0], loss_grad_iwt=loss_grads[..., 1], isa=ext.isa())
+result.update(mean=mean, mean_grads=mean_grads)
 torch.save(result, sys.argv[1])
 """
 

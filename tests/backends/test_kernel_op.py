@@ -156,9 +156,10 @@ def test_opcheck(kernel):
             torch.ops.evdepth.warp_splat_backward.default,
             (*grads, xy, z, bin, p, batch, fixed, *state, 2, 64, linear),
         )
+        pairs = torch.stack(grads, -1)  # the interleaved layout of the compiled loss's gradients
         torch.library.opcheck(
-            torch.ops.evdepth.warp_splat_backward_interleaved.default,
-            (torch.stack(grads, -1), xy, z, bin, p, batch, fixed, *state, 2, 64, linear),
+            torch.ops.evdepth.warp_splat_backward.default,
+            (pairs[..., 0], pairs[..., 1], xy, z, bin, p, batch, fixed, *state, 2, 64, linear),
         )
 
 
@@ -354,45 +355,125 @@ def test_compiled_cm_loss_matches_the_shared_loss(kernel, dtype, rtol):
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_the_compiled_loss_gradients_reach_the_op_interleaved(kernel, monkeypatch, dtype):
-    """In a real autograd step with the kernel backend's own loss, the op's backward reads the loss's two
-    gradients in place, interleaved per pixel (warp_splat_backward_interleaved on the very tensor the loss's
-    backward wrote: no copy), and d loss / d flows is bit for bit the one from the shared loss's planar
-    gradients (which take warp_splat_backward)."""
-    calls: dict[str, list[torch.Tensor]] = {"loss": [], "interleaved": [], "planar": []}
+def test_images_and_gradients_stay_interleaved_from_op_to_loss_and_back(kernel, monkeypatch, dtype):
+    """In a real autograd step with the kernel backend's own loss, the op's images are the two halves of one
+    interleaved tensor, the loss reads them so, and the op's backward reads the loss's two gradients in
+    place, interleaved per pixel (the very tensor the loss's backward wrote: no copy); d loss / d flows is
+    bit for bit the one from the shared loss's planar gradients."""
+    calls: dict[str, list] = {"loss": [], "backward": []}
 
     def spy(name, attribute):
-        op = getattr(kernel_ops, attribute)
+        function = getattr(kernel_ops, attribute)
 
         def call(*args):
-            result = op(*args)
-            calls[name].append(result if name == "loss" else args[0])
+            result = function(*args)
+            calls[name].append(result if name == "loss" else args[:2])
             return result
 
         monkeypatch.setattr(kernel_ops, attribute, call)
 
-    spy("loss", "cm_loss_backward")
-    spy("interleaved", "warp_splat_backward_interleaved")
-    spy("planar", "warp_splat_backward")
+    spy("loss", "_loss_backward")
+    spy("backward", "_backward")
     inputs = synthetic_cm_inputs(300, batch_size=2, num_bins=4, height=24, width=30, dtype=dtype)
     xy, z, bin, p, batch, flows = [t.detach() for t in inputs.args()]
     grads = []
     for loss_backend in (kernel, None):
         leaf = flows.clone().requires_grad_(True)
         iwe, iwt = kernel.warp_splat(xy, z, bin, p, batch, leaf, inputs.base)
+        assert kernel_ops._is_interleaved_pair(iwe, iwt)
         cm_loss(iwe, iwt, backend=loss_backend).backward()
         grads.append(leaf.grad)
-    assert [len(calls[k]) for k in ("loss", "interleaved", "planar")] == [1, 1, 1]
-    assert calls["interleaved"][0].data_ptr() == calls["loss"][0].data_ptr()
+    assert len(calls["loss"]) == 1 and len(calls["backward"]) == 2
+    (own_iwe, own_iwt), (shared_iwe, shared_iwt) = calls["backward"]
+    assert kernel_ops._is_interleaved_pair(own_iwe, own_iwt)
+    assert own_iwe.data_ptr() == calls["loss"][0].data_ptr()
+    assert not kernel_ops._is_interleaved_pair(shared_iwe, shared_iwt)
     assert grads[0].abs().sum() > 0 and torch.equal(grads[0], grads[1])
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_compiled_loss_reads_planar_and_interleaved_images_alike(kernel, dtype):
+    """The compiled loss and its gradients are the same bit for bit from the op's interleaved images and from
+    planar copies of them; a pair in neither layout is copied into the planar one."""
+    inputs = synthetic_cm_inputs(300, batch_size=2, num_bins=3, height=20, width=26, dtype=dtype)
+    iwe, iwt = kernel.warp_splat(*[t.detach() for t in inputs.args()], inputs.base)
+    layouts = {
+        "interleaved": (iwe, iwt),
+        "planar": (iwe.contiguous(), iwt.contiguous()),
+        "transposed": (iwe.transpose(3, 4).contiguous().transpose(3, 4), iwt),
+    }
+    results = {}
+    for name, (e, t) in layouts.items():
+        leaves = [e.detach().requires_grad_(True), t.detach().requires_grad_(True)]
+        if name != "transposed":  # detach keeps the strides, and so the layout
+            assert kernel_ops._is_interleaved_pair(*leaves) == (name == "interleaved")
+        loss = kernel_ops.cm_loss(*leaves, 1e-9)[0]
+        (loss * torch.arange(1.0, loss.numel() + 1, dtype=dtype).reshape(loss.shape)).sum().backward()
+        results[name] = (loss.detach(), leaves[0].grad, leaves[1].grad)
+    for name in ("planar", "transposed"):
+        for a, b in zip(results["interleaved"], results[name], strict=True):
+            assert torch.equal(a, b)
+
+
+def _op_step(warp_splat, cm_loss_op, flows, args, linear):
+    """Images, loss and d loss / d flows of one step through the given entry points of the op and loss."""
+    leaf = flows.clone().requires_grad_(True)
+    iwe, iwt, *_ = warp_splat(*args, leaf, 2, 64, linear)
+    loss = cm_loss_op(iwe, iwt, 1e-9, True)[0]
+    loss.backward()
+    return iwe.detach(), iwt.detach(), loss.detach(), leaf.grad
+
+
+@pytest.mark.parametrize("linear", [False, True])
+def test_eager_functions_and_custom_ops_agree_bit_for_bit(kernel, linear):
+    """The eager entry points (autograd Functions calling the extension) and the registered custom ops
+    (what torch.compile traces) give the same images, loss and flow gradient, bit for bit."""
+    xy, z, bin, p, batch, flows = dense_case(seed=5, per_bin=40, dtype=torch.float32)
+    args = (xy, z, bin, p, batch)
+    eager = _op_step(kernel_ops.warp_splat, kernel_ops.cm_loss, flows, args, linear)
+    registered = _op_step(torch.ops.evdepth.warp_splat, torch.ops.evdepth.cm_loss, flows, args, linear)
+    assert eager[3].abs().sum() > 0
+    for a, b in zip(eager, registered, strict=True):
+        assert torch.equal(a, b)
+
+
+# The validation's host-side checks (the compiled value check, the loader's file checks) break the graph.
+@pytest.mark.filterwarnings("ignore:Dynamo does not know how to trace", "ignore:Dynamo detected a call to a")
+def test_torch_compile_traces_the_custom_ops(kernel):
+    """Under torch.compile the backend's warp_splat and its own loss run through the registered custom ops
+    (traced with their fake kernels) and give the eager step's loss and flow gradient."""
+    traced: list[str] = []
+
+    def recording_backend(graph: torch.fx.GraphModule, example_inputs):
+        traced.extend(str(node.target) for node in graph.graph.nodes if node.op == "call_function")
+        return torch._dynamo.lookup_backend("aot_eager")(graph, example_inputs)
+
+    inputs = synthetic_cm_inputs(50, batch_size=1, num_bins=3, height=12, width=14)
+    xy, z, bin, p, batch, flows = [t.detach() for t in inputs.args()]
+
+    def step(f: torch.Tensor) -> torch.Tensor:
+        iwe, iwt = kernel.warp_splat(xy, z, bin, p, batch, f, inputs.base)
+        return cm_loss(iwe, iwt, backend=kernel)
+
+    results = []
+    for fn in (step, torch.compile(step, backend=recording_backend)):
+        leaf = flows.clone().requires_grad_(True)
+        loss = fn(leaf)
+        loss.backward()
+        results.append((loss.detach(), leaf.grad))
+    (eager_loss, eager_grad), (compiled_loss, compiled_grad) = results
+    assert "evdepth.warp_splat" in " ".join(traced) and "evdepth.cm_loss" in " ".join(traced)
+    assert eager_grad.abs().sum() > 0
+    assert torch.equal(compiled_loss, eager_loss) and torch.equal(compiled_grad, eager_grad)
 
 
 def test_compiled_cm_loss_gradcheck_and_opcheck(kernel):
     iwe, iwt = random_images(3, (2, 2, 3, 5, 7), torch.float64)
     shifted = [(iwe + 0.5).requires_grad_(True), iwt.clone().requires_grad_(True)]  # away from the kinks
-    assert torch.autograd.gradcheck(lambda e, t: kernel_ops.cm_loss(e, t, 1e-9)[0], shifted)
-    result = torch.library.opcheck(kernel_ops.cm_loss, (iwe.float(), iwt.float(), 1e-9))
-    assert set(result.values()) == {"SUCCESS"}
+    for mean in (False, True):
+        assert torch.autograd.gradcheck(lambda e, t, m=mean: kernel_ops.cm_loss(e, t, 1e-9, m)[0], shifted)
+        args = (iwe.float(), iwt.float(), 1e-9, mean)
+        assert set(torch.library.opcheck(torch.ops.evdepth.cm_loss.default, args).values()) == {"SUCCESS"}
 
 
 def test_compiled_cm_loss_of_empty_images_is_zero(kernel):

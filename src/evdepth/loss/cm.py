@@ -71,19 +71,27 @@ def cm_loss_per_reference(
     order). ``backend``, the backend that made the images, may compute it itself (``CMBackend.own_cm_loss``:
     the kernel backend's compiled loss on CPU, equal up to the summation order); None: the shared loss.
     """
-    _check_images(iwe, iwt)
-    if backend is not None:
-        own = backend.own_cm_loss(iwe, iwt, eps)
-        if own is not None:
-            return own
-    return _SquaredAverageTimestamps.apply(iwe, iwt, eps)
+    return _loss(iwe, iwt, eps, backend, mean=False)
 
 
 def cm_loss(
     iwe: torch.Tensor, iwt: torch.Tensor, eps: float = DEFAULT_EPS, backend: CMBackend | None = None
 ) -> torch.Tensor:
-    """The CM loss, a scalar: the mean of :func:`cm_loss_per_reference` over windows b and references r."""
-    return cm_loss_per_reference(iwe, iwt, eps, backend).mean()
+    """The CM loss, a scalar: the mean of :func:`cm_loss_per_reference` over windows b and references r
+    (``backend``: as there; its own loss may take the mean in the same op)."""
+    return _loss(iwe, iwt, eps, backend, mean=True)
+
+
+def _loss(
+    iwe: torch.Tensor, iwt: torch.Tensor, eps: float, backend: CMBackend | None, mean: bool
+) -> torch.Tensor:
+    """The backend's own loss where it has one for these images, else the shared one; its mean if ``mean``."""
+    _check_images(iwe, iwt)
+    own = None if backend is None else backend.own_cm_loss(iwe, iwt, eps, mean)
+    if own is not None:
+        return own
+    per_reference = _SquaredAverageTimestamps.apply(iwe, iwt, eps)
+    return per_reference.mean() if mean else per_reference
 
 
 def rsat(
