@@ -142,15 +142,17 @@ inline at::Tensor cm_loss_backward(const at::Tensor& grad, const at::Tensor& iwe
   TORCH_CHECK((grad.dim() == 0 || grad.sizes() == at::IntArrayRef({B, R})) && grad.scalar_type() == iwe.scalar_type() &&
                   grad.device().is_cpu(),
               "evdepth::cm_loss_backward: grad must be a CPU (B, T+1) or 0-dim tensor of the images' dtype");
-  // The mean's share, as autograd's mean backward computes it (grad / numel, expanded).
-  const at::Tensor per_reference =
-      grad.dim() == 0 ? (grad / (B * R)).expand({B, R}).contiguous() : grad.contiguous();
+  const at::Tensor g = grad.contiguous();
   auto pairs = at::empty({B, 2, R, iwe.size(3), iwe.size(4), 2}, iwe.options());
   AT_DISPATCH_FLOATING_TYPES(iwe.scalar_type(), "evdepth_cm_loss_backward_cpu", [&] {
     using S = scalar_t;
+    // The mean's share per reference as autograd's mean backward computes it (grad / numel, in S), in a
+    // buffer rather than three small tensor ops.
+    std::vector<S> share;
+    if (grad.dim() == 0) share.assign(static_cast<size_t>(B * R), g.data_ptr<S>()[0] / S(B * R));
+    const S* per_reference = grad.dim() == 0 ? share.data() : g.data_ptr<S>();
     const auto run = layout == 2 ? loss_backward<2, S> : loss_backward<1, S>;
-    run(per_reference.data_ptr<S>(), iwe.data_ptr<S>(), iwt.data_ptr<S>(), count.data_ptr<S>(), B, R, P, S(eps),
-        pairs.data_ptr<S>());
+    run(per_reference, iwe.data_ptr<S>(), iwt.data_ptr<S>(), count.data_ptr<S>(), B, R, P, S(eps), pairs.data_ptr<S>());
   });
   return pairs;
 }

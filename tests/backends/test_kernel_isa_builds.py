@@ -19,8 +19,9 @@ import torch
 from evdepth.backends.kernel import KernelToolchainMissing, loader
 
 # Forward and backward of the op with seeded gradients, planar and interleaved per pixel (both motion models),
-# and the compiled CM loss on its images (per reference and its mean), on a float32 case with two windows, masked events, padding and bin
-# ranges that are not multiples of 8 or 16 events; saved with the build's ISA variant.
+# and the compiled CM loss on its images (per reference and its mean), on a float32 case with two windows,
+# masked events, padding and bin ranges that are not multiples of 8 or 16 events; saved with the build's ISA
+# variant.
 _CASE = """
 import sys, torch
 from evdepth.backends.kernel import cpu_extension
