@@ -1,8 +1,9 @@
 // C++ CPU driver of the CM warp-and-splat op; the per-event arithmetic is in cm_event.h.
 //
 // The forward first sorts the events that start inside the image by (bin, band of image rows), a stable
-// counting sort in O(N), and returns that order (the `order` output: N sorted event indices, then the T + 1
-// bin offsets) for the backward, which only gathers the per-event arrays again. In that order the events
+// counting sort in O(N) whose placement also writes the compact per-event arrays, and returns that order (the
+// `order` output: N sorted event indices, then the T + 1 bin offsets) for the backward, which only gathers the
+// per-event arrays again. In that order the events
 // taking part in a warp step, a reference or a flow map form one contiguous range per bin, so every loop below
 // is branch-free over a range, reads compact per-event arrays (x, y, z, plane = batch * 2 + polarity: 16 bytes
 // an event) and is vectorised: the warp and adjoint loops by the compiler (gathers for the flow and gradient
@@ -18,14 +19,15 @@
 // It is the op's own state for its backward, not a table by event.
 //
 // Work is split so that every output element is accumulated by exactly one task, in sorted event order:
-//   forward  1. warp    — parallel over sorted event ranges; a range is stepped map by map (all its events
-//                         through map j before map j + 1, so the map stays in cache), writing the position
-//                         rows and the mask;
+//   forward  1. warp    — parallel over sorted event ranges; a range is stepped strip by strip of image rows
+//                         (kStripRows), and within a strip map by map (all its events through map j before
+//                         map j + 1), writing the position rows and the mask;
 //            2. splat   — parallel over references r; each task splats every contributing live event into
 //                         the planes of reference r of the images, interleaved [b][c][r][y][x][iwe, iwt] (a
 //                         cell row is one 16-byte read-modify-write); iwe and iwt are the two halves;
-//   backward 1. adjoint — parallel over sorted event ranges; a range is reversed reference by reference,
-//                         writing each event's flow gradient per warp step, G[j][m] (2 scalars); it reads
+//   backward 1. adjoint — parallel over sorted event ranges; a range is reversed strip by strip, and within
+//                         a strip reference by reference, writing each event's flow gradient per warp step,
+//                         G[j][m] (2 scalars); it reads
 //                         d loss / d iwe and d loss / d iwt planar or interleaved per pixel (AdjointInputs);
 //            2. scatter — parallel over flow maps j; each task spreads G[j][m] of every live event over the
 //                         four cells of an interleaved [y][x][u, v] map, then copies it to the public layout.
@@ -174,9 +176,15 @@ struct SortedEvents {
   const int32_t* order = nullptr;  // N: original index of sorted event m; from M on, the unselected ones
   Buffer<S> x, y, z;               // M
   Buffer<int32_t> plane;           // M: batch * 2 + c (c = 0 for p < 0, 1 for p > 0)
+  // Strips of image rows (kStripRows each, by the row an event starts in): within bin i, the events of strip k
+  // are strip_begin[i * (strips + 1) + k] .. strip_begin[i * (strips + 1) + k + 1] - 1 (find_strips).
+  int64_t strips = 0;
+  std::vector<int64_t> strip_begin;
 
   int64_t first_of_bins(int64_t lo) const { return begin[static_cast<size_t>(lo)]; }
   int64_t end_of_bins(int64_t hi) const { return begin[static_cast<size_t>(hi + 1)]; }
+  int64_t bins() const { return static_cast<int64_t>(begin.size()) - 1; }
+  int64_t first_of_strip(int64_t i, int64_t k) const { return strip_begin[static_cast<size_t>(i * (strips + 1) + k)]; }
 };
 
 // The selection of the sort: events that start inside the image (the others contribute nothing).
@@ -195,37 +203,101 @@ constexpr int64_t kSortBandRows = 4;
 // Most chunks of the parallel counting sort (each has a histogram of T * bands counters).
 constexpr int64_t kMaxSortChunks = 64;
 
-// The compact per-event arrays of s (whose order and offsets are set), written in sorted order (sequential
-// writes; gathered reads). CHECKED: also the memory-safety check of an order that did not come from this
+// Rows per strip (a multiple of kSortBandRows) of the warp's and the adjoint's strip-major order: a task runs
+// all its passes (maps, references) over the events that start in one strip of image rows before the next
+// strip, bin by bin within a pass. A pass then touches one band of rows of its image (a few tens of KB, not a
+// whole plane once per bin), and the strip's per-event arrays stay in cache from one pass to the next (16 rows
+// of 128 columns at 10k events per bin: about 6k events and 250 KB a task per pass; NOTES.md, step 38). Every
+// event is still computed alone, so the order changes no value.
+constexpr int64_t kStripRows = 4 * kSortBandRows;
+
+// The row band of an event at (x, y): its bilinear cell's top row / kSortBandRows (the sort's secondary key).
+template <typename S>
+int64_t band_of(S x, S y, const Dims& d) {
+  return evdepth::cell_of(x, y, d).y0 / kSortBandRows;
+}
+
+// Sets s.strips and s.strip_begin from the sorted events (bins set; within a bin, sorted by band): a binary
+// search per (bin, strip) boundary.
+template <typename S>
+void find_strips(SortedEvents<S>& s, const Dims& d) {
+  const int64_t bands = (d.H - 2) / kSortBandRows + 1, bands_per_strip = kStripRows / kSortBandRows;
+  s.strips = (bands + bands_per_strip - 1) / bands_per_strip;
+  s.strip_begin.resize(static_cast<size_t>(d.T * (s.strips + 1)));
+  const S* x = s.x.get();
+  const S* y = s.y.get();
+  for (int64_t i = 0; i < d.T; ++i) {
+    int64_t* first = s.strip_begin.data() + i * (s.strips + 1);
+    int64_t lo = s.first_of_bins(i);
+    const int64_t hi = s.end_of_bins(i);
+    for (int64_t k = 0; k < s.strips; ++k) {
+      // The first event of the bin at or after lo whose strip is >= k.
+      int64_t a = lo, b = hi;
+      while (a < b) {
+        const int64_t mid = a + (b - a) / 2;
+        if (band_of(x[mid], y[mid], d) >= k * bands_per_strip) {
+          b = mid;
+        } else {
+          a = mid + 1;
+        }
+      }
+      first[k] = lo = a;
+    }
+    first[s.strips] = hi;
+  }
+}
+
+// Compact per-event arrays (x, y, z, plane) of the sorted events, written where the events are placed.
+template <typename S>
+struct EventWriter {
+  const S* xy;
+  const S* z;
+  const S* p;
+  const int64_t* batch;
+  S* __restrict x;
+  S* __restrict y;
+  S* __restrict zs;
+  int32_t* __restrict plane;
+
+  EventWriter(SortedEvents<S>& s, const at::Tensor& xy_, const at::Tensor& z_, const at::Tensor& p_,
+              const at::Tensor& batch_)
+      : xy(xy_.data_ptr<S>()), z(z_.data_ptr<S>()), p(p_.data_ptr<S>()), batch(batch_.data_ptr<int64_t>()) {
+    s.x = buffer<S>(s.count);
+    s.y = buffer<S>(s.count);
+    s.z = buffer<S>(s.count);
+    s.plane = buffer<int32_t>(s.count);
+    x = s.x.get();
+    y = s.y.get();
+    zs = s.z.get();
+    plane = s.plane.get();
+  }
+  // Sorted event m is input event e.
+  void store(int64_t m, int64_t e) const {
+    x[m] = xy[2 * e];
+    y[m] = xy[2 * e + 1];
+    zs[m] = z[e];
+    plane[m] = static_cast<int32_t>(batch[e] * 2 + (p[e] > S(0) ? 1 : 0));
+  }
+};
+
+// The backward's compact per-event arrays of s (whose order and offsets are set), written in sorted order
+// (sequential writes; gathered reads), with the memory-safety check of an order that did not come from this
 // call's sort (each index in [0, N), each batch in [0, B)).
-template <bool CHECKED, typename S>
+template <typename S>
 void gather_events(SortedEvents<S>& s, const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p,
                    const at::Tensor& batch, int64_t B, int64_t grain) {
   const int64_t n = xy.size(0);
-  const S* xy_p = xy.data_ptr<S>();
-  const S* z_p = z.data_ptr<S>();
-  const S* p_p = p.data_ptr<S>();
   const int64_t* batch_p = batch.data_ptr<int64_t>();
-  s.x = buffer<S>(s.count);
-  s.y = buffer<S>(s.count);
-  s.z = buffer<S>(s.count);
-  s.plane = buffer<int32_t>(s.count);
+  const EventWriter<S> events(s, xy, z, p, batch);
   std::atomic<bool> ok{true};
   at::parallel_for(0, s.count, grain, [&](int64_t m0, int64_t m1) {
-    S* __restrict x = s.x.get();
-    S* __restrict y = s.y.get();
-    S* __restrict zs = s.z.get();
-    int32_t* __restrict plane = s.plane.get();
     for (int64_t m = m0; m < m1; ++m) {
       const int64_t e = s.order[m];
-      if (CHECKED && !(e >= 0 && e < n && batch_p[e] >= 0 && batch_p[e] < B)) {
+      if (!(e >= 0 && e < n && batch_p[e] >= 0 && batch_p[e] < B)) {
         ok = false;
         return;
       }
-      x[m] = xy_p[2 * e];
-      y[m] = xy_p[2 * e + 1];
-      zs[m] = z_p[e];
-      plane[m] = static_cast<int32_t>(batch_p[e] * 2 + (p_p[e] > S(0) ? 1 : 0));
+      events.store(m, e);
     }
   });
   TORCH_CHECK(ok, "evdepth::warp_splat_backward: `order` is not the forward's order of these events");
@@ -246,8 +318,7 @@ SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at:
   const int64_t bands = (d.H - 2) / kSortBandRows + 1, buckets = T * bands;  // bucket `buckets`: unselected
   auto bucket_of = [&](int64_t e) {
     if (!selected(e)) return buckets;
-    const evdepth::Cell<S> c = evdepth::cell_of(xy_p[2 * e], xy_p[2 * e + 1], d);
-    return bin_p[e] * bands + c.y0 / kSortBandRows;
+    return bin_p[e] * bands + band_of(xy_p[2 * e], xy_p[2 * e + 1], d);
   };
   // A parallel stable counting sort over chunks of at least `grain` events, at most kMaxSortChunks of them (the
   // result does not depend on the chunking): 1. keys and per-chunk histograms, 2. each (bucket, chunk) pair's
@@ -293,13 +364,20 @@ SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at:
   s.count = s.begin[static_cast<size_t>(T)];
   for (int64_t i = 0; i <= T; ++i) order[n + i] = static_cast<int32_t>(s.begin[static_cast<size_t>(i)]);
   s.order = order;
+  // Placement, which also writes the selected events' compact arrays (sequential reads, scattered writes).
+  const EventWriter<S> events(s, xy, z, p, batch);
   at::parallel_for(0, chunks, 1, [&](int64_t c0, int64_t c1) {
     for (int64_t c = c0; c < c1; ++c) {
       int64_t* next = slot.data() + c * K;
-      for (int64_t e = c * grain; e < std::min(n, (c + 1) * grain); ++e) order[next[key[e]]++] = static_cast<int32_t>(e);
+      for (int64_t e = c * grain; e < std::min(n, (c + 1) * grain); ++e) {
+        const int32_t k = key[e];
+        const int64_t m = next[k]++;
+        order[m] = static_cast<int32_t>(e);
+        if (k < buckets) events.store(m, e);
+      }
     }
   });
-  gather_events<false>(s, xy, z, p, batch, B, grain);
+  find_strips(s, d);
   return s;
 }
 
@@ -322,7 +400,8 @@ SortedEvents<S> saved_order(const at::Tensor& order, const at::Tensor& xy, const
     s.begin[static_cast<size_t>(i)] = b;
   }
   s.count = s.begin[static_cast<size_t>(T)];
-  gather_events<true>(s, xy, z, p, batch, B, grain);
+  gather_events(s, xy, z, p, batch, B, grain);
+  find_strips(s, d);
   return s;
 }
 
@@ -334,6 +413,18 @@ void for_bins(const SortedEvents<S>& ev, int64_t T, int64_t lo, int64_t hi, int6
   hi = std::min<int64_t>(hi, T - 1);
   for (int64_t i = lo; i <= hi; ++i) {
     const int64_t a = std::max(m0, ev.first_of_bins(i)), b = std::min(m1, ev.end_of_bins(i));
+    if (a < b) f(i, a, b);
+  }
+}
+
+// Calls f(i, a, b) for every bin i in [lo, hi] (clipped to [0, T - 1]) with its sorted events [a, b) of strip
+// k that lie in [m0, m1), skipping empty ones (kStripRows).
+template <typename S, typename F>
+void for_strip(const SortedEvents<S>& ev, int64_t k, int64_t lo, int64_t hi, int64_t m0, int64_t m1, const F& f) {
+  lo = std::max<int64_t>(lo, 0);
+  hi = std::min<int64_t>(hi, ev.bins() - 1);
+  for (int64_t i = lo; i <= hi; ++i) {
+    const int64_t a = std::max(m0, ev.first_of_strip(i, k)), b = std::min(m1, ev.first_of_strip(i, k + 1));
     if (a < b) f(i, a, b);
   }
 }
@@ -421,26 +512,30 @@ void warp_range(const SortedEvents<S>& ev, const S* flow, const Dims& d, bool li
   const S* x = ev.x.get();
   const S* y = ev.y.get();
   const int32_t* plane = ev.plane.get();
-  for (int64_t j = 0; j < T; ++j) {  // forward chain: step j takes reference j (or the event) to j + 1
-    const S* map = flow + j * me;
-    S* ox = px + (j + 1) * PS;
-    S* oy = py + (j + 1) * PS;
-    const int64_t a = std::max(m0, ev.first_of_bins(j)), b = std::min(m1, ev.end_of_bins(j));
-    if (a < b) {  // events of bin j start: fractional step from the event
-      warp_steps<true>(map, bs, plane, d, x, y, z, S(j + 1), ox, oy, alive, a, b);
+  for (int64_t k = 0; k < ev.strips; ++k) {  // strip by strip (kStripRows)
+    for (int64_t j = 0; j < T; ++j) {  // forward chain: step j takes reference j (or the event) to j + 1
+      const S* map = flow + j * me;
+      S* ox = px + (j + 1) * PS;
+      S* oy = py + (j + 1) * PS;
+      for_strip(ev, k, 0, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+        if (i == j) {  // events of bin j start: fractional step from the event
+          warp_steps<true>(map, bs, plane, d, x, y, z, S(j + 1), ox, oy, alive, a, b);
+        } else {  // events of earlier bins continue from reference j
+          warp_steps<false>(map, bs, plane, d, px + j * PS, py + j * PS, z, S(1), ox, oy, alive, a, b);
+        }
+      });
     }
-    const int64_t c = std::min(m1, ev.first_of_bins(j));  // events of earlier bins continue from reference j
-    if (m0 < c) warp_steps<false>(map, bs, plane, d, px + j * PS, py + j * PS, z, S(1), ox, oy, alive, m0, c);
-  }
-  for (int64_t j = T - 1; j >= 0; --j) {  // backward chain: step j takes reference j + 1 (or the event) to j
-    const S* map = flow + j * me;
-    S* ox = px + j * PS;
-    S* oy = py + j * PS;
-    const int64_t a = std::max(m0, ev.first_of_bins(j)), b = std::min(m1, ev.end_of_bins(j));
-    if (a < b) warp_steps<true>(map, bs, plane, d, x, y, z, S(j), ox, oy, alive, a, b);
-    const int64_t c = std::max(m0, ev.end_of_bins(j));  // events of later bins continue from reference j + 1
-    if (c < m1) {
-      warp_steps<false>(map, bs, plane, d, px + (j + 1) * PS, py + (j + 1) * PS, z, S(-1), ox, oy, alive, c, m1);
+    for (int64_t j = T - 1; j >= 0; --j) {  // backward chain: step j takes reference j + 1 (or the event) to j
+      const S* map = flow + j * me;
+      S* ox = px + j * PS;
+      S* oy = py + j * PS;
+      for_strip(ev, k, j, T - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+        if (i == j) {
+          warp_steps<true>(map, bs, plane, d, x, y, z, S(j), ox, oy, alive, a, b);
+        } else {  // events of later bins continue from reference j + 1
+          warp_steps<false>(map, bs, plane, d, px + (j + 1) * PS, py + (j + 1) * PS, z, S(-1), ox, oy, alive, a, b);
+        }
+      });
     }
   }
 }
@@ -623,34 +718,42 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
     });
     return;
   }
-  // Forward chain, reversed: reference r (bins i with i < r <= i + base) receives its splat gradient, then
-  // step j = r - 1 is undone.
-  for (int64_t r = T; r >= 1; --r) {
-    const int64_t j = r - 1;
-    S* g_u = gu + j * M;
-    S* g_v = gv + j * M;
-    for_bins(ev, T, r - d.base, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
-      if (i == j) {
-        adjoint_steps<true, false, GS>(in, r, j, ev.x.get(), ev.y.get(), S(j + 1), ax, ay, g_u, g_v, a, b);
-      } else {
-        adjoint_steps<false, false, GS>(in, r, j, in.px + j * PS, in.py + j * PS, S(1), ax, ay, g_u, g_v, a, b);
-      }
+  const auto zero_adjoint = [&](int64_t k) {
+    for_strip(ev, k, 0, T - 1, m0, m1, [&](int64_t, int64_t a, int64_t b) {
+      std::fill(ax + a, ax + b, S(0));
+      std::fill(ay + a, ay + b, S(0));
     });
-  }
-  std::fill(adjoint.begin(), adjoint.end(), S(0));
-  // Backward chain, reversed: reference r (bins i with r <= i < r + base) receives its splat gradient, then
-  // step r is undone; step i adds to the forward chain's share in G.
-  for (int64_t r = 0; r < T; ++r) {
-    S* g_u = gu + r * M;
-    S* g_v = gv + r * M;
-    for_bins(ev, T, r, r + d.base - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
-      if (i == r) {
-        adjoint_steps<true, true, GS>(in, r, r, ev.x.get(), ev.y.get(), S(r), ax, ay, g_u, g_v, a, b);
-      } else {
-        adjoint_steps<false, false, GS>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS, S(-1), ax, ay, g_u, g_v,
-                                        a, b);
-      }
-    });
+  };
+  for (int64_t k = 0; k < ev.strips; ++k) {  // strip by strip (kStripRows)
+    // Forward chain, reversed: reference r (bins i with i < r <= i + base) receives its splat gradient, then
+    // step j = r - 1 is undone.
+    for (int64_t r = T; r >= 1; --r) {
+      const int64_t j = r - 1;
+      S* g_u = gu + j * M;
+      S* g_v = gv + j * M;
+      for_strip(ev, k, r - d.base, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+        if (i == j) {
+          adjoint_steps<true, false, GS>(in, r, j, ev.x.get(), ev.y.get(), S(j + 1), ax, ay, g_u, g_v, a, b);
+        } else {
+          adjoint_steps<false, false, GS>(in, r, j, in.px + j * PS, in.py + j * PS, S(1), ax, ay, g_u, g_v, a, b);
+        }
+      });
+    }
+    zero_adjoint(k);
+    // Backward chain, reversed: reference r (bins i with r <= i < r + base) receives its splat gradient, then
+    // step r is undone; step i adds to the forward chain's share in G.
+    for (int64_t r = 0; r < T; ++r) {
+      S* g_u = gu + r * M;
+      S* g_v = gv + r * M;
+      for_strip(ev, k, r, r + d.base - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+        if (i == r) {
+          adjoint_steps<true, true, GS>(in, r, r, ev.x.get(), ev.y.get(), S(r), ax, ay, g_u, g_v, a, b);
+        } else {
+          adjoint_steps<false, false, GS>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS, S(-1), ax, ay, g_u,
+                                          g_v, a, b);
+        }
+      });
+    }
   }
 }
 
