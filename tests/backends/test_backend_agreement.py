@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from evdepth.backends.bilinear import inside
+from evdepth.bench.inputs import synthetic_cm_inputs
 from evdepth.loss import cm_loss
 
 # (seed, B, T, H, W, base, max events per (window, bin)); H != W everywhere, base below, at and above T.
@@ -69,3 +70,25 @@ def test_random_cases_exercise_masking_and_empty_groups(random_case, make_backen
             assert bool((~events.valid.any(dim=2)).any()), f"seed {seed}: no empty (window, bin) group"
         if batch_size >= 3:
             assert not bool(events.valid[2].any()), f"seed {seed}: window 2 is not empty"
+
+
+@pytest.mark.parametrize("motion", ["iterative", "linear"])
+@pytest.mark.parametrize("base", [2, 5])
+def test_kernel_agrees_with_batched_on_images_of_several_strips(make_backend, motion, base):
+    """The kernel's warp and adjoint take the events strip by strip of 16 image rows (docs/design.md §3.8): on
+    an image of five strips, with flows that carry events across strip boundaries, it agrees with the batched
+    backend in images, loss and flow gradient (float64)."""
+    inputs = synthetic_cm_inputs(
+        400, batch_size=2, num_bins=5, height=70, width=36, base=base, max_flow=4.0, dtype=torch.float64
+    )
+    xy, z, bin, p, batch, flows = [t.detach() for t in inputs.args()]
+    results = []
+    for name in ("batched", "kernel"):
+        leaf = flows.clone().requires_grad_(True)
+        iwe, iwt = make_backend(name, motion).warp_splat(xy, z, bin, p, batch, leaf, base)
+        loss = cm_loss(iwe, iwt)
+        loss.backward()
+        results.append((iwe.detach(), iwt.detach(), loss.detach(), leaf.grad))
+    assert results[0][3].abs().sum() > 0, "the case must have a flow gradient"
+    for expected, actual in zip(*results, strict=True):
+        assert relative_error(actual, expected) < TOLERANCE[torch.float64]
