@@ -183,7 +183,6 @@ struct SortedEvents {
 
   int64_t first_of_bins(int64_t lo) const { return begin[static_cast<size_t>(lo)]; }
   int64_t end_of_bins(int64_t hi) const { return begin[static_cast<size_t>(hi + 1)]; }
-  int64_t bins() const { return static_cast<int64_t>(begin.size()) - 1; }
   int64_t first_of_strip(int64_t i, int64_t k) const { return strip_begin[static_cast<size_t>(i * (strips + 1) + k)]; }
 };
 
@@ -406,25 +405,17 @@ SortedEvents<S> saved_order(const at::Tensor& order, const at::Tensor& xy, const
 }
 
 // Calls f(i, a, b) for every bin i in [lo, hi] (clipped to [0, T - 1]) with its sorted events [a, b) that lie
-// in [m0, m1), skipping empty ones.
+// in [m0, m1), skipping empty ones: all of the bin's events, or with strip >= 0 only those of that strip of
+// image rows (kStripRows).
 template <typename S, typename F>
-void for_bins(const SortedEvents<S>& ev, int64_t T, int64_t lo, int64_t hi, int64_t m0, int64_t m1, const F& f) {
+void for_bins(const SortedEvents<S>& ev, int64_t T, int64_t lo, int64_t hi, int64_t m0, int64_t m1, const F& f,
+              int64_t strip = -1) {
   lo = std::max<int64_t>(lo, 0);
   hi = std::min<int64_t>(hi, T - 1);
   for (int64_t i = lo; i <= hi; ++i) {
-    const int64_t a = std::max(m0, ev.first_of_bins(i)), b = std::min(m1, ev.end_of_bins(i));
-    if (a < b) f(i, a, b);
-  }
-}
-
-// Calls f(i, a, b) for every bin i in [lo, hi] (clipped to [0, T - 1]) with its sorted events [a, b) of strip
-// k that lie in [m0, m1), skipping empty ones (kStripRows).
-template <typename S, typename F>
-void for_strip(const SortedEvents<S>& ev, int64_t k, int64_t lo, int64_t hi, int64_t m0, int64_t m1, const F& f) {
-  lo = std::max<int64_t>(lo, 0);
-  hi = std::min<int64_t>(hi, ev.bins() - 1);
-  for (int64_t i = lo; i <= hi; ++i) {
-    const int64_t a = std::max(m0, ev.first_of_strip(i, k)), b = std::min(m1, ev.first_of_strip(i, k + 1));
+    const int64_t first = strip < 0 ? ev.first_of_bins(i) : ev.first_of_strip(i, strip);
+    const int64_t end = strip < 0 ? ev.end_of_bins(i) : ev.first_of_strip(i, strip + 1);
+    const int64_t a = std::max(m0, first), b = std::min(m1, end);
     if (a < b) f(i, a, b);
   }
 }
@@ -517,25 +508,25 @@ void warp_range(const SortedEvents<S>& ev, const S* flow, const Dims& d, bool li
       const S* map = flow + j * me;
       S* ox = px + (j + 1) * PS;
       S* oy = py + (j + 1) * PS;
-      for_strip(ev, k, 0, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+      for_bins(ev, T, 0, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
         if (i == j) {  // events of bin j start: fractional step from the event
           warp_steps<true>(map, bs, plane, d, x, y, z, S(j + 1), ox, oy, alive, a, b);
         } else {  // events of earlier bins continue from reference j
           warp_steps<false>(map, bs, plane, d, px + j * PS, py + j * PS, z, S(1), ox, oy, alive, a, b);
         }
-      });
+      }, k);
     }
     for (int64_t j = T - 1; j >= 0; --j) {  // backward chain: step j takes reference j + 1 (or the event) to j
       const S* map = flow + j * me;
       S* ox = px + j * PS;
       S* oy = py + j * PS;
-      for_strip(ev, k, j, T - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+      for_bins(ev, T, j, T - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
         if (i == j) {
           warp_steps<true>(map, bs, plane, d, x, y, z, S(j), ox, oy, alive, a, b);
         } else {  // events of later bins continue from reference j + 1
           warp_steps<false>(map, bs, plane, d, px + (j + 1) * PS, py + (j + 1) * PS, z, S(-1), ox, oy, alive, a, b);
         }
-      });
+      }, k);
     }
   }
 }
@@ -719,10 +710,10 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
     return;
   }
   const auto zero_adjoint = [&](int64_t k) {
-    for_strip(ev, k, 0, T - 1, m0, m1, [&](int64_t, int64_t a, int64_t b) {
+    for_bins(ev, T, 0, T - 1, m0, m1, [&](int64_t, int64_t a, int64_t b) {
       std::fill(ax + a, ax + b, S(0));
       std::fill(ay + a, ay + b, S(0));
-    });
+    }, k);
   };
   for (int64_t k = 0; k < ev.strips; ++k) {  // strip by strip (kStripRows)
     // Forward chain, reversed: reference r (bins i with i < r <= i + base) receives its splat gradient, then
@@ -731,13 +722,13 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
       const int64_t j = r - 1;
       S* g_u = gu + j * M;
       S* g_v = gv + j * M;
-      for_strip(ev, k, r - d.base, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+      for_bins(ev, T, r - d.base, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
         if (i == j) {
           adjoint_steps<true, false, GS>(in, r, j, ev.x.get(), ev.y.get(), S(j + 1), ax, ay, g_u, g_v, a, b);
         } else {
           adjoint_steps<false, false, GS>(in, r, j, in.px + j * PS, in.py + j * PS, S(1), ax, ay, g_u, g_v, a, b);
         }
-      });
+      }, k);
     }
     zero_adjoint(k);
     // Backward chain, reversed: reference r (bins i with r <= i < r + base) receives its splat gradient, then
@@ -745,14 +736,14 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
     for (int64_t r = 0; r < T; ++r) {
       S* g_u = gu + r * M;
       S* g_v = gv + r * M;
-      for_strip(ev, k, r, r + d.base - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
+      for_bins(ev, T, r, r + d.base - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
         if (i == r) {
           adjoint_steps<true, true, GS>(in, r, r, ev.x.get(), ev.y.get(), S(r), ax, ay, g_u, g_v, a, b);
         } else {
           adjoint_steps<false, false, GS>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS, S(-1), ax, ay, g_u,
                                           g_v, a, b);
         }
-      });
+      }, k);
     }
   }
 }
