@@ -17,7 +17,11 @@ channels-last weights), ``per_bin`` the reference (T single-bin forwards, NCHW),
 Rows (CSV): mode, backend, variant, batch, height, width, window, windows, threads, bins_per_s,
 windows_per_s, the per-window latency (median, p95) and the median of every phase [ms], the CPU model, the CPU
 ISA and the kernel's build (``kernel_isa``: avx512, avx2 or scalar); a stacked-bar figure of the phases next
-to the CSV (same stem, ``.png``).
+to the CSV (same stem, ``.png``). The compute bound (:mod:`evdepth.bench.roofline`): the network's FLOPs per
+window (``net_gflop_forward``, ``net_gflop_backward``), the rates they ran at (``forward_gflops``,
+``backward_gflops``: per phase time, so the backward's includes the CM op's and the losses' backward), the
+machine's float32 matmul rate timed between the windows (``matmul_gflops``), and ``bins_per_s_bound``: the
+bins/s if the network's forward and backward ran at that rate and nothing else took time.
 
     python jobs/bench_online.py                                     # kernel, 128x160 and 192x344, online
     python jobs/bench_online.py --backends kernel batched --offline-batch 4 --windows 50 --threads 2
@@ -37,6 +41,7 @@ from omegaconf import OmegaConf
 
 from evdepth.backends import get_backend
 from evdepth.bench.machine import cpu_isa, cpu_model, kernel_build_isa
+from evdepth.bench.roofline import MatmulRate, NetworkFlops, network_flops
 from evdepth.bench.table import write_table
 from evdepth.bench.timing import SplitTimer
 from evdepth.data.cache import ensure_dataset
@@ -105,6 +110,7 @@ class Contender:
             for _ in range(b * 3):
                 next(s)
         self.windows_done = 0
+        self.flops: NetworkFlops | None = None  # counted on the first window
 
     def step(self) -> tuple[float, float]:
         """Read one window per stream and run one learning step, timed phase by phase; returns its (CM,
@@ -129,6 +135,8 @@ class Contender:
             )
             if self.windows_done % 10 == 0:
                 self.net.reset()
+        if self.flops is None:
+            self.flops = network_flops(self.net, frames)
         losses = learning_step(self, frames, K, events)
         self.windows_done += 1
         return losses
@@ -158,8 +166,11 @@ def learning_step(
     return float(cm.detach()), float(geo.detach())
 
 
-def row_of(c: Contender, warmup: int, windows: int, height: int, width: int, machine: dict) -> dict:
+def row_of(
+    c: Contender, warmup: int, windows: int, height: int, width: int, machine: dict, matmul_gflops: float
+) -> dict:
     per_phase, total = c.timer.stats(skip=warmup), c.timer.total(skip=warmup)
+    gflop_forward, gflop_backward = c.flops.forward / 1e9, c.flops.backward / 1e9
     return {
         "mode": "online" if c.batch == 1 else "offline",
         "backend": c.backend_name,
@@ -175,6 +186,12 @@ def row_of(c: Contender, warmup: int, windows: int, height: int, width: int, mac
         "latency_ms_median": total.median_ms,
         "latency_ms_p95": total.percentile_ms(95),
         **{f"{phase}_ms_median": per_phase[phase].median_ms for phase in PHASES},
+        "net_gflop_forward": gflop_forward,
+        "net_gflop_backward": gflop_backward,
+        "forward_gflops": gflop_forward / (per_phase["forward"].median_ms / 1e3),
+        "backward_gflops": gflop_backward / (per_phase["backward"].median_ms / 1e3),
+        "matmul_gflops": matmul_gflops,
+        "bins_per_s_bound": c.window * c.batch / ((gflop_forward + gflop_backward) / matmul_gflops),
         **machine,
         "kernel_isa": kernel_build_isa("cpu") if c.backend_name == "kernel" else "",
     }
@@ -196,6 +213,16 @@ def plot(rows: list[dict], path: Path) -> Path:
             ax.bar(k, value, bottom=bottom, color=colour, label=phase if k == 0 else None)
             bottom += value
         ax.text(k, bottom, f"{row['bins_per_s']:.0f} bins/s", ha="center", va="bottom", fontsize=7)
+        # The step time if the network's FLOPs ran at the matmul rate and nothing else took time.
+        bound_ms = 1e3 * row["window"] * row["batch"] / row["bins_per_s_bound"]
+        ax.hlines(
+            bound_ms,
+            k - 0.4,
+            k + 0.4,
+            colors="black",
+            linestyles="dashed",
+            label="network FLOPs at the matmul rate" if k == 0 else None,
+        )
     labels = [
         f"{r['height']}x{r['width']}\n{r['mode']} B={r['batch']}\n{r['backend']}"
         + (f" ({r['kernel_isa']})" if r["kernel_isa"] else "")
@@ -206,10 +233,11 @@ def plot(rows: list[dict], path: Path) -> Path:
     ax.set_ylabel("median time per learning step (T forwards + step) [ms]")
     first = rows[0]
     ax.set_title(
-        f"learning step by phase — {first['cpu']} ({first['isa']}), {first['threads']} thread(s), "
+        f"learning step by phase\n{first['cpu']} ({first['isa']}), {first['threads']} thread(s), "
         f"load {first['load_average']}",
         fontsize=8,
     )
+    ax.margins(y=0.12)
     ax.legend(fontsize=7)
     return save_figure(fig, path)
 
@@ -247,16 +275,20 @@ def main() -> None:
             Contender(name, variant, batch, lr, files, args.window, args.base)
             for name, variant, (batch, lr) in itertools.product(args.backends, args.variants, batches)
         ]
+        matmul = MatmulRate()
         for _ in range(args.warmup + args.windows):
             for c in contenders:
                 c.step()
+            matmul.measure()
         machine = {
             "cpu": cpu_model(),
             "isa": cpu_isa(),
             "load_average": f"{load_start} -> {' '.join(f'{x:.2f}' for x in os.getloadavg())}",
         }
         for c in contenders:
-            row = row_of(c, args.warmup, args.windows, height, width, machine)
+            row = row_of(
+                c, args.warmup, args.windows, height, width, machine, matmul.median_gflops(skip=args.warmup)
+            )
             print({k: round(v, 2) if isinstance(v, float) else v for k, v in row.items()}, flush=True)
             rows.append(row)
     write_table(rows, args.out)
