@@ -1,9 +1,9 @@
 // C++ CPU driver of the CM warp-and-splat op; the per-event arithmetic is in cm_event.h.
 //
 // The forward first sorts the events that start inside the image by (bin, band of image rows), a stable
-// counting sort in O(N) whose placement also writes the compact per-event arrays, and returns that order (the
-// `order` output: N sorted event indices, then the T + 1 bin offsets) for the backward, which only gathers the
-// per-event arrays again. In that order the events taking part in a warp step, a reference or a flow map form
+// counting sort in O(N) whose placement also writes the compact per-event arrays, and returns the sort (the
+// `order` output, SortState: the sorted event indices, the bin offsets, the compact arrays and the mask) for
+// the backward, which neither sorts nor gathers again. In that order the events taking part in a warp step, a reference or a flow map form
 // one contiguous range per bin (and per strip of image rows within a bin), so every loop below is branch-free
 // over a range, reads compact per-event arrays (x, y, z, plane = batch * 2 + polarity: 16 bytes an event) and
 // is vectorised: the warp and adjoint loops by the compiler (gathers for the flow and gradient
@@ -44,6 +44,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -167,15 +168,19 @@ void check_inputs(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& b
               "fewer than 2^31 elements");
 }
 
-// The selected events of one call sorted by bin (stable: original order within a bin), as compact arrays.
+// The selected events of one call sorted by bin (stable: original order within a bin), as compact arrays
+// that live in the op's `order` output (SortState).
 template <typename S>
 struct SortedEvents {
   int64_t count = 0;           // M, the selected events
   int64_t pos_stride = 0;      // distance between the position rows of consecutive references
   std::vector<int64_t> begin;  // T + 1 offsets: bin i holds the sorted events begin[i] .. begin[i + 1] - 1
-  const int32_t* order = nullptr;  // N: original index of sorted event m; from M on, the unselected ones
-  Buffer<S> x, y, z;               // M
-  Buffer<int32_t> plane;           // M: batch * 2 + c (c = 0 for p < 0, 1 for p > 0)
+  int32_t* order = nullptr;    // N: original index of sorted event m; from M on, the unselected ones
+  S* x = nullptr;              // M (of N slots)
+  S* y = nullptr;
+  S* z = nullptr;
+  int32_t* plane = nullptr;    // M: batch * 2 + c (c = 0 for p < 0, 1 for p > 0)
+  uint8_t* alive = nullptr;    // M: 1 while the event is inside at every reference it reaches (the mask)
   // Strips of image rows (kStripRows each, by the row an event starts in): within bin i, the events of strip k
   // are strip_begin[i * (strips + 1) + k] .. strip_begin[i * (strips + 1) + k + 1] - 1 (find_strips).
   int64_t strips = 0;
@@ -184,6 +189,47 @@ struct SortedEvents {
   int64_t first_of_bins(int64_t lo) const { return begin[static_cast<size_t>(lo)]; }
   int64_t end_of_bins(int64_t hi) const { return begin[static_cast<size_t>(hi + 1)]; }
   int64_t first_of_strip(int64_t i, int64_t k) const { return strip_begin[static_cast<size_t>(i * (strips + 1) + k)]; }
+};
+
+// The layout of the op's `order` output, int32 words, whose size depends on N, T and the scalar type only (so
+// that the fake kernel in ops.py can give it; keep the two in step): the N sorted event indices (unselected
+// events last), the T + 1 bin offsets, then the sorted events' compact arrays x, y, z (N scalars each), plane
+// (N int32) and the mask (N bytes), each starting on a 64-byte boundary; the first M slots of each are used
+// (the rest are zero). The forward writes it, and the backward reads it back instead of sorting or gathering.
+template <typename S>
+struct SortState {
+  int64_t n, T;
+  static int64_t padded(int64_t words) { return (words + 15) / 16 * 16; }
+  int64_t scalar_words() const { return padded(n * static_cast<int64_t>(sizeof(S) / sizeof(int32_t))); }
+  int64_t x() const { return padded(n + T + 1); }
+  int64_t y() const { return x() + scalar_words(); }
+  int64_t z() const { return y() + scalar_words(); }
+  int64_t plane() const { return z() + scalar_words(); }
+  int64_t alive() const { return plane() + padded(n); }
+  int64_t words() const { return alive() + padded((n + 3) / 4); }
+
+  // Points s's arrays into `state` (words() int32 words, 64-byte aligned).
+  void attach(SortedEvents<S>& s, int32_t* state) const {
+    s.order = state;
+    s.x = reinterpret_cast<S*>(state + x());
+    s.y = reinterpret_cast<S*>(state + y());
+    s.z = reinterpret_cast<S*>(state + z());
+    s.plane = state + plane();
+    s.alive = reinterpret_cast<uint8_t*>(state + alive());
+  }
+  // Zeros in the unused slots (from M on) and the padding of every part (a deterministic output).
+  void clear_unused(const SortedEvents<S>& s) const {
+    int32_t* state = s.order;
+    const auto zero = [](void* from, int32_t* to) {
+      std::memset(from, 0, static_cast<size_t>(reinterpret_cast<char*>(to) - static_cast<char*>(from)));
+    };
+    zero(state + n + T + 1, state + x());
+    zero(s.x + s.count, state + y());
+    zero(s.y + s.count, state + z());
+    zero(s.z + s.count, state + plane());
+    zero(s.plane + s.count, state + alive());
+    zero(s.alive + s.count, state + words());
+  }
 };
 
 // The selection of the sort: events that start inside the image (the others contribute nothing).
@@ -223,8 +269,8 @@ void find_strips(SortedEvents<S>& s, const Dims& d) {
   const int64_t bands = (d.H - 2) / kSortBandRows + 1, bands_per_strip = kStripRows / kSortBandRows;
   s.strips = (bands + bands_per_strip - 1) / bands_per_strip;
   s.strip_begin.resize(static_cast<size_t>(d.T * (s.strips + 1)));
-  const S* x = s.x.get();
-  const S* y = s.y.get();
+  const S* x = s.x;
+  const S* y = s.y;
   for (int64_t i = 0; i < d.T; ++i) {
     int64_t* first = s.strip_begin.data() + i * (s.strips + 1);
     int64_t lo = s.first_of_bins(i);
@@ -258,18 +304,16 @@ struct EventWriter {
   S* __restrict zs;
   int32_t* __restrict plane;
 
-  EventWriter(SortedEvents<S>& s, const at::Tensor& xy_, const at::Tensor& z_, const at::Tensor& p_,
+  EventWriter(const SortedEvents<S>& s, const at::Tensor& xy_, const at::Tensor& z_, const at::Tensor& p_,
               const at::Tensor& batch_)
-      : xy(xy_.data_ptr<S>()), z(z_.data_ptr<S>()), p(p_.data_ptr<S>()), batch(batch_.data_ptr<int64_t>()) {
-    s.x = buffer<S>(s.count);
-    s.y = buffer<S>(s.count);
-    s.z = buffer<S>(s.count);
-    s.plane = buffer<int32_t>(s.count);
-    x = s.x.get();
-    y = s.y.get();
-    zs = s.z.get();
-    plane = s.plane.get();
-  }
+      : xy(xy_.data_ptr<S>()),
+        z(z_.data_ptr<S>()),
+        p(p_.data_ptr<S>()),
+        batch(batch_.data_ptr<int64_t>()),
+        x(s.x),
+        y(s.y),
+        zs(s.z),
+        plane(s.plane) {}
   // Sorted event m is input event e.
   void store(int64_t m, int64_t e) const {
     x[m] = xy[2 * e];
@@ -279,37 +323,14 @@ struct EventWriter {
   }
 };
 
-// The backward's compact per-event arrays of s (whose order and offsets are set), written in sorted order
-// (sequential writes; gathered reads), with the memory-safety check of an order that did not come from this
-// call's sort (each index in [0, N), each batch in [0, B)).
-template <typename S>
-void gather_events(SortedEvents<S>& s, const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p,
-                   const at::Tensor& batch, int64_t B, int64_t grain) {
-  const int64_t n = xy.size(0);
-  const int64_t* batch_p = batch.data_ptr<int64_t>();
-  const EventWriter<S> events(s, xy, z, p, batch);
-  std::atomic<bool> ok{true};
-  at::parallel_for(0, s.count, grain, [&](int64_t m0, int64_t m1) {
-    for (int64_t m = m0; m < m1; ++m) {
-      const int64_t e = s.order[m];
-      if (!(e >= 0 && e < n && batch_p[e] >= 0 && batch_p[e] < B)) {
-        ok = false;
-        return;
-      }
-      events.store(m, e);
-    }
-  });
-  TORCH_CHECK(ok, "evdepth::warp_splat_backward: `order` is not the forward's order of these events");
-}
-
 // Sorts the events e with selected(e) (which must start inside the image) by (bin, row band), stably, into
-// `order` (N + T + 1 int32: the sorted indices, then the bin offsets begin[0..T]). Also the memory-safety
-// check of the raw indexing below (the Python layer gives the user-facing messages); it rides on the counting
-// pass.
+// `state` (SortState: the sorted indices, the bin offsets begin[0..T] and the compact arrays; the mask is
+// left to the warp). Also the memory-safety check of the raw indexing below (the Python layer gives the
+// user-facing messages); it rides on the counting pass.
 template <typename S, typename Selected>
 SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p, const at::Tensor& bin,
                             const at::Tensor& batch, const Dims& d, int64_t B, int64_t grain,
-                            const Selected& selected, int32_t* order) {
+                            const Selected& selected, int32_t* state) {
   const int64_t n = xy.size(0), T = d.T;
   const S* xy_p = xy.data_ptr<S>();
   const int64_t* bin_p = bin.data_ptr<int64_t>();
@@ -361,8 +382,9 @@ SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at:
     }
   }
   s.count = s.begin[static_cast<size_t>(T)];
+  SortState<S>{n, T}.attach(s, state);
+  int32_t* order = s.order;
   for (int64_t i = 0; i <= T; ++i) order[n + i] = static_cast<int32_t>(s.begin[static_cast<size_t>(i)]);
-  s.order = order;
   // Placement, which also writes the selected events' compact arrays (sequential reads, scattered writes).
   const EventWriter<S> events(s, xy, z, p, batch);
   at::parallel_for(0, chunks, 1, [&](int64_t c0, int64_t c1) {
@@ -380,26 +402,34 @@ SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at:
   return s;
 }
 
-// The forward's sorted events from its `order` output (N + T + 1 int32, see sort_by_bin); the offsets are
-// checked, the indices while gathering.
+// The forward's sorted events from its `order` output (SortState). Memory safety: the bin offsets and the
+// planes (which index the images and gradients) are checked; positions are clamped into the image anyway.
 template <typename S>
-SortedEvents<S> saved_order(const at::Tensor& order, const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p,
-                            const at::Tensor& batch, const Dims& d, int64_t B, int64_t grain) {
-  const int64_t n = xy.size(0), T = d.T;
-  TORCH_CHECK(order.dim() == 1 && order.size(0) == n + T + 1 && order.scalar_type() == at::kInt &&
-                  order.is_contiguous() && order.device().is_cpu(),
-              "evdepth::warp_splat_backward: order must be the forward's contiguous int32 (N + T + 1,) output");
+SortedEvents<S> saved_sort(const at::Tensor& order, int64_t n, const Dims& d, int64_t B, int64_t grain) {
+  const int64_t T = d.T;
+  const SortState<S> layout{n, T};
+  TORCH_CHECK(order.dim() == 1 && order.size(0) == layout.words() && order.scalar_type() == at::kInt &&
+                  order.is_contiguous() && order.device().is_cpu() &&
+                  reinterpret_cast<uintptr_t>(order.data_ptr()) % 64 == 0,
+              "evdepth::warp_splat_backward: order must be the forward's contiguous, 64-byte aligned int32 (",
+              layout.words(), ",) output");
   SortedEvents<S> s;
-  s.order = order.data_ptr<int32_t>();
+  layout.attach(s, order.data_ptr<int32_t>());
   s.begin.resize(static_cast<size_t>(T + 1));
   for (int64_t i = 0; i <= T; ++i) {
     const int64_t b = s.order[n + i];
     TORCH_CHECK(b >= (i == 0 ? 0 : s.begin[static_cast<size_t>(i - 1)]) && b <= n && (i > 0 || b == 0),
-                "evdepth::warp_splat_backward: order's bin offsets are not the forward's");
+                "evdepth::warp_splat_backward: `order` is not the forward's sort of these events (bin offsets)");
     s.begin[static_cast<size_t>(i)] = b;
   }
   s.count = s.begin[static_cast<size_t>(T)];
-  gather_events(s, xy, z, p, batch, B, grain);
+  std::atomic<bool> ok{true};
+  at::parallel_for(0, s.count, grain, [&](int64_t m0, int64_t m1) {
+    bool range_ok = true;
+    for (int64_t m = m0; m < m1; ++m) range_ok &= s.plane[m] >= 0 && s.plane[m] < 2 * B;
+    if (!range_ok) ok = false;
+  });
+  TORCH_CHECK(ok, "evdepth::warp_splat_backward: `order` is not the forward's sort of these events");
   find_strips(s, d);
   return s;
 }
@@ -464,7 +494,7 @@ void warp_range(const SortedEvents<S>& ev, const S* flow, const Dims& d, bool li
                 S* px, S* py, uint8_t* alive) {
   const int64_t T = d.T, me = evdepth::map_elems(d), PS = ev.pos_stride;
   const int32_t bs = static_cast<int32_t>(T * me);
-  const S* z = ev.z.get();
+  const S* z = ev.z;
   std::fill(alive + m0, alive + m1, uint8_t(1));  // sorted events start inside
   if (linear) {
     // p_r = p + (r - z) F_i(p): the sample is a "step" of length 0 from the event; then one row per reference.
@@ -475,9 +505,9 @@ void warp_range(const SortedEvents<S>& ev, const S* flow, const Dims& d, bool li
       const S* map = flow + i * me;
       const S* map_v = map + evdepth::plane_elems(d);
       const int32_t W = static_cast<int32_t>(d.W);
-      const int32_t* plane = ev.plane.get();
-      const S* x = ev.x.get();
-      const S* y = ev.y.get();
+      const int32_t* plane = ev.plane;
+      const S* x = ev.x;
+      const S* y = ev.y;
 #pragma omp simd
       for (int64_t m = a; m < b; ++m) {
         const evdepth::Cell<S> c = evdepth::cell_of(x[m], y[m], d);
@@ -500,9 +530,9 @@ void warp_range(const SortedEvents<S>& ev, const S* flow, const Dims& d, bool li
     });
     return;
   }
-  const S* x = ev.x.get();
-  const S* y = ev.y.get();
-  const int32_t* plane = ev.plane.get();
+  const S* x = ev.x;
+  const S* y = ev.y;
+  const int32_t* plane = ev.plane;
   for (int64_t k = 0; k < ev.strips; ++k) {  // strip by strip (kStripRows)
     for (int64_t j = 0; j < T; ++j) {  // forward chain: step j takes reference j (or the event) to j + 1
       const S* map = flow + j * me;
@@ -547,8 +577,8 @@ void splat_reference(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch
   const S inv_base = S(1) / S(d.base);
   const S* qx = px + r * PS;
   const S* qy = py + r * PS;
-  const S* z = ev.z.get();
-  const int32_t* plane = ev.plane.get();
+  const S* z = ev.z;
+  const int32_t* plane = ev.plane;
   const int32_t W = static_cast<int32_t>(d.W), rs = 2 * W;
   // Bins i with i - base + 1 <= r <= i + base.
   const int64_t a = ev.first_of_bins(std::max<int64_t>(0, r - d.base));
@@ -630,8 +660,8 @@ void adjoint_steps(const AdjointInputs<S>& in, int64_t r, int64_t j, const S* __
   const S* __restrict giwt = in.giwt;
   const S* __restrict map = in.flow + j * evdepth::map_elems(d);
   const S* __restrict map_v = map + pe;
-  const S* __restrict z = in.ev.z.get();
-  const int32_t* __restrict plane = in.ev.plane.get();
+  const S* __restrict z = in.ev.z;
+  const int32_t* __restrict plane = in.ev.plane;
 #if EVDEPTH_SIMD_SAMPLE_LOOPS
   if constexpr (std::is_same_v<S, float>) {
     a = evdepth::simd::adjoint_events<START, ACCUMULATE, GS>(giwe, giwt, d, ps, ro, r, inv_base, qx, qy, z, plane, map,
@@ -676,8 +706,8 @@ void linear_adjoint(const AdjointInputs<S>& in, int64_t r, S* __restrict ax, S* 
   const S* __restrict qy = in.py + r * PS;
   const S* __restrict giwe = in.giwe;
   const S* __restrict giwt = in.giwt;
-  const S* __restrict z = in.ev.z.get();
-  const int32_t* __restrict plane = in.ev.plane.get();
+  const S* __restrict z = in.ev.z;
+  const int32_t* __restrict plane = in.ev.plane;
 #pragma omp simd
   for (int64_t m = a; m < b; ++m) {
     S dx, dy;
@@ -724,7 +754,7 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
       S* g_v = gv + j * M;
       for_bins(ev, T, r - d.base, j, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
         if (i == j) {
-          adjoint_steps<true, false, GS>(in, r, j, ev.x.get(), ev.y.get(), S(j + 1), ax, ay, g_u, g_v, a, b);
+          adjoint_steps<true, false, GS>(in, r, j, ev.x, ev.y, S(j + 1), ax, ay, g_u, g_v, a, b);
         } else {
           adjoint_steps<false, false, GS>(in, r, j, in.px + j * PS, in.py + j * PS, S(1), ax, ay, g_u, g_v, a, b);
         }
@@ -738,7 +768,7 @@ void adjoint_range(const AdjointInputs<S>& in, bool linear, int64_t m0, int64_t 
       S* g_v = gv + r * M;
       for_bins(ev, T, r, r + d.base - 1, m0, m1, [&](int64_t i, int64_t a, int64_t b) {
         if (i == r) {
-          adjoint_steps<true, true, GS>(in, r, r, ev.x.get(), ev.y.get(), S(r), ax, ay, g_u, g_v, a, b);
+          adjoint_steps<true, true, GS>(in, r, r, ev.x, ev.y, S(r), ax, ay, g_u, g_v, a, b);
         } else {
           adjoint_steps<false, false, GS>(in, r, r, in.px + (r + 1) * PS, in.py + (r + 1) * PS, S(-1), ax, ay, g_u,
                                           g_v, a, b);
@@ -760,13 +790,13 @@ void scatter_map(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, bo
   const int32_t W = static_cast<int32_t>(d.W), ms = static_cast<int32_t>(2 * pe), rs = 2 * W;
   const S* g_u = gu + j * M;
   const S* g_v = gv + j * M;
-  const int32_t* plane = ev.plane.get();
+  const int32_t* plane = ev.plane;
   // Active steps: j == i under the linear model; i - base + 1 <= j <= i + base - 1 under the iterative one.
   const int64_t lo = linear ? j : j - d.base + 1, hi = linear ? j : j + d.base - 1;
   for_bins(ev, T, lo, hi, 0, M, [&](int64_t i, int64_t a, int64_t b) {
     // The step's sample point: the event (j == i), reference j (forward chain) or j + 1 (backward chain).
-    const S* sx = i == j ? ev.x.get() : px + (j > i ? j : j + 1) * PS;
-    const S* sy = i == j ? ev.y.get() : py + (j > i ? j : j + 1) * PS;
+    const S* sx = i == j ? ev.x : px + (j > i ? j : j + 1) * PS;
+    const S* sy = i == j ? ev.y : py + (j > i ? j : j + 1) * PS;
     int64_t m = a;
 #if EVDEPTH_SIMD_LOOPS
     if constexpr (std::is_same_v<S, float>) {
@@ -801,8 +831,8 @@ void scatter_map(const SortedEvents<S>& ev, const Dims& d, int64_t num_batch, bo
 
 // Forward: returns (iwe, iwt, positions, valid, order) — iwe, iwt (B, 2, T+1, H, W), the two halves of one
 // (B, 2, T+1, H, W, 2) tensor (splat_reference: the splat's own layout, so no copy); positions (T+1, N, 2),
-// the rows of the file comment; valid (N,) bool (false: masked, or outside at the start); order (N + T + 1,)
-// int32, the sort (sort_by_bin).
+// the rows of the file comment; valid (N,) bool (false: masked, or outside at the start); order (int32,
+// SortState), the sort (sort_by_bin) with the compact arrays and the mask, for the backward.
 std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& bin,
                                            const at::Tensor& p, const at::Tensor& batch, const at::Tensor& flows,
                                            int64_t base, int64_t grain, bool linear) {
@@ -813,32 +843,34 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
   const Dims d{T, H, W, base};
   auto positions = at::empty({R, n, 2}, flows.options());
   auto valid = at::empty({n}, flows.options().dtype(at::kBool));
-  auto order = at::empty({n + T + 1}, flows.options().dtype(at::kInt));
   auto images = at::empty({B, 2, R, H, W, 2}, flows.options());  // [..., 0]: iwe, [..., 1]: iwt
+  at::Tensor order;
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_forward_cpu", [&] {
     using S = scalar_t;
+    const SortState<S> layout{n, T};
+    order = at::empty({layout.words()}, flows.options().dtype(at::kInt));  // the allocator aligns to 64 bytes
     SortedEvents<S> ev =
         sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, started_inside<S>(xy, d), order.data_ptr<int32_t>());
     const int64_t M = ev.count;
     ev.pos_stride = 2 * n;
     S* px = positions.data_ptr<S>();  // position rows (file comment)
     S* py = px + n;
-    auto alive = buffer<uint8_t>(M);
+    uint8_t* alive = ev.alive;
     const S* flow_p = flows.data_ptr<S>();
     bool* valid_p = valid.data_ptr<bool>();
     at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) {
-      warp_range(ev, flow_p, d, linear, m0, m1, px, py, alive.get());
+      warp_range(ev, flow_p, d, linear, m0, m1, px, py, alive);
     });
     S* images_p = images.data_ptr<S>();
-    // One task per reference r, and task R: the mask in the public event order and zeros in the position
-    // slots m >= M (a deterministic output). With the tasks split evenly over the threads, task R goes to the
+    // One task per reference r, and task R: the mask in the public event order and zeros in the unused
+    // slots m >= M of the positions and of the sort's arrays (a deterministic output). With the tasks split evenly over the threads, task R goes to the
     // last thread, which has fewer references when R does not divide evenly (T + 1 = 11 on two threads: 6
     // and 5 + task R), instead of running on its own, partly serial, before the splat. Small calls stay on
     // the calling thread: waking the pool would cost more than the work.
     at::parallel_for(0, R + 1, n >= grain ? 1 : R + 1, [&](int64_t r0, int64_t r1) {
       for (int64_t r = r0; r < r1; ++r) {
         if (r < R) {
-          splat_reference(ev, d, B, r, px, py, alive.get(), images_p);
+          splat_reference(ev, d, B, r, px, py, alive, images_p);
           continue;
         }
         for (int64_t m = 0; m < n; ++m) valid_p[ev.order[m]] = m < M && alive[m];
@@ -846,6 +878,7 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
           std::fill(px + q * 2 * n + M, px + q * 2 * n + n, S(0));
           std::fill(py + q * 2 * n + M, py + q * 2 * n + n, S(0));
         }
+        layout.clear_unused(ev);
       }
     });
   });
@@ -866,29 +899,22 @@ void check_backward_inputs(const at::Tensor& xy, const at::Tensor& z, const at::
 }
 
 // d loss / d flows from the splat gradients `grad_iwe`, `grad_iwt` of layout GS (AdjointInputs), the inputs
-// checked.
+// checked; n events. The events themselves are read from the forward's sort (`order`), not from the inputs.
 template <int GS>
-at::Tensor flow_gradient(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, const at::Tensor& xy,
-                         const at::Tensor& z, const at::Tensor& p, const at::Tensor& batch, const at::Tensor& flows,
-                         const at::Tensor& positions, const at::Tensor& valid, const at::Tensor& order, int64_t base,
-                         int64_t grain, bool linear) {
+at::Tensor flow_gradient(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, int64_t n, const at::Tensor& flows,
+                         const at::Tensor& positions, const at::Tensor& order, int64_t base, int64_t grain,
+                         bool linear) {
   const int64_t B = flows.size(0), T = flows.size(1), H = flows.size(3), W = flows.size(4);
-  const int64_t n = xy.size(0);
   const Dims d{T, H, W, base};
   auto grad_flows = at::empty({B, T, 2, H, W}, flows.options());
   AT_DISPATCH_FLOATING_TYPES(flows.scalar_type(), "evdepth_warp_splat_backward_cpu", [&] {
     using S = scalar_t;
-    // The forward's order, its position rows and its mask.
-    SortedEvents<S> ev = saved_order<S>(order, xy, z, p, batch, d, B, grain);
+    // The forward's sort (with its compact arrays and mask) and its position rows.
+    SortedEvents<S> ev = saved_sort<S>(order, n, d, B, grain);
     const int64_t M = ev.count;
     ev.pos_stride = 2 * n;
     const S* px = positions.data_ptr<S>();
     const S* py = px + n;
-    const bool* valid_p = valid.data_ptr<bool>();
-    auto alive = buffer<uint8_t>(M);
-    at::parallel_for(0, M, grain, [&](int64_t m0, int64_t m1) {
-      for (int64_t m = m0; m < m1; ++m) alive[m] = static_cast<uint8_t>(valid_p[ev.order[m]]);
-    });
     // Per-step flow gradients G[j][m] of sorted live event m; only the active steps are written and read.
     auto gu = buffer<S>(T * M);
     auto gv = buffer<S>(T * M);
@@ -901,7 +927,7 @@ at::Tensor flow_gradient(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt,
     at::parallel_for(0, T, M >= grain ? 1 : T, [&](int64_t j0, int64_t j1) {
       auto scratch = buffer<S>(B * 2 * H * W);
       for (int64_t j = j0; j < j1; ++j) {
-        scatter_map(ev, d, B, linear, j, px, py, alive.get(), gu.get(), gv.get(), scratch.get(), g_p);
+        scatter_map(ev, d, B, linear, j, px, py, ev.alive, gu.get(), gv.get(), scratch.get(), g_p);
       }
     });
   });
@@ -910,7 +936,8 @@ at::Tensor flow_gradient(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt,
 
 // Backward: d loss / d flows (B, T, 2, H, W) from d loss / d iwe and d loss / d iwt (B, 2, T+1, H, W), both
 // contiguous or the two halves of one (B, 2, T+1, H, W, 2) tensor, as the compiled CM loss's backward returns
-// them (evdepth_loss::image_layout): the same result in either layout, bit for bit.
+// them (evdepth_loss::image_layout): the same result in either layout, bit for bit. The events' inputs are
+// checked for shape (the CUDA op's interface) but read from the forward's sort, and `valid` from its mask.
 at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& grad_iwt, const at::Tensor& xy,
                                const at::Tensor& z, const at::Tensor& bin, const at::Tensor& p,
                                const at::Tensor& batch, const at::Tensor& flows, const at::Tensor& positions,
@@ -920,10 +947,11 @@ at::Tensor warp_splat_backward(const at::Tensor& grad_iwe, const at::Tensor& gra
   const int64_t B = flows.size(0), R = flows.size(1) + 1, H = flows.size(3), W = flows.size(4);
   TORCH_CHECK(grad_iwe.sizes() == at::IntArrayRef({B, 2, R, H, W}) && grad_iwe.scalar_type() == flows.scalar_type(),
               "evdepth::warp_splat_backward: gradients must be (B, 2, T+1, H, W) of flows' dtype");
+  const int64_t n = xy.size(0);
   if (evdepth_loss::image_layout(grad_iwe, grad_iwt, "evdepth::warp_splat_backward") == 2) {
-    return flow_gradient<2>(grad_iwe, grad_iwt, xy, z, p, batch, flows, positions, valid, order, base, grain, linear);
+    return flow_gradient<2>(grad_iwe, grad_iwt, n, flows, positions, order, base, grain, linear);
   }
-  return flow_gradient<1>(grad_iwe, grad_iwt, xy, z, p, batch, flows, positions, valid, order, base, grain, linear);
+  return flow_gradient<1>(grad_iwe, grad_iwt, n, flows, positions, order, base, grain, linear);
 }
 
 // Whether the events [e0, e1) pass the conditions of evdepth.backends.inputs.validate_cm_inputs: batch in

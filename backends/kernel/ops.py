@@ -15,8 +15,9 @@
   ``order`` are each device op's own state for its backward: the CUDA op stores event n's (x, y) at reference
   r in ``positions[r, n]`` (zero for masked events) and needs no order (its ``order`` is empty, taken back and
   ignored by its backward); the CPU op stores, per reference, a row of x and a row of y of its events in its
-  processing order, and in ``order`` (N + T + 1 values) that order, the events sorted by bin and row band,
-  then the bin offsets, so that its backward does not sort again (see ``cm_cpu.cpp``).
+  processing order, and in ``order`` (int32, :func:`_cpu_sort_words` values) that order — the events sorted
+  by bin and row band, then the bin offsets — followed by the sorted events' compact arrays and mask, so that
+  its backward neither sorts nor gathers again (``SortState`` in ``cm_cpu.cpp``).
 
 ``cm_loss(iwe, iwt, eps, mean) -> (loss, count)``: the CM loss per reference (docs/design.md §4) on those
 images (or its mean), in one compiled pass forward and one backward (CPU only; the kernel backend's
@@ -226,18 +227,31 @@ def _warp_splat_op(
     return iwe.contiguous(), iwt.contiguous(), *state
 
 
+def _cpu_sort_words(n, num_bins, itemsize):
+    """The length of the CPU op's ``order`` (int32 words) for n events, T = ``num_bins`` and scalars of
+    ``itemsize`` bytes: ``SortState::words()`` of ``cm_cpu.cpp`` (the indices, the bin offsets, then x, y, z,
+    plane and the mask, each padded to 16 words); works on symbolic sizes too."""
+
+    def padded(words):
+        return (words + 15) // 16 * 16
+
+    scalars = padded(n * (itemsize // 4))
+    return padded(n + num_bins + 1) + 3 * scalars + padded(n) + padded((n + 3) // 4)
+
+
 @_warp_splat_op.register_fake
 def _warp_splat_fake(xy, z, bin, p, batch, flows, base, grain, linear):
     num_windows, num_bins, _, height, width = flows.shape
     image = (num_windows, 2, num_bins + 1, height, width)
     n = xy.shape[0]
-    cpu_order = (n + num_bins + 1,)  # the sorted events, then the bin offsets; the CUDA op's is empty
+    # The CPU op's sort (SortState); the CUDA op's is empty.
+    order = (0,) if flows.device.type == "cuda" else (_cpu_sort_words(n, num_bins, flows.element_size()),)
     return (
         flows.new_empty(image),
         flows.new_empty(image),
         flows.new_empty((num_bins + 1, n, 2)),
         flows.new_empty((n,), dtype=torch.bool),
-        flows.new_empty((0,) if flows.device.type == "cuda" else cpu_order, dtype=torch.int32),
+        flows.new_empty(order, dtype=torch.int32),
     )
 
 

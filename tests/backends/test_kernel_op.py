@@ -175,9 +175,11 @@ def test_saved_positions_and_mask(kernel):
     flows = torch.zeros(1, 2, 2, 6, 9, dtype=torch.float64)
     iwe, iwt, positions, valid, order = kernel_ops.warp_splat(xy, z, bin, p, batch, flows, 2, 16, False)
     assert valid.tolist() == [True, True, False, False, True]  # x = W - 1 = 8 and x < 0 are outside
-    # The sort the backward reuses: sorted events (unselected ones last, in input order), then the offsets of
-    # bins 0, 1 and the end of the selected events.
-    assert order.dtype == torch.int32 and order.tolist() == [4, 0, 1, 2, 3, 0, 2, 3]
+    # The sort the backward reuses (SortState, int32 words, each part padded to 16 words): sorted events
+    # (unselected ones last, in input order), then the offsets of bins 0, 1 and the end of the selected events;
+    # from word 16 on the sorted events' x, y, z (float64: 16 words each), plane and mask (16 words each).
+    assert order.dtype == torch.int32 and order.shape == (96,)
+    assert order[:8].tolist() == [4, 0, 1, 2, 3, 0, 2, 3]
     assert positions.shape == (3, 5, 2)
     rows = positions.reshape(3, 2, 5)  # [r][x row, y row][sorted slot]
     # Sorted: bin 0 by row band of 4 rows (event 4 in rows 0-3, then event 0 in rows 4-7), then bin 1
@@ -186,6 +188,11 @@ def test_saved_positions_and_mask(kernel):
     expected_y = torch.tensor([0.5, 4.5, 1.0, 0.0, 0.0], dtype=torch.float64)
     assert torch.equal(rows[:, 0], expected_x.expand(3, 5))
     assert torch.equal(rows[:, 1], expected_y.expand(3, 5))
+    assert torch.equal(order[16:32].view(torch.float64)[:5], expected_x)
+    assert torch.equal(order[32:48].view(torch.float64)[:5], expected_y)
+    assert order[48:64].view(torch.float64)[:5].tolist() == [0.75, 0.5, 1.25, 0.0, 0.0]
+    assert order[64:69].tolist() == [1, 1, 0, 0, 0]  # plane = batch * 2 + (p > 0)
+    assert order[80:96].view(torch.uint8)[:5].tolist() == [1, 1, 1, 0, 0]  # the mask, sorted
     assert float(iwe.sum()) == pytest.approx(3 * 3)  # three live events at three references (T = 2, base 2)
 
 
@@ -303,8 +310,9 @@ def test_bad_inputs_raise_clear_errors(kernel):
 
 
 def test_backward_refuses_an_order_that_is_not_the_forwards(kernel):
-    """The backward reuses the forward's sort (`order`); an order from elsewhere is refused before any
-    indexing (event index or bin offsets out of range), not read out of bounds."""
+    """The backward reuses the forward's sort (`order`, with the compact event arrays); an order from
+    elsewhere is refused before any indexing (bin offsets or image planes out of range, or the wrong length),
+    not read out of bounds."""
     xy, z, bin, p, batch, flows = interior_case(seed=5, dtype=torch.float32)
     iwe, iwt, positions, valid, order = kernel_ops.warp_splat(xy, z, bin, p, batch, flows, 2, 64, False)
     grads = (torch.ones_like(iwe), torch.ones_like(iwt))
@@ -315,15 +323,20 @@ def test_backward_refuses_an_order_that_is_not_the_forwards(kernel):
         return op(*grads, xy, z, bin, p, batch, flows, positions, valid, o, 2, 64, False)
 
     assert torch.isfinite(backward(order)).all()
-    bad_index = order.clone()
-    bad_index[0] = n + 7
-    with pytest.raises(RuntimeError, match="not the forward's order"):
-        backward(bad_index)
+
+    def padded(words: int) -> int:
+        return -(-words // 16) * 16
+
+    plane = padded(n + flows.shape[1] + 1) + 3 * padded(n)  # float32: one word per scalar
+    bad_plane = order.clone()
+    bad_plane[plane] = 2 * flows.shape[0]  # batch B: outside the images
+    with pytest.raises(RuntimeError, match="not the forward's sort"):
+        backward(bad_plane)
     bad_offsets = order.clone()
     bad_offsets[n + 1] = n + 1
-    with pytest.raises(RuntimeError, match="bin offsets are not the forward's"):
+    with pytest.raises(RuntimeError, match=r"not the forward's sort .*\(bin offsets\)"):
         backward(bad_offsets)
-    with pytest.raises(RuntimeError, match=r"int32 \(N \+ T \+ 1,\)"):
+    with pytest.raises(RuntimeError, match=r"int32 \(" + str(order.numel()) + r",\)"):
         backward(order[:-1])
 
 
