@@ -176,8 +176,8 @@ def test_saved_positions_and_mask(kernel):
     iwe, iwt, positions, valid, order = kernel_ops.warp_splat(xy, z, bin, p, batch, flows, 2, 16, False)
     assert valid.tolist() == [True, True, False, False, True]  # x = W - 1 = 8 and x < 0 are outside
     # The sort the backward reuses (SortState, int32 words, each part padded to 16 words): sorted events
-    # (unselected ones last, in input order), then the offsets of bins 0, 1 and the end of the selected events;
-    # from word 16 on the sorted events' x, y, z (float64: 16 words each), plane and mask (16 words each).
+    # (unselected ones last, in input order), then the offsets of bins 0, 1 and the end of the selected
+    # events; from word 16 on the sorted events' x, y, z (float64: 16 words each), plane and mask (16 each).
     assert order.dtype == torch.int32 and order.shape == (96,)
     assert order[:8].tolist() == [4, 0, 1, 2, 3, 0, 2, 3]
     assert positions.shape == (3, 5, 2)

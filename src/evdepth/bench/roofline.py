@@ -44,8 +44,8 @@ def network_flops(net: nn.Module, frames: torch.Tensor) -> NetworkFlops:
             ``forward_window``).
         frames: (B, T, C, H, W) event count frames of one window.
     """
-    # The copy starts from a zero state (its FLOPs are those of any window: the state a window starts from is
-    # detached, so it needs no gradient either way); the memo keeps the state's autograd graph out of the copy.
+    # The copy starts from a zero state (its FLOPs are those of any window: the state a window starts from
+    # is detached, so it needs no gradient either way); the memo keeps the state's graph out of the copy.
     counted = copy.deepcopy(net, memo={} if net.hidden is None else {id(net.hidden): None})
     counted.reset()
     with FlopCounterMode(display=False) as forward:
