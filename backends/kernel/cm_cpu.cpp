@@ -3,14 +3,15 @@
 // The forward first sorts the events that start inside the image by (bin, band of image rows), a stable
 // counting sort in O(N) whose placement also writes the compact per-event arrays, and returns the sort (the
 // `order` output, SortState: the sorted event indices, the bin offsets, the compact arrays and the mask) for
-// the backward, which neither sorts nor gathers again. In that order the events taking part in a warp step, a reference or a flow map form
-// one contiguous range per bin (and per strip of image rows within a bin), so every loop below is branch-free
-// over a range, reads compact per-event arrays (x, y, z, plane = batch * 2 + polarity: 16 bytes an event) and
-// is vectorised: the warp and adjoint loops by the compiler (gathers for the flow and gradient
-// samples), or by hand with row loads in AVX2 builds (cm_cpu_simd.h: GCC's generic tuning emulates the gathers),
-// the splat and scatter by hand with AVX-512 or AVX2 where the build targets it (cm_cpu_simd.h; the compiler
-// leaves their read-modify-writes scalar). cm_event.h clamps the bilinear cell so that masked events
-// read valid memory; their results are discarded. The flows are read in their public layout.
+// the backward, which neither sorts nor gathers again. In that order the events taking part in a warp step,
+// a reference or a flow map form one contiguous range per bin (and per strip of image rows within a bin), so
+// every loop below is branch-free over a range, reads compact per-event arrays (x, y, z, plane = batch * 2 +
+// polarity: 16 bytes an event) and is vectorised: the warp and adjoint loops by the compiler (gathers for the
+// flow and gradient samples), or by hand with row loads in AVX2 builds (cm_cpu_simd.h: GCC's generic tuning
+// emulates the gathers), the splat and scatter by hand with AVX-512 or AVX2 where the build targets it
+// (cm_cpu_simd.h; the compiler leaves their read-modify-writes scalar). cm_event.h clamps the bilinear cell so
+// that masked events read valid memory; their results are discarded. The flows are read in their public
+// layout.
 //
 // Saved positions: the (T+1, N, 2) `positions` output holds, for every reference r, a row of the x and then a
 // row of the y of the sorted events (element r * 2N + m and r * 2N + N + m for sorted event m; zero for the
