@@ -233,13 +233,6 @@ struct SortState {
   }
 };
 
-// The selection of the sort: events that start inside the image (the others contribute nothing).
-template <typename S>
-auto started_inside(const at::Tensor& xy, const Dims& d) {
-  const S* xy_p = xy.data_ptr<S>();
-  return [xy_p, d](int64_t e) { return evdepth::inside(xy_p[2 * e], xy_p[2 * e + 1], d); };
-}
-
 // Rows per band of the secondary sort key: within a bin, events are ordered by the band of image rows they
 // start in (then in their input order), so that consecutive events sample nearby flow and gradient pixels
 // (flows move events by a few pixels per bin, so the bands stay roughly coherent at every reference).
@@ -324,45 +317,46 @@ struct EventWriter {
   }
 };
 
-// Sorts the events e with selected(e) (which must start inside the image) by (bin, row band), stably, into
-// `state` (SortState: the sorted indices, the bin offsets begin[0..T] and the compact arrays; the mask is
-// left to the warp). Also the memory-safety check of the raw indexing below (the Python layer gives the
-// user-facing messages); it rides on the counting pass.
-template <typename S, typename Selected>
+// Sorts the events that start inside the image (the others contribute nothing) by (bin, row band), stably,
+// into `state` (SortState: the sorted indices, the bin offsets begin[0..T] and the compact arrays; the mask
+// is left to the warp). Also the memory-safety check of the raw indexing below (the Python layer gives the
+// user-facing messages); it rides on the key pass.
+template <typename S>
 SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at::Tensor& p, const at::Tensor& bin,
-                            const at::Tensor& batch, const Dims& d, int64_t B, int64_t grain,
-                            const Selected& selected, int32_t* state) {
+                            const at::Tensor& batch, const Dims& d, int64_t B, int64_t grain, int32_t* state) {
   const int64_t n = xy.size(0), T = d.T;
   const S* xy_p = xy.data_ptr<S>();
   const int64_t* bin_p = bin.data_ptr<int64_t>();
   const int64_t* batch_p = batch.data_ptr<int64_t>();
   const int64_t bands = (d.H - 2) / kSortBandRows + 1, buckets = T * bands;  // bucket `buckets`: unselected
-  auto bucket_of = [&](int64_t e) {
-    if (!selected(e)) return buckets;
-    return bin_p[e] * bands + band_of(xy_p[2 * e], xy_p[2 * e + 1], d);
-  };
   // A parallel stable counting sort over chunks of at least `grain` events, at most kMaxSortChunks of them (the
-  // result does not depend on the chunking): 1. keys and per-chunk histograms, 2. each (bucket, chunk) pair's
-  // first slot, 3. placement.
+  // result does not depend on the chunking): 1. keys (a branch-free loop, vectorised) and per-chunk
+  // histograms, 2. each (bucket, chunk) pair's first slot, 3. placement.
   grain = std::max(grain, (n + kMaxSortChunks - 1) / kMaxSortChunks);
   const int64_t chunks = std::max<int64_t>(1, (n + grain - 1) / grain), K = buckets + 1;
-  auto key = buffer<int32_t>(n);
+  auto key_buffer = buffer<int32_t>(n);
+  int32_t* __restrict key = key_buffer.get();
   std::vector<int64_t> slot(static_cast<size_t>(chunks * K), 0);  // [chunk][bucket]
   std::vector<uint8_t> chunk_ok(static_cast<size_t>(2 * chunks), 1);
+  const int32_t bands32 = static_cast<int32_t>(bands), unselected = static_cast<int32_t>(buckets);
   at::parallel_for(0, chunks, 1, [&](int64_t c0, int64_t c1) {
     for (int64_t c = c0; c < c1; ++c) {
-      int64_t* hist = slot.data() + c * K;
-      bool bins_ok = true, batches_ok = true;
-      for (int64_t e = c * grain; e < std::min(n, (c + 1) * grain); ++e) {
+      const int64_t e0 = c * grain, e1 = std::min(n, (c + 1) * grain);
+      int bad_bin = 0, bad_batch = 0;
+#pragma omp simd reduction(| : bad_bin, bad_batch)
+      for (int64_t e = e0; e < e1; ++e) {
         const int64_t i = bin_p[e], b = batch_p[e];
-        const bool ok = i >= 0 && i < T;
-        bins_ok &= ok;
-        batches_ok &= b >= 0 && b < B;
-        key[e] = static_cast<int32_t>(ok ? bucket_of(e) : buckets);
-        hist[key[e]] += 1;
+        const S x = xy_p[2 * e], y = xy_p[2 * e + 1];
+        const bool bin_ok = (i >= 0) & (i < T);
+        bad_bin |= !bin_ok;
+        bad_batch |= !((b >= 0) & (b < B));
+        const int32_t band = evdepth::cell_of(x, y, d).y0 / static_cast<int32_t>(kSortBandRows);
+        key[e] = (bin_ok & evdepth::inside(x, y, d)) ? static_cast<int32_t>(i) * bands32 + band : unselected;
       }
-      chunk_ok[static_cast<size_t>(2 * c)] = bins_ok;
-      chunk_ok[static_cast<size_t>(2 * c + 1)] = batches_ok;
+      int64_t* hist = slot.data() + c * K;
+      for (int64_t e = e0; e < e1; ++e) hist[key[e]] += 1;
+      chunk_ok[static_cast<size_t>(2 * c)] = !bad_bin;
+      chunk_ok[static_cast<size_t>(2 * c + 1)] = !bad_batch;
     }
   });
   for (int64_t c = 0; c < chunks; ++c) {
@@ -387,15 +381,16 @@ SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at:
   int32_t* order = s.order;
   for (int64_t i = 0; i <= T; ++i) order[n + i] = static_cast<int32_t>(s.begin[static_cast<size_t>(i)]);
   // Placement, which also writes the selected events' compact arrays (sequential reads, scattered writes).
-  const EventWriter<S> events(s, xy, z, p, batch);
   at::parallel_for(0, chunks, 1, [&](int64_t c0, int64_t c1) {
+    const EventWriter<S> events(s, xy, z, p, batch);  // a task's own copy: its pointers stay in registers
+    int32_t* __restrict sorted = order;
     for (int64_t c = c0; c < c1; ++c) {
       int64_t* next = slot.data() + c * K;
       for (int64_t e = c * grain; e < std::min(n, (c + 1) * grain); ++e) {
         const int32_t k = key[e];
         const int64_t m = next[k]++;
-        order[m] = static_cast<int32_t>(e);
-        if (k < buckets) events.store(m, e);
+        sorted[m] = static_cast<int32_t>(e);
+        if (k < unselected) events.store(m, e);
       }
     }
   });
@@ -851,7 +846,7 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
     const SortState<S> layout{n, T};
     order = at::empty({layout.words()}, flows.options().dtype(at::kInt));  // the allocator aligns to 64 bytes
     SortedEvents<S> ev =
-        sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, started_inside<S>(xy, d), order.data_ptr<int32_t>());
+        sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, order.data_ptr<int32_t>());
     const int64_t M = ev.count;
     ev.pos_stride = 2 * n;
     S* px = positions.data_ptr<S>();  // position rows (file comment)
