@@ -13,9 +13,11 @@ from evdepth.geometry import (
     matrix_to_pose,
     pixel_grid,
     pose_to_matrix,
+    rigid_warp,
+    sample_bilinear,
     window_geometric_consistency,
 )
-from evdepth.geometry.consistency import BORDER_TOLERANCE
+from evdepth.geometry.consistency import _FULL_SUPPORT, BORDER_TOLERANCE
 
 F64 = torch.float64
 K = make_intrinsics(fx=60.0, fy=60.0, cx=31.5, cy=23.5)
@@ -104,6 +106,23 @@ def test_invalid_ground_truth_is_excluded():
     assert touches_hole.sum() > 100
     assert not (result.valid[0, 0] & touches_hole).any()
     assert result.valid.float().mean() > 0.7 and result.loss < 1e-5
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+def test_all_valid_depth_has_full_support_everywhere(dtype):
+    # The CPU skips the support sampling when every earlier depth is positive (an accelerator samples
+    # instead, to avoid a host synchronisation): the two give the same valid set only if the sampled support
+    # of an all-valid map passes the threshold at every projection, off-image ones included.
+    generator = torch.Generator().manual_seed(3)
+    depth = (0.5 + 3 * torch.rand(2, 1, H, W, generator=generator)).to(dtype)
+    pose = torch.tensor(
+        [[0.02, -0.03, 0.01, 0.4, -0.2, 0.3], [-0.05, 0.04, 0.0, -0.3, 0.25, -0.2]], dtype=dtype
+    )
+    pixels, _ = rigid_warp(depth, pose, K)
+    support = sample_bilinear(torch.ones_like(depth), pixels)
+    assert (support >= _FULL_SUPPORT).all()
+    x, y = pixels[:, 0], pixels[:, 1]
+    assert ((x < 0) | (x > W - 1) | (y < 0) | (y > H - 1)).any()  # some projections leave the image
 
 
 @pytest.mark.parametrize("translation_z", [0.0, 0.05])

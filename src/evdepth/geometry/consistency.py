@@ -109,9 +109,10 @@ def geometric_consistency(
     pixels, z = rigid_warp(depth_later, pose, K, min_depth=min_depth)
     sampled = sample_bilinear(depth_earlier, pixels)
     positive = depth_earlier > 0
-    if bool(positive.all()):
-        # Every corner holds valid depth (always so for a network's depth): the sampled support is 1 up to
-        # rounding everywhere, so the second sampling is skipped; the valid set is the same.
+    # Where every corner holds valid depth (always so for a network's depth), the sampled support is 1 up to
+    # rounding everywhere, so the second sampling is skipped; the valid set is the same. Only on the CPU:
+    # on an accelerator the test would cost a host synchronisation per call, more than the sampling.
+    if positive.device.type == "cpu" and bool(positive.all()):
         supported = torch.ones((), dtype=torch.bool, device=pixels.device)
     else:
         supported = sample_bilinear(positive.to(depth_earlier.dtype), pixels) >= _FULL_SUPPORT
