@@ -350,7 +350,7 @@ SortedEvents<S> sort_by_bin(const at::Tensor& xy, const at::Tensor& z, const at:
         const bool bin_ok = (i >= 0) & (i < T);
         bad_bin |= !bin_ok;
         bad_batch |= !((b >= 0) & (b < B));
-        const int32_t band = evdepth::cell_of(x, y, d).y0 / static_cast<int32_t>(kSortBandRows);
+        const int32_t band = static_cast<int32_t>(band_of(x, y, d));
         key[e] = (bin_ok & evdepth::inside(x, y, d)) ? static_cast<int32_t>(i) * bands32 + band : unselected;
       }
       int64_t* hist = slot.data() + c * K;
@@ -845,8 +845,7 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
     using S = scalar_t;
     const SortState<S> layout{n, T};
     order = at::empty({layout.words()}, flows.options().dtype(at::kInt));  // the allocator aligns to 64 bytes
-    SortedEvents<S> ev =
-        sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, order.data_ptr<int32_t>());
+    SortedEvents<S> ev = sort_by_bin<S>(xy, z, p, bin, batch, d, B, grain, order.data_ptr<int32_t>());
     const int64_t M = ev.count;
     ev.pos_stride = 2 * n;
     S* px = positions.data_ptr<S>();  // position rows (file comment)
@@ -859,10 +858,11 @@ std::vector<at::Tensor> warp_splat_forward(const at::Tensor& xy, const at::Tenso
     });
     S* images_p = images.data_ptr<S>();
     // One task per reference r, and task R: the mask in the public event order and zeros in the unused
-    // slots m >= M of the positions and of the sort's arrays (a deterministic output). With the tasks split evenly over the threads, task R goes to the
-    // last thread, which has fewer references when R does not divide evenly (T + 1 = 11 on two threads: 6
-    // and 5 + task R), instead of running on its own, partly serial, before the splat. Small calls stay on
-    // the calling thread: waking the pool would cost more than the work.
+    // slots m >= M of the positions and of the sort's arrays (a deterministic output). With the tasks split
+    // evenly over the threads, task R goes to the last thread, which has fewer references when R does not
+    // divide evenly (T + 1 = 11 on two threads: 6 and 5 + task R), instead of running on its own, partly
+    // serial, before the splat. Small calls stay on the calling thread: waking the pool would cost more than
+    // the work.
     at::parallel_for(0, R + 1, n >= grain ? 1 : R + 1, [&](int64_t r0, int64_t r1) {
       for (int64_t r = r0; r < r1; ++r) {
         if (r < R) {
