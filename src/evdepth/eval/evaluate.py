@@ -130,13 +130,17 @@ def _window_pictures(
 
 
 def _focal_baselines(sequences: Sequence[SequenceFile], focal_baseline: float | None) -> list[float | None]:
-    """Per file: ``focal_baseline`` if given, else the file's provenance attribute (None: no disparity)."""
+    """Per file: ``focal_baseline`` if given, else the file's provenance attribute.
+
+    None means no disparity for that file: the attribute is absent, or null (the converters write null for a
+    monocular recording: MVSEC's left camera alone, UZH-FPV, AEDAT4).
+    """
     if focal_baseline is not None:
         return [check_positive("evaluate_sequences", "focal_baseline", focal_baseline)] * len(sequences)
     return [
-        check_positive(str(sf.path), f"provenance/{FOCAL_BASELINE_ATTR}", sf.attrs[FOCAL_BASELINE_ATTR])
-        if FOCAL_BASELINE_ATTR in sf.attrs
-        else None
+        None
+        if sf.attrs.get(FOCAL_BASELINE_ATTR) is None
+        else check_positive(str(sf.path), f"provenance/{FOCAL_BASELINE_ATTR}", sf.attrs[FOCAL_BASELINE_ATTR])
         for sf in sequences
     ]
 
