@@ -125,3 +125,64 @@ def test_learning_carries_over_between_flights(tmp_path):
         runs[carry] = fly_app.run(cfg, tmp_path / f"carry_{carry}")["pt_ol"].records
     assert np.array_equal(runs[True][0].command, runs[False][0].command)
     assert not np.array_equal(runs[True][1].command, runs[False][1].command)
+
+
+GT_ONLY = ["modes=[gt]", "duration=0.5"]
+
+
+def test_rerun_into_the_same_folder_is_refused(tmp_path):
+    cfg = config(tmp_path, *GT_ONLY, "logger.enabled=false")
+    fly_app.run(cfg, tmp_path / "run")
+    with pytest.raises(EvdepthInputError, match=r"hydra\.run\.dir.*result\.json"):
+        fly_app.run(cfg, tmp_path / "run")
+
+
+def test_sigterm_marks_parent_and_child_killed(tmp_path, monkeypatch):
+    from evdepth.apps.cli import Terminated
+
+    def stopped(self, mode):
+        raise Terminated(15)
+
+    monkeypatch.setattr(fly_app.FlightStudy, "fly_mode", stopped)
+    cfg = config(tmp_path, *GT_ONLY)
+    with pytest.raises(Terminated):
+        fly_app.run(cfg, tmp_path / "run")
+    client = MlflowClient(cfg.logger.tracking_uri)
+    runs = client.search_runs([client.get_experiment_by_name("fly").experiment_id])
+    assert len(runs) == 2 and {r.info.status for r in runs} == {"KILLED"}
+
+
+def test_runs_of_a_dead_process_are_closed_by_the_next_study(tmp_path, capsys):
+    """kill -9 leaves a study's runs RUNNING: the next study on this host marks them KILLED (and says so);
+    a RUNNING run whose owner lives, and one without owner tags, are left alone."""
+    import subprocess
+    import sys
+
+    from evdepth.tracking.run_owner import HOST_TAG, PID_TAG, STARTED_TAG, owner_tags
+
+    cfg = config(tmp_path, *GT_ONLY)
+    uri = cfg.logger.tracking_uri
+    # A study killed with SIGKILL mid-flight: its parent run stays RUNNING.
+    script = (
+        "import os, signal, sys\n"
+        "from evdepth.tracking.training_run import TrainingRun\n"
+        "from evdepth.tracking.run_owner import owner_tags\n"
+        f"run = TrainingRun.start({uri!r}, 'fly', 'killed', None, owner_tags())\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == -9, done.stderr
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name("fly").experiment_id
+    [killed] = client.search_runs([experiment])
+    assert killed.info.status == "RUNNING" and killed.data.tags[HOST_TAG]
+    alive = client.create_run(experiment, run_name="alive", tags=owner_tags()).info.run_id
+    recycled = {**owner_tags(), STARTED_TAG: "1"}  # this pid, but another process's start time
+    reused = client.create_run(experiment, run_name="recycled", tags=recycled).info.run_id
+    foreign = client.create_run(experiment, run_name="no owner").info.run_id
+    fly_app.run(cfg, tmp_path / "run")
+    status = {r.info.run_id: r.info.status for r in client.search_runs([experiment])}
+    assert status[killed.info.run_id] == "KILLED" and status[reused] == "KILLED"
+    assert status[alive] == "RUNNING" and status[foreign] == "RUNNING"
+    assert "marked KILLED 2 run(s) left RUNNING by dead processes" in capsys.readouterr().out
+    assert killed.data.tags[PID_TAG].isdigit()

@@ -59,6 +59,7 @@ SEGMENTS_FILE = "interventions.csv"
 SUMMARY_FILE = "summary.csv"
 RESULT_FILE = "result.json"
 FIGURES = "figures"
+FLIGHTS = "flights"
 BOXPLOT = "distance_between_interventions.png"
 CALIBRATE = "calibrate"  # perception.depth_scale: measured on a calibration flight
 
@@ -216,7 +217,7 @@ class FlightStudy:
             wall += time.perf_counter() - started
             if keep:
                 record.write(
-                    self.run_dir / "flights" / mode / f"flight_{seed:04d}.h5",
+                    self.run_dir / FLIGHTS / mode / f"flight_{seed:04d}.h5",
                     arena.K,
                     self.height,
                     self.width,
@@ -258,46 +259,71 @@ def _mode_metrics(result: ModeResult) -> dict[str, float]:
 
 
 def _start_run(cfg: DictConfig, name: str, parent_id: str | None, tags: dict):
+    """A run of the ``fly`` experiment owned by this process (:mod:`evdepth.tracking.run_owner`)."""
     from evdepth.tracking.mlflow_store import configure_http
+    from evdepth.tracking.run_owner import owner_tags
     from evdepth.tracking.training_run import TrainingRun
 
     configure_http(cfg.logger)
+    tags = {**tags, **owner_tags()}
     return TrainingRun.start(cfg.logger.tracking_uri, cfg.logger.experiment_name, name, parent_id, tags)
+
+
+def check_fresh_run_dir(run_dir: Path) -> None:
+    """Refuse a run folder that holds an earlier study's outputs: its flights and figures would mix with
+    this one's (pick a new ``hydra.run.dir``, or remove the old outputs)."""
+    earlier = [
+        name
+        for name in (RESULT_FILE, SEGMENTS_FILE, SUMMARY_FILE, FIGURES, FLIGHTS)
+        if (run_dir / name).exists()
+    ]
+    if earlier:
+        raise input_error(
+            "hydra.run.dir",
+            "hydra.run.dir",
+            "a folder without an earlier evdepth-fly study's outputs",
+            f"'{run_dir}' holds {', '.join(earlier)}",
+        )
 
 
 def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
     """Fly every mode as configured; write the outputs and log them (module docstring)."""
+    from evdepth.tracking.run_lifecycle import finishing
+
+    check_fresh_run_dir(run_dir)
     if cfg.threads is not None:
         torch.set_num_threads(check_int("threads", "threads", cfg.threads, low=1))
     study = FlightStudy(cfg, run_dir)
     calibrated = study.calibrate()
     parent = None
     if cfg.logger.enabled:
+        from evdepth.tracking.run_owner import close_abandoned_runs
         from evdepth.tracking.sweep import sweep_parent
 
         sweep = sweep_parent()
         name = cfg.logger.run_name or f"fly-{'-'.join(study.modes)}"
         parent = _start_run(cfg, name, sweep.run_id if sweep else None, {"evdepth.role": "fly"})
+        closed = close_abandoned_runs(parent.client, parent.record.experiment_id)
+        if closed:
+            print(
+                f"evdepth-fly: marked KILLED {len(closed)} run(s) left RUNNING by dead processes: "
+                + ", ".join(closed),
+                flush=True,
+            )
         parent.log_config(cfg)
         parent.log_metrics({"fly/depth_scale": study.setup.depth_scale})
     results: dict[str, ModeResult] = {}
-    status = "FAILED"
-    try:
+    with finishing(parent):
         for mode in study.modes:
             child = None
             if parent is not None:
                 child = _start_run(cfg, mode, parent.run_id, {"evdepth.role": "fly", "evdepth.mode": mode})
-            child_status = "FAILED"
-            try:
+            with finishing(child):
                 results[mode] = study.fly_mode(mode)
                 if child is not None:
                     child.log_metrics(_mode_metrics(results[mode]))
                     for path in results[mode].top_views:
                         child.log_artifact(path, FIGURES)
-                child_status = "FINISHED"
-            finally:
-                if child is not None:
-                    child.finish(child_status)
         records = [r for result in results.values() for r in result.records]
         segments = write_segments(run_dir / SEGMENTS_FILE, records)
         summaries = [result.summary for result in results.values()]
@@ -328,10 +354,6 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
                 parent.log_artifact(path)
             parent.log_artifact(boxplot, FIGURES)
             parent.log_text(document["table"], "table.txt")
-        status = "FINISHED"
-    finally:
-        if parent is not None:
-            parent.finish(status)
     return results
 
 
