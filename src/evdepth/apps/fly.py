@@ -13,7 +13,9 @@ i is in the arena of seed ``seed + i`` in every mode (paired comparison). Output
 (``distance_between_interventions.png``, ``top_view_<mode>_<flight>.png``) and the first
 ``record.flights`` flights of each mode as sequence files ``flights/<mode>/flight_<seed>.h5``. MLflow
 (``logger`` group): a parent run with the table, CSV and figures, and one child run per mode with its
-metrics and top views. A bad config value or file exits with status 2 and one line naming it.
+metrics and top views; SIGTERM closes them KILLED, and runs left RUNNING by a killed process (``kill -9``)
+are closed KILLED by the next study on the host (:mod:`evdepth.tracking.run_owner`). A run folder holding an
+earlier study's outputs is refused. A bad config value or file exits with status 2 and one line naming it.
 """
 
 from __future__ import annotations
