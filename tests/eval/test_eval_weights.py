@@ -98,3 +98,43 @@ def test_a_checkpoint_that_runs_code_is_refused_before_it_runs(tmp_path):
     with pytest.raises(EvdepthInputError, match=r"evil.ckpt.*needs \['builtins.exec'\]: refused"):
         read_state_dict(tmp_path / "evil.ckpt")
     assert not marker.exists()
+
+
+def _nan_weights(path, layout: str) -> str:
+    """A checkpoint of a DepthPoseNet whose second weight tensor is all NaN; returns that tensor's key."""
+    net = DepthPoseNet()
+    state = net.state_dict()
+    key = [k for k, v in state.items() if v.is_floating_point()][1]
+    state[key] = torch.full_like(state[key], float("nan"))
+    if layout == "lightning":
+        torch.save({"state_dict": {f"net.{k}": v for k, v in state.items()}, "global_step": 3}, path)
+    else:
+        torch.save(state, path)
+    return key
+
+
+@pytest.mark.parametrize("layout", ["lightning", "plain"])
+def test_every_loader_refuses_non_finite_weights_naming_the_tensor(tmp_path, layout):
+    """evdepth-eval / evdepth-infer (load_weights), evdepth-fly (load_checkpoint_for) and training's
+    pre-trained start (load_net_weights): a NaN network is refused, never evaluated or flown."""
+    from evdepth.fly.modes import load_checkpoint_for
+    from evdepth.train.checkpoints import load_net_weights
+
+    path = tmp_path / "nan.ckpt"
+    key = _nan_weights(path, layout)
+    loaders = [
+        lambda: load_weights(DepthPoseNet(), path),
+        lambda: load_checkpoint_for(DepthPoseNet(), path, 64, 80),
+    ]
+    if layout == "lightning":
+        loaders.append(lambda: load_net_weights(DepthPoseNet(), path))
+    for load in loaders:
+        with pytest.raises(EvdepthInputError, match=rf"nan\.ckpt.*{key}.*finite weights.*NaN or inf"):
+            load()
+
+
+def test_fly_names_a_folder_given_as_ckpt(tmp_path):
+    from evdepth.fly.modes import load_checkpoint_for
+
+    with pytest.raises(EvdepthInputError, match="is a folder"):
+        load_checkpoint_for(DepthPoseNet(), tmp_path, 64, 80)

@@ -127,7 +127,7 @@ def test_learning_carries_over_between_flights(tmp_path):
     assert not np.array_equal(runs[True][1].command, runs[False][1].command)
 
 
-GT_ONLY = ["modes=[gt]", "duration=0.5"]
+GT_ONLY = ["modes=[gt]", "duration=1.0"]
 
 
 def test_rerun_into_the_same_folder_is_refused(tmp_path):
@@ -186,3 +186,23 @@ def test_runs_of_a_dead_process_are_closed_by_the_next_study(tmp_path, capsys):
     assert status[alive] == "RUNNING" and status[foreign] == "RUNNING"
     assert "marked KILLED 2 run(s) left RUNNING by dead processes" in capsys.readouterr().out
     assert killed.data.tags[PID_TAG].isdigit()
+
+
+# One row per bad setting (issue 30): the override, and the words the one-line error must hold. Each is
+# refused before any flight.
+BAD_SETTINGS = [
+    ("arena.start=abc", r"arena\.start.*\[x m, y m, heading deg\]"),
+    ("arena.start=[nan,1,0]", r"arena\.start.*x.*finite number.*nan"),
+    ("arena.start=[1,2]", r"arena\.start.*\[x m, y m, heading deg\]"),
+    ("drone.speed=1e6", r"drone\.speed.*at most pilot\.distance / dataset\.bin_duration = 20 m/s"),
+    ("warmup=5", r"warmup.*less than the flight's duration \(1 s\).*5 s"),
+    ("dataset.bin_duration=0", r"dataset\.bin_duration.*positive finite number"),
+]
+
+
+@pytest.mark.parametrize(("override", "words"), BAD_SETTINGS, ids=[o for o, _ in BAD_SETTINGS])
+def test_bad_settings_are_one_clear_error(tmp_path, override, words):
+    cfg = config(tmp_path, *GT_ONLY, "logger.enabled=false", override)
+    with pytest.raises(EvdepthInputError, match=words):
+        fly_app.run(cfg, tmp_path / "run")
+    assert not (tmp_path / "run" / "flights").exists()

@@ -112,9 +112,31 @@ def configured_depth_scale(cfg: DictConfig) -> float | None:
 
 def arena_config(cfg: DictConfig) -> ArenaConfig:
     values = OmegaConf.to_container(cfg.arena, resolve=True)
-    if values.get("start") is not None:
+    if isinstance(values.get("start"), list):
         values["start"] = tuple(values["start"])
     return ArenaConfig(**values)
+
+
+def check_loop_rate(setup: FlightSetup, duration_bins: int) -> None:
+    """Refuse settings the closed loop cannot fly: the controller and the pilot act once per bin, so the
+    drone must not cover the pilot's safety distance within one bin (a speed of 1e6 m/s would also need
+    millions of renders per bin), and the warm-up must leave some of the flight to fly autonomously."""
+    per_bin = setup.drone.speed * setup.bin_duration
+    if per_bin > setup.pilot.distance:
+        raise input_error(
+            "drone.speed",
+            "speed",
+            f"at most pilot.distance / dataset.bin_duration = {setup.pilot.distance / setup.bin_duration:g} "
+            "m/s (the loop acts once per bin)",
+            f"{setup.drone.speed:g} m/s, {per_bin:g} m per bin",
+        )
+    if setup.warmup_bins >= duration_bins:
+        raise input_error(
+            "warmup",
+            "warmup",
+            f"less than the flight's duration ({duration_bins * setup.bin_duration:g} s)",
+            f"{setup.warmup_bins * setup.bin_duration:g} s",
+        )
 
 
 class FlightStudy:
@@ -128,13 +150,16 @@ class FlightStudy:
         self.height = check_int("dataset.height", "height", cfg.dataset.height, low=1)
         self.width = check_int("dataset.width", "width", cfg.dataset.width, low=1)
 
+        bin_duration = check_positive("dataset.bin_duration", "bin_duration", cfg.dataset.bin_duration)
+
         def bins(key: str, seconds: object) -> int:
             """Bins of a duration [s] (at least one); ``key`` names it in errors."""
-            return max(1, round(check_positive(key, "duration", seconds) / cfg.dataset.bin_duration))
+            return max(1, round(check_positive(key, "duration", seconds) / bin_duration))
 
         scale = configured_depth_scale(cfg)
         self.calibrating = scale is None and any(MODES[m].network for m in self.modes)
         self.setup = flight_setup(cfg, bins("duration", cfg.duration), 1.0 if scale is None else scale)
+        check_loop_rate(self.setup, self.setup.n_bins)
         calibration = cfg.perception.calibration
         self.calibration_seed = check_int("perception.calibration.seed", "seed", calibration.seed, low=0)
         self.calibration_bins = bins("perception.calibration.duration", calibration.duration)

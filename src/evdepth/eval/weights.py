@@ -73,12 +73,38 @@ def load_torch_file(path: str | os.PathLike) -> object:
         ) from e
 
 
+def first_non_finite(weights: Mapping[str, object]) -> tuple[str, int] | None:
+    """(key, count of NaN / inf values) of the first floating-point tensor of ``weights`` holding any; None
+    when every weight is finite."""
+    for key, value in weights.items():
+        if torch.is_tensor(value) and value.is_floating_point():
+            finite = torch.isfinite(value)
+            if not bool(finite.all()):
+                return key, int((~finite).sum())
+    return None
+
+
+def refuse_non_finite_weights(source: str, weights: Mapping[str, object]) -> None:
+    """Refuse weights holding NaN or inf: a network with them predicts NaN everywhere, which downstream
+    code (metrics, the flight controller) would otherwise take for a prediction.
+
+    Raises:
+        EvdepthInputError: naming ``source``, the first such tensor and how many of its values are bad.
+    """
+    found = first_non_finite(weights)
+    if found is not None:
+        key, bad = found
+        size = weights[key].numel()
+        raise input_error(source, key, "finite weights", f"{bad} of {size} values are NaN or inf")
+
+
 def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> StoredWeights:
     """The network weights stored in ``path`` (CPU tensors, keys without ``prefix``).
 
     Raises:
         EvdepthInputError: missing or unreadable file, a pickle that needs more than tensors and plain values
-            (:func:`load_torch_file`), or no tensors under ``prefix`` / at top level.
+            (:func:`load_torch_file`), no tensors under ``prefix`` / at top level, or a weight holding NaN or
+            inf (:func:`refuse_non_finite_weights`).
     """
     path = Path(path).expanduser()
     source = str(path)
@@ -97,6 +123,7 @@ def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> Stored
                 f"network weights under the prefix '{prefix}'",
                 f"keys {sorted(state)[:5]}",
             )
+        refuse_non_finite_weights(source, weights)
         step, epoch = obj.get("global_step"), obj.get("epoch")
         return StoredWeights(
             weights, None if step is None else int(step), None if epoch is None else int(epoch)
@@ -110,6 +137,7 @@ def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> Stored
         raise input_error(
             source, "ckpt", "a Lightning checkpoint (with 'state_dict') or a plain state_dict", found
         )
+    refuse_non_finite_weights(source, weights)
     return StoredWeights(weights)
 
 

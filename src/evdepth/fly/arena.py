@@ -48,8 +48,11 @@ class ArenaConfig:
     height: float = 1.3
 
     def __post_init__(self) -> None:
-        if self.start is not None and len(self.start) != 3:
-            raise input_error(_SOURCE, "start", "null or [x, y, heading_deg]", list(self.start))
+        if self.start is not None:
+            if isinstance(self.start, str) or len(self.start) != 3:
+                raise input_error(f"{_SOURCE}.start", "start", "null or [x m, y m, heading deg]", self.start)
+            for name, value in zip(("x", "y", "heading_deg"), self.start, strict=True):
+                check_number(f"{_SOURCE}.start", name, value)
         check_number(f"{_SOURCE}.start_margin", "start_margin", self.start_margin, low=0)
         check_number(f"{_SOURCE}.start_clear", "start_clear", self.start_clear, low=0)
         check_positive(f"{_SOURCE}.height", "height", self.height)

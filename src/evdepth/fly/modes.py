@@ -84,7 +84,10 @@ def load_checkpoint_for(net: nn.Module, ckpt: str | os.PathLike | None, height: 
         raise input_error("ckpt", "ckpt", "a checkpoint file for the modes pt and pt_ol", "null")
     path = Path(str(ckpt)).expanduser()
     if not path.is_file():
-        raise input_error("ckpt", "ckpt", "an existing checkpoint file", f"'{path}' does not exist")
+        found = (
+            "is a folder" if path.is_dir() else "is not a regular file" if path.exists() else "does not exist"
+        )
+        raise input_error("ckpt", "ckpt", "an existing checkpoint file", f"'{path}' {found}")
     size = checkpoint_size(load_torch_file(path))
     if size is not None and size != (height, width):
         raise input_error(

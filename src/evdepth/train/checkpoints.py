@@ -29,7 +29,7 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from evdepth.atomic import atomic_path
 from evdepth.errors import input_error
-from evdepth.eval.weights import load_torch_file
+from evdepth.eval.weights import first_non_finite, load_torch_file, refuse_non_finite_weights
 from evdepth.train.recurrent import NonFiniteError
 
 RUN_FILE = "run.json"
@@ -69,12 +69,13 @@ RESUME_FREE_KEYS = (
 def check_finite_weights(checkpoint: Mapping[str, Any], path: str | os.PathLike) -> None:
     """A :class:`NonFiniteError` naming ``path`` and the first tensor of ``checkpoint["state_dict"]`` that
     holds NaN or inf (such a checkpoint would only spread a broken network)."""
-    for key, value in checkpoint.get("state_dict", {}).items():
-        if torch.is_tensor(value) and value.is_floating_point() and not bool(torch.isfinite(value).all()):
-            bad = int((~torch.isfinite(value)).sum())
-            raise NonFiniteError(
-                f"{path}: not written: weight '{key}' {tuple(value.shape)} holds {bad} non-finite values"
-            )
+    state = checkpoint.get("state_dict", {})
+    found = first_non_finite(state)
+    if found is not None:
+        key, bad = found
+        raise NonFiniteError(
+            f"{path}: not written: weight '{key}' {tuple(state[key].shape)} holds {bad} non-finite values"
+        )
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -197,12 +198,14 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
 def load_net_weights(net: torch.nn.Module, path: str | os.PathLike, prefix: str = "net.") -> None:
     """Load the network weights of a schedule checkpoint (keys ``net.*``) into ``net``.
 
-    Raises a clear error naming the file if the checkpoint's network does not match ``net``.
+    Raises a clear error naming the file if the checkpoint's network does not match ``net`` or a weight holds
+    NaN or inf.
     """
     state = load_checkpoint(path)["state_dict"]
     weights = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
     if not weights:
         raise input_error(str(path), "state_dict", f"network weights under '{prefix}*'", sorted(state)[:8])
+    refuse_non_finite_weights(str(path), weights)
     try:
         net.load_state_dict(weights)
     except RuntimeError as e:
