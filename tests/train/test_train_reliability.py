@@ -493,3 +493,26 @@ def test_non_finite_gradients_stop_the_run_naming_the_parameter(tiny, store, tmp
     record = read_run_record(tmp_path / "run" / "checkpoints")
     assert _status(store, record.run_id) == "FAILED"
     assert not (tmp_path / "run" / "checkpoints" / "last.ckpt").exists()
+
+
+def test_an_unreachable_tracking_store_at_start_is_one_line(cache_root, tmp_path):
+    """evdepth-train with a tracking server that does not answer: one line naming the URI, exit status 2,
+    no traceback (issue 30: 68 lines before)."""
+    args = [
+        f"cache_root={cache_root}",
+        "logger.tracking_uri=http://127.0.0.1:9",
+        *TINY_DATASET,
+        *TINY_RUN,
+        f"hydra.run.dir={tmp_path / 'run'}",
+    ]
+    done = subprocess.run(
+        [sys.executable, "-m", "evdepth.train", *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 2, done.stderr[-3000:]
+    assert "Traceback" not in done.stderr
+    [line] = [ln for ln in done.stderr.splitlines() if ln.startswith("evdepth-train:")]
+    assert "'http://127.0.0.1:9' is unreachable" in line

@@ -4,7 +4,8 @@
   for the whole process, that the apps' ``hydra.run.dir`` / ``hydra.sweep.dir`` patterns append to the
   time: two runs started in the same second get two folders. :class:`OutputDirCheck` (a Hydra callback)
   creates the folder before Hydra does, so an unusable path is one clear line, not a traceback.
-- Errors: :func:`cli_errors` prints a bad input (:class:`~evdepth.errors.EvdepthInputError`) or an expected
+- Errors: :func:`cli_errors` prints a bad input (:class:`~evdepth.errors.EvdepthInputError`), an unusable
+  tracking store (:class:`~evdepth.errors.TrackingStoreError`) or an expected
   fault of the run as one line ``<app>: <message>`` on stderr and exits non-zero (2 for bad input).
 - SIGTERM: :func:`stop_on_sigterm` turns it into :class:`Terminated` at once (wherever the process is, e.g.
   waiting on a tracking server), so the job's MLflow run is closed as KILLED and the process exits with
@@ -26,7 +27,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from evdepth.errors import EvdepthInputError
+from evdepth.errors import EvdepthInputError, TrackingStoreError
 
 #: Exit status of a bad input (a config value, a file): the shell's "misuse" code.
 INPUT_ERROR_STATUS = 2
@@ -81,7 +82,7 @@ def cli_errors(app: str, faults: Mapping[type[BaseException], int] | None = None
     except Terminated as stop:
         print(f"{app}: {stop}; its MLflow run (if any) is marked KILLED", file=sys.stderr)
         raise
-    except EvdepthInputError as e:
+    except (EvdepthInputError, TrackingStoreError) as e:
         print(f"{app}: error: {e}", file=sys.stderr)
         sys.exit(INPUT_ERROR_STATUS)
     except tuple(faults) as e:

@@ -34,6 +34,7 @@ from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
 from evdepth.checks import check_int, check_number
+from evdepth.errors import TrackingStoreError
 
 TRACKING_URI_ENV = "MLFLOW_TRACKING_URI"
 STORE_DIRNAME = "mlruns"
@@ -52,10 +53,6 @@ HTTP_SETTINGS = {
     "backoff_factor": ("MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR", 0, 120),
 }
 HTTP_JITTER_ENV = "MLFLOW_HTTP_REQUEST_BACKOFF_JITTER"
-
-
-class TrackingStoreError(RuntimeError):
-    """The MLflow tracking store cannot be used; the message names the URI and what went wrong."""
 
 
 def default_tracking_uri(root: str | os.PathLike | None = None) -> str:
