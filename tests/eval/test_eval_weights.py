@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import builtins
+import pickle
 
 import pytest
 import torch
@@ -78,6 +79,15 @@ def test_bad_files(tmp_path):
     torch.save([1, 2], tmp_path / "list.pt")
     with pytest.raises(EvdepthInputError, match="plain state_dict"):
         read_state_dict(tmp_path / "list.pt")
+    # Truncated and pickled-but-not-torch files: torch's multi-line messages become one line.
+    _lightning_checkpoint(DepthPoseNet(), tmp_path / "whole.ckpt")
+    data = (tmp_path / "whole.ckpt").read_bytes()
+    (tmp_path / "truncated.ckpt").write_bytes(data[: len(data) // 2])
+    (tmp_path / "pickle.ckpt").write_bytes(pickle.dumps({"a": 1}, protocol=2)[:-3])
+    for name in ("junk.ckpt", "truncated.ckpt", "pickle.ckpt"):
+        with pytest.raises(EvdepthInputError, match=rf"{name}.*unreadable") as err:
+            read_state_dict(tmp_path / name)
+        assert "\n" not in str(err.value), name
 
 
 class Payload:

@@ -68,8 +68,12 @@ def load_torch_file(path: str | os.PathLike) -> object:
                 "tensors and plain values only (checkpoints are loaded with weights_only=True)",
                 f"a pickle that needs {unsafe}: refused, nothing of it was run",
             ) from e
+        first_line = next((line for line in str(e).splitlines() if line.strip()), "")
         raise input_error(
-            source, "ckpt", "a checkpoint written by torch.save", f"unreadable ({type(e).__name__}: {e})"
+            source,
+            "ckpt",
+            "a checkpoint written by torch.save",
+            f"unreadable ({type(e).__name__}: {first_line})",
         ) from e
 
 
