@@ -62,6 +62,14 @@ def test_timestamp_csv_and_nearest_edges(tmp_path):
         read_timestamps_csv(bad)
     with pytest.raises(EvdepthInputError, match="no such file"):
         plan_sequence("zurich_city_12_a", edges, tmp_path, 0.005)
+    with pytest.raises(EvdepthInputError, match=r"submission\.tolerance.*finite number >= 0.*-1"):
+        plan_sequence("thun_01_a", edges, tmp_path, -1)
+
+
+def test_a_submission_dir_that_is_a_file_is_named(tmp_path):
+    (tmp_path / "sub").write_text("")
+    with pytest.raises(EvdepthInputError, match=r"submission\.dir.*is a file"):
+        SubmissionWriter(tmp_path / "sub", [], ratio=100.0, compression=3)
 
 
 H, W, N_BINS = 40, 48, 10

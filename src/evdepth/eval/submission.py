@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from evdepth.atomic import atomic_path
-from evdepth.checks import check_int, check_positive
+from evdepth.checks import check_int, check_number, check_positive
 from evdepth.errors import input_error
 
 #: uint16 PNG value per pixel of disparity (DSEC / KITTI convention).
@@ -171,6 +171,10 @@ class SubmissionWriter:
         self, root: str | os.PathLike, plans: Sequence[SequencePlan], ratio: float, compression: int
     ) -> None:
         self.root = Path(root)
+        if self.root.exists() and not self.root.is_dir():
+            raise input_error(
+                "submission.dir", "dir", "a folder (created if missing)", f"'{self.root}' is a file"
+            )
         self.plans = list(plans)
         self.ratio = check_positive("submission", "disparity.approx_ratio", ratio)
         self.compression = check_int("submission", "compression", compression, low=0, high=9)
@@ -201,6 +205,7 @@ def plan_sequence(
     sequence: str, t_edges: np.ndarray, timestamps_dir: str | os.PathLike, tolerance: float
 ) -> SequencePlan:
     """The plan of one sequence file: its ``<timestamps_dir>/<sequence>.csv`` matched to its bin edges."""
+    tolerance = check_number("submission.tolerance", "tolerance", tolerance, low=0)
     csv_path = Path(timestamps_dir) / f"{sequence}{TIMESTAMPS_SUFFIX}"
     stamps, indices = read_timestamps_csv(csv_path)
     edges = nearest_edges(t_edges, stamps * MICROSECONDS, tolerance, str(csv_path))
