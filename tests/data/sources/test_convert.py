@@ -185,3 +185,15 @@ def test_reader_checks_the_recorded_data_fields(tmp_path) -> None:
         del f["calib/rect_to_raw"]
     with pytest.raises(EvdepthInputError, match=r"seq\.h5: field 'calib/rect_to_raw'.*missing"):
         SequenceFile(path)
+
+
+def test_a_bin_duration_whose_bins_exceed_memory_is_refused_up_front(tmp_path) -> None:
+    """``dataset.bin_duration=1e-12`` on a 1 s recording would be 1e12 bins: refused before any event is read
+    (issue 30: memory grew until the machine ran out), with the computed size; no file is left."""
+    from evdepth.data.sources.binner import available_memory
+
+    assert available_memory() is not None  # Linux: the check is active here
+    rec = chunked_recording(identity_camera(H, W), T, X, Y, P, chunk=2)
+    with pytest.raises(EvdepthInputError, match=r"dataset\.bin_duration.*1e-12 s: 1e\+12 bins.*GB\)"):
+        convert_recording(rec, tmp_path / "seq.h5", bin_duration=1e-12, bin_cap=None)
+    assert list(tmp_path.iterdir()) == []

@@ -9,11 +9,51 @@ events tied with it, if possible) and the next bin starts at that event's time w
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
 import numpy as np
 
 from evdepth.checks import check_int, check_positive
 from evdepth.errors import input_error
 from evdepth.events.types import BinIndex
+
+#: Memory [bytes] one bin costs while a recording converts, an upper estimate: its edge and offset in the
+#: binner's lists (Python floats and ints), the final index arrays, and the GT poses of its edge.
+BYTES_PER_BIN = 512
+
+
+def available_memory() -> int | None:
+    """Memory [bytes] the system can give a process now (Linux ``MemAvailable``: free memory plus the page
+    cache it may reclaim), None where unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def check_bin_count(bin_duration: float, t_start: float, t_end: float, source: str) -> int:
+    """The number of uniform bins of ``bin_duration`` [s] over ``[t_start, t_end)``, refused up front when
+    their index would not fit the machine's available memory (a typo such as ``bin_duration=1e-9`` would
+    otherwise grow memory until the machine runs out).
+
+    Raises:
+        EvdepthInputError: naming ``dataset.bin_duration``, the bin count, its memory and what is available.
+    """
+    bins = math.ceil(max(t_end - t_start, 0.0) / bin_duration)
+    free = available_memory()
+    if free is not None and bins * BYTES_PER_BIN > free:
+        raise input_error(
+            "dataset.bin_duration",
+            "bin_duration",
+            f"bins whose index fits the {free / 1e9:.1f} GB of available memory",
+            f"{bin_duration!r} s: {bins:.3g} bins over the {t_end - t_start:.6g} s of {source} "
+            f"(~{bins * BYTES_PER_BIN / 1e9:.3g} GB)",
+        )
+    return bins
 
 
 class StreamBinner:
@@ -30,6 +70,7 @@ class StreamBinner:
         self, bin_duration: float, cap: int | None, t_start: float, t_end: float, source: str = "events"
     ) -> None:
         self.bin_duration = check_positive(source, "bin_duration", bin_duration)
+        check_bin_count(self.bin_duration, float(t_start), float(t_end), source)
         self.cap = check_int(source, "bin_cap", cap, low=1, allow_none=True)
         self.source = source
         self.t_end = float(t_end)
