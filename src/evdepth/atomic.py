@@ -13,6 +13,8 @@ import uuid
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
+from evdepth.disk_space import DISK_FULL_ERRNOS
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
@@ -20,7 +22,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
     The caller creates the temporary file (so it gets the usual permissions, 0666 minus the umask).
     On any exception (KeyboardInterrupt included) the temporary file is removed and ``path`` is left
-    as it was, so no reader ever sees a half-written file.
+    as it was, so no reader ever sees a half-written file; a full disk is re-raised naming ``path``.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -28,9 +30,11 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             os.remove(tmp)
+        if isinstance(e, OSError) and e.errno in DISK_FULL_ERRNOS and e.filename is None:
+            raise OSError(e.errno, e.strerror, str(path)) from e  # a write's own error names no file
         raise
 
 

@@ -5,8 +5,8 @@
   time: two runs started in the same second get two folders. :class:`OutputDirCheck` (a Hydra callback)
   creates the folder before Hydra does, so an unusable path is one clear line, not a traceback.
 - Errors: :func:`cli_errors` prints a bad input (:class:`~evdepth.errors.EvdepthInputError`), an unusable
-  tracking store (:class:`~evdepth.errors.TrackingStoreError`) or an expected
-  fault of the run as one line ``<app>: <message>`` on stderr and exits non-zero (2 for bad input).
+  tracking store (:class:`~evdepth.errors.TrackingStoreError`), a full disk (:mod:`evdepth.disk_space`) or an
+  expected fault of the run as one line ``<app>: <message>`` on stderr and exits non-zero (2 for bad input).
 - SIGTERM: :func:`stop_on_sigterm` turns it into :class:`Terminated` at once (wherever the process is, e.g.
   waiting on a tracking server), so the job's MLflow run is closed as KILLED and the process exits with
   128 + 15 and a message; a second SIGTERM ends the process at once.
@@ -27,10 +27,13 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from evdepth.disk_space import describe_disk_full, disk_full_error
 from evdepth.errors import EvdepthInputError, TrackingStoreError
 
 #: Exit status of a bad input (a config value, a file): the shell's "misuse" code.
 INPUT_ERROR_STATUS = 2
+#: Exit status of a job stopped by a full disk (one line naming the file and the free space).
+DISK_FULL_STATUS = 1
 
 # One value per process: every resolution of a run-dir pattern (Hydra resolves it more than once) agrees.
 _RUN_SUFFIX = secrets.token_hex(3)
@@ -88,6 +91,12 @@ def cli_errors(app: str, faults: Mapping[type[BaseException], int] | None = None
     except tuple(faults) as e:
         print(f"{app}: {type(e).__name__}: {e}", file=sys.stderr)
         sys.exit(next(status for kind, status in faults.items() if isinstance(e, kind)))
+    except Exception as e:
+        full = disk_full_error(e)
+        if full is None:
+            raise
+        print(f"{app}: error: {describe_disk_full(full)}", file=sys.stderr)
+        sys.exit(DISK_FULL_STATUS)
 
 
 class OutputDirCheck(Callback):

@@ -78,6 +78,7 @@ import numpy as np
 
 from evdepth.atomic import atomic_path
 from evdepth.checks import check_int
+from evdepth.disk_space import require_free_space
 from evdepth.errors import EvdepthInputError, input_error
 from evdepth.events.frames import RawRemap
 from evdepth.events.sequence import GT_FIELDS, GT_SPECS, Sequence, gt_values
@@ -294,6 +295,10 @@ def write_sequence(path: str | os.PathLike, seq: Sequence, compression: str | No
         raise input_error(source, "attrs", "JSON-serialisable provenance attributes", e) from e
 
     opts = {} if compression is None else {"compression": compression}
+    size = n_ev * sum(np.dtype(d).itemsize for d in _EVENT_FIELDS.values()) + sum(
+        v.nbytes for v in gt.values()
+    )
+    require_free_space(Path(path).parent, size, f"the sequence file {Path(path).name}")
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format_version"] = FORMAT_VERSION
         f.attrs["height"] = height
@@ -439,6 +444,9 @@ class SequenceWriter:
                 _scan_raw(self._source, cols["x_raw"], cols["y_raw"], self._raw)
         except EvdepthInputError as e:
             raise input_error(self._source, "events", f"valid events (chunk from event {base})", e) from e
+        require_free_space(
+            self.path.parent, sum(v.nbytes for v in cols.values()), f"the events of {self.path.name}"
+        )
         for name, value in cols.items():
             ds = self._f["events"][name]
             ds.resize((base + n,))
@@ -475,6 +483,7 @@ class SequenceWriter:
                 self._source, "gt/depth", f"frames of shape {(self.height, self.width)}", depth.shape
             )
         _check_gt_values(self._source, "depth", depth[None], edge)
+        require_free_space(self.path.parent, depth.nbytes, f"the GT depth of {self.path.name}")
         if "depth" not in g:
             g.create_dataset(
                 "depth",
@@ -498,6 +507,7 @@ class SequenceWriter:
         if value.shape != expected:
             raise input_error(self._source, f"gt/{name}", f"shape {expected}", value.shape)
         _check_gt_values(self._source, name, value, 0)
+        require_free_space(self.path.parent, value.nbytes, f"gt/{name} of {self.path.name}")
         chunks = (1, *value.shape[1:]) if spec.is_map else None
         g.create_dataset(name, data=value, chunks=chunks, **(self._opts if chunks else {}))
 

@@ -16,6 +16,7 @@ user allows (:func:`config_changes`).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -28,6 +29,7 @@ import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from evdepth.atomic import atomic_path
+from evdepth.disk_space import SPACE_MARGIN, free_bytes
 from evdepth.errors import input_error
 from evdepth.eval.weights import first_non_finite, load_torch_file, refuse_non_finite_weights
 from evdepth.train.recurrent import NonFiniteError
@@ -88,7 +90,12 @@ class AtomicCheckpointIO(TorchCheckpointIO):
             raise TypeError("AtomicCheckpointIO.save_checkpoint: storage_options are not supported")
         check_finite_weights(checkpoint, path)
         with atomic_path(path) as tmp:
-            torch.save(checkpoint, tmp)
+            try:
+                torch.save(checkpoint, tmp)
+            except RuntimeError as e:  # torch reports a full disk as "enforce fail ... unexpected pos"
+                if free_bytes(Path(path).parent) < SPACE_MARGIN:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path)) from e
+                raise
 
     def load_checkpoint(
         self,
