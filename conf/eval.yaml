@@ -1,13 +1,18 @@
 # evdepth-eval: evaluate a trained network on held-out sequences (docs/design.md §8) and print the metrics next to
 # the constant-depth / zero-flow baseline; writes eval.json and PNGs into the Hydra run dir and, when the
 # checkpoint belongs to an MLflow run, logs them back into that run (metrics eval/*, artifacts eval/).
-#   evdepth-eval ckpt=outputs/.../checkpoints/last.ckpt
+# A checkpoint of evdepth-train records its run's config: the keys marked [run] below take the run's values
+# (its held-out evaluation's dataset, split, sequences and bins, its loss window schedule.window /
+# schedule.base, its model and backend) unless set on the command line; the printout lists them. A plain
+# state dict records nothing: name the data (dataset=<name> or data_path=...).
+#   evdepth-eval ckpt=outputs/.../checkpoints/last.ckpt     # what and how the run evaluated
 #   evdepth-eval run_id=<mlflow run id>                     # downloads the run's checkpoint artifact
+#   evdepth-eval ckpt=last.ckpt backend=kernel max_bins=null # the run's data, another backend, every bin
 #   evdepth-eval ckpt=net.pt data_path=/data/seqs backend=batched device=cuda
 defaults:
-  - dataset: synthetic
-  - model: depth_pose_net
-  - backend: kernel    # identical results to naive / batched (docs/design.md §3), much faster
+  - dataset: synthetic      # [run]
+  - model: depth_pose_net   # [run]
+  - backend: kernel         # [run] identical results to naive / batched (docs/design.md §3), much faster
   - _self_
 
 ckpt: null            # Lightning checkpoint (net under "net.") or a plain state_dict file
@@ -17,18 +22,19 @@ tracking_uri: null    # MLflow store (null: MLFLOW_TRACKING_URI or the project-l
 log_to_run: true      # log the evaluation into the checkpoint's MLflow run when there is one
 
 # Held-out data: the `split` of the cached `dataset` (generated on first use), unless data_path is given
-# (a sequence file, or a folder of *.h5 sequence files).
-split: test
+# (a sequence file, or a folder of *.h5 sequence files; split and max_sequences are then not the run's).
+split: test           # [run] evaluate.split (an online checkpoint: schedule.heldout.split)
 data_path: null
 cache_root: ${oc.env:EVDEPTH_DATA_DIR,data_cache}
 num_workers: 2        # dataset generation processes
-max_sequences: null   # evaluate only the first N sequences
-max_bins: null        # and only the first N bins of each
+max_sequences: null   # [run] evaluate only the first N sequences (evaluate.sequences)
+max_bins: null        # [run] and only the first N bins of each (evaluate.max_bins)
 
 device: auto          # auto (cuda if available), cpu, cuda, cuda:1, ...
 threads: null         # torch CPU threads (intra-op); null keeps torch's default (on a busy shared CPU, 1 can be
                       # much faster than oversubscribed threads)
-window: ${backend.window}   # T, bins per loss window (CM loss, RSAT); base: backend.base, as in training
+window: ${backend.window}   # [run] T, bins per loss window (CM loss, RSAT): the run's schedule.window
+base: ${backend.base}       # [run] half-width of the CM references (bins): the run's schedule.base
 cutoffs: [10.0, 20.0, 30.0]   # MAE depth cutoffs [m]
 max_depth: null       # GT beyond this depth [m] is ignored by every depth metric
 disparity:            # Table 2 (DSEC): score depth as stereo disparity (1PE, 2PE, MAE, RMSE) where f x b is known

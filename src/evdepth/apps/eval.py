@@ -2,14 +2,20 @@
 
 Examples::
 
-    evdepth-eval ckpt=outputs/2026-12-13/12-00-00/checkpoints/last.ckpt
+    evdepth-eval ckpt=outputs/2026-12-13/12-00-00/checkpoints/last.ckpt   # what and how the run evaluated
     evdepth-eval run_id=0123456789abcdef               # the run's checkpoint artifact, logged back into it
+    evdepth-eval ckpt=last.ckpt backend=kernel max_bins=null   # the run's data, another backend, every bin
     evdepth-eval ckpt=net.pt data_path=/data/held_out backend=kernel device=cuda max_bins=200
     evdepth-eval ckpt=last.ckpt dataset=dsec dataset.root=/data/dsec split=train   # reports the approx. ratio
     evdepth-eval ckpt=last.ckpt dataset=dsec dataset.root=/data/dsec split=val disparity.approx_ratio=312.5
     evdepth-eval ckpt=last.ckpt dataset=dsec dataset.root=/data/dsec split=test disparity.approx_ratio=312.5 \
         submission.dir=dsec_submission submission.timestamps=/data/dsec/test_disparity_timestamps
 
+A checkpoint of ``evdepth-train`` records its run's config; unless set on the command line, the dataset
+(with its crop and size), the split, sequences and bins of the run's held-out evaluation, its loss window
+(``schedule.window`` / ``schedule.base``), its model and its backend are the run's
+(:mod:`evdepth.apps.eval_config`), and the printout names them. A plain state dict needs ``dataset=`` or
+``data_path=``.
 The network (``model`` group) gets the weights of ``ckpt`` (a Lightning checkpoint of ``evdepth-train``,
 network under ``net.``, or a plain state_dict) or of the checkpoint artifact of MLflow run ``run_id``. It runs
 over the ``split`` of the cached ``dataset`` (generated or converted on first use) or over ``data_path``.
@@ -24,6 +30,7 @@ benchmark PNGs (:mod:`evdepth.eval.submission`).
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import hydra
@@ -32,6 +39,14 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from evdepth.apps.cli import cli_errors, stop_on_sigterm
+from evdepth.apps.eval_config import (
+    RunSettings,
+    command_line_keys,
+    describe,
+    eval_protocol,
+    require_named_data,
+    with_run_settings,
+)
 from evdepth.atomic import atomic_path
 from evdepth.components import build_backend, build_net
 from evdepth.data.cache import ensure_dataset
@@ -39,10 +54,11 @@ from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
 from evdepth.eval.metrics import ScaleGrid
+from evdepth.eval.protocol import HeldOutProtocol
 from evdepth.eval.report import format_table, result_document, write_json
 from evdepth.eval.submission import SubmissionWriter, plan_sequence
 from evdepth.eval.tables import Table, paper_tables, tables_markdown
-from evdepth.eval.weights import load_weights
+from evdepth.eval.weights import StoredWeights, apply_weights, read_state_dict
 from evdepth.viz import save_png
 
 RESULT_FILE = "eval.json"
@@ -67,16 +83,17 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
-def held_out_files(cfg: DictConfig) -> tuple[list[Path], str]:
-    """The sequence files to evaluate and a description of where they come from."""
+def held_out_files(cfg: DictConfig, protocol: HeldOutProtocol) -> tuple[list[Path], str]:
+    """The sequence files to evaluate (``data_path``, else those of ``protocol``) and a description of
+    where they come from."""
     if cfg.data_path is not None:
         path = Path(str(cfg.data_path)).expanduser()
         if path.is_file():
             files = [path]
         elif path.is_dir():
-            files = sorted(path.glob("*.h5")) or sorted((path / cfg.split).glob("*.h5"))
+            files = sorted(path.glob("*.h5")) or sorted((path / protocol.split).glob("*.h5"))
             if not files:
-                expected = f"a folder with *.h5 sequence files (or a {cfg.split}/ subfolder)"
+                expected = f"a folder with *.h5 sequence files (or a {protocol.split}/ subfolder)"
                 raise input_error("data_path", "data_path", expected, f"no sequence file in '{path}'")
         else:
             raise input_error(
@@ -84,17 +101,18 @@ def held_out_files(cfg: DictConfig) -> tuple[list[Path], str]:
             )
         source = str(path)
     else:
+        split = protocol.split
         cached = ensure_dataset(
-            cfg.dataset, cfg.cache_root, num_workers=cfg.num_workers, progress=cfg.progress
+            protocol.dataset, cfg.cache_root, num_workers=cfg.num_workers, progress=cfg.progress
         )
-        if cfg.split not in cached.files:
-            raise input_error("split", "split", f"one of {sorted(cached.files)}", repr(cfg.split))
-        files = cached.files[cfg.split]
+        if split not in cached.files:
+            raise input_error("split", "split", f"one of {sorted(cached.files)}", repr(split))
+        files = cached.files[split]
         if not files:
-            raise input_error(f"dataset.splits.{cfg.split}", cfg.split, "at least one held-out sequence", 0)
-        source = f"{cached.root} ({cfg.split})"
-    if cfg.max_sequences is not None:
-        files = files[: int(cfg.max_sequences)]
+            raise input_error(f"dataset.splits.{split}", split, "at least one held-out sequence", 0)
+        source = f"{cached.root} ({split})"
+    if protocol.sequences is not None:
+        files = files[: int(protocol.sequences)]
     return files, source
 
 
@@ -148,8 +166,51 @@ def checkpoint_run(ckpt: Path) -> tuple[str, str] | None:
         raise input_error(str(record), "run record", "JSON with tracking_uri and run_id", repr(e)) from e
 
 
-def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
-    """Evaluate as configured; returns the result and the JSON document written to ``run_dir``."""
+def recorded_config(
+    stored: StoredWeights, run_id: str | None, tracking_uri: str | None
+) -> tuple[dict | None, str | None, str]:
+    """(config, schedule module, where it was read) of the training run of a checkpoint: the config it
+    records, else the ``config.yaml`` of its MLflow run (when it has one); (None, None, "") if neither."""
+    record = stored.record or {}
+    if isinstance(record.get("config"), dict):
+        return record["config"], record.get("schedule"), "checkpoint"
+    if run_id is not None:
+        from evdepth.eval.runs import CONFIG_ARTIFACT, run_config
+
+        found = run_config(run_id, tracking_uri)
+        if found is not None:
+            return found, record.get("schedule"), f"MLflow run {run_id} {CONFIG_ARTIFACT}"
+    return None, None, ""
+
+
+def run_settings(
+    cfg: DictConfig,
+    stored: StoredWeights,
+    ckpt: Path,
+    overrides: Sequence[str] | None,
+    run_id: str | None,
+    tracking_uri: str | None,
+) -> RunSettings:
+    """The eval config to run: ``cfg`` with the settings of the checkpoint's training run where the
+    command-line ``overrides`` did not set them (:mod:`evdepth.apps.eval_config`); ``cfg`` as it is when
+    ``overrides`` is None."""
+    if overrides is None:
+        return RunSettings(cfg)
+    user_keys = command_line_keys(overrides)
+    train_cfg, schedule, source = recorded_config(stored, run_id, tracking_uri)
+    if train_cfg is None:
+        require_named_data(cfg, user_keys, str(ckpt))
+        return RunSettings(cfg)
+    return with_run_settings(cfg, train_cfg, schedule, user_keys, source)
+
+
+def run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] | None = None) -> tuple[EvalResult, dict]:
+    """Evaluate as configured; returns the result and the JSON document written to ``run_dir``.
+
+    ``overrides``: the command-line overrides that composed ``cfg`` (``evdepth-eval`` passes Hydra's):
+    every setting they leave unset comes from the checkpoint's training run (:func:`run_settings`).
+    None: ``cfg`` is evaluated as it is.
+    """
     if (cfg.ckpt is None) == (cfg.run_id is None):
         raise input_error(
             "evdepth-eval",
@@ -176,9 +237,13 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
         if isinstance(cfg.threads, bool) or not isinstance(cfg.threads, int) or cfg.threads < 1:
             raise input_error("threads", "threads", "null or an integer >= 1", repr(cfg.threads))
         torch.set_num_threads(cfg.threads)
+    stored = read_state_dict(ckpt)
+    settings = run_settings(cfg, stored, ckpt, overrides, run_id, tracking_uri)
+    cfg = settings.cfg
     net = build_net(cfg.model)
-    stored = load_weights(net, ckpt)
-    files, source = held_out_files(cfg)
+    apply_weights(net, stored, str(ckpt))
+    protocol = eval_protocol(cfg)
+    files, source = held_out_files(cfg, protocol)
     backend = build_backend(cfg.backend)
     writer = submission_writer(cfg, files)
     cutoffs = tuple(float(c) for c in cfg.cutoffs)
@@ -186,13 +251,10 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
         net,
         files,
         backend,
-        window=cfg.window,
-        base=cfg.backend.base,
-        max_bins=cfg.max_bins,
+        **protocol.evaluate_arguments(),
         device=resolve_device(str(cfg.device)),
         image_every=cfg.images.every,
         max_image_windows=cfg.images.max_windows,
-        min_events=cfg.dataset.min_events_per_bin,
         cutoffs=cutoffs,
         max_depth=cfg.max_depth,
         focal_baseline=cfg.disparity.focal_baseline,
@@ -222,6 +284,9 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
         data=source,
         sequences=[str(f) for f in files],
         backend=cfg.backend.name,
+        run_config=settings.source,
+        from_run=settings.taken,
+        set_on_command_line=settings.kept,
         tables=[t.as_dict() for t in tables],
         submission=None if writer is None else str(writer.root),
         config=OmegaConf.to_container(cfg, resolve=True),
@@ -246,11 +311,14 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     with cli_errors("evdepth-eval"), stop_on_sigterm():
-        result, document = run(cfg, run_dir)
+        result, document = run(cfg, run_dir, list(HydraConfig.get().overrides.task))
     print(
         f"checkpoint: {document['checkpoint']}"
         + (f" (MLflow run {document['run_id']})" if document["run_id"] else "")
     )
+    taken = describe(document["from_run"], document["set_on_command_line"], document["run_config"])
+    if taken:
+        print(taken)
     print(f"data: {document['data']}, {len(document['sequences'])} sequences")
     for table in document["tables"]:
         print(Table(**table).to_text(), end="\n\n")

@@ -3,16 +3,19 @@
 The store is the project's (:func:`evdepth.tracking.resolve_tracking_uri`: ``MLFLOW_TRACKING_URI`` or the
 project-local SQLite store). Metrics are logged as ``eval/<key>`` (the model), ``eval/baseline/<key>``
 (constant depth, zero flow) and ``eval/gt_flow/<key>`` (GT-flow reference); images as PNG artifacts under
-``eval/images/``, the JSON summary under ``eval/`` and the paper's tables as ``eval/tables.md``.
+``eval/images/``, the JSON summary under ``eval/`` and the paper's tables as ``eval/tables.md``. A training
+run's resolved config (its ``config.yaml`` artifact) is read back by :func:`run_config`.
 """
 
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from pathlib import Path
 
 import mlflow
+import yaml
 from mlflow.entities import Metric
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
@@ -21,11 +24,13 @@ from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult
 from evdepth.tracking import resolve_tracking_uri
 
-__all__ = ["download_run_checkpoint", "get_run", "log_evaluation", "resolve_tracking_uri"]
+__all__ = ["download_run_checkpoint", "get_run", "log_evaluation", "resolve_tracking_uri", "run_config"]
 
 #: Name preferred among a run's checkpoint artifacts.
 PREFERRED_CHECKPOINT = "last.ckpt"
 CHECKPOINT_SUFFIX = ".ckpt"
+#: The resolved config a training run logs (:meth:`evdepth.tracking.training_run.TrainingRun.log_config`).
+CONFIG_ARTIFACT = "config.yaml"
 #: Artifact name (under eval/) of the paper's tables in Markdown.
 TABLES_ARTIFACT = "tables.md"
 # MLflow accepts at most 1000 metrics per log_batch call.
@@ -88,6 +93,24 @@ def download_run_checkpoint(
             f"{artifact_path!r} ({e.message.splitlines()[0] if e.message else e})",
         ) from e
     return Path(local)
+
+
+def run_config(run_id: str, tracking_uri: str) -> dict | None:
+    """The resolved config run ``run_id`` logged as its ``config.yaml`` artifact (plain containers); None if
+    it has none. A file that is not a YAML mapping is a clear error naming it."""
+    client = MlflowClient(tracking_uri)
+    if CONFIG_ARTIFACT not in {info.path for info in client.list_artifacts(run_id)}:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        local = Path(client.download_artifacts(run_id, CONFIG_ARTIFACT, tmp))
+        text = local.read_text()
+    try:
+        values = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise input_error(f"run {run_id}", CONFIG_ARTIFACT, "the YAML config of a training run", e) from e
+    if not isinstance(values, dict):
+        raise input_error(f"run {run_id}", CONFIG_ARTIFACT, "a YAML mapping", type(values).__name__)
+    return values
 
 
 def log_evaluation(

@@ -33,11 +33,14 @@ NET_PREFIX = "net."
 @dataclass
 class StoredWeights:
     """Network weights read from a file: ``weights`` (keys without prefix, CPU tensors) and, for a Lightning
-    checkpoint, its ``global_step`` and ``epoch`` (None for a plain state_dict)."""
+    checkpoint, its ``global_step`` and ``epoch`` (None for a plain state_dict) and, for one of
+    ``evdepth-train``, what it records about its job (``checkpoint["evdepth"]``: ``schedule``, ``run_id``,
+    ``config`` — the job's resolved config as plain containers; None otherwise)."""
 
     weights: dict[str, torch.Tensor]
     global_step: int | None = None
     epoch: int | None = None
+    record: dict | None = None
 
 
 def _unsafe_globals(path: Path) -> list[str]:
@@ -97,9 +100,12 @@ def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> Stored
                 f"network weights under the prefix '{prefix}'",
                 f"keys {sorted(state)[:5]}",
             )
-        step, epoch = obj.get("global_step"), obj.get("epoch")
+        step, epoch, record = obj.get("global_step"), obj.get("epoch"), obj.get("evdepth")
         return StoredWeights(
-            weights, None if step is None else int(step), None if epoch is None else int(epoch)
+            weights,
+            None if step is None else int(step),
+            None if epoch is None else int(epoch),
+            dict(record) if isinstance(record, Mapping) else None,
         )
     elif isinstance(obj, Mapping) and obj and all(isinstance(v, torch.Tensor) for v in obj.values()):
         weights = dict(obj)
@@ -120,8 +126,17 @@ def load_weights(net: nn.Module, path: str | os.PathLike, prefix: str = NET_PREF
         EvdepthInputError: see :func:`read_state_dict`; a key missing from the file or not in the network,
             or a tensor whose shape differs (the message names the key and both shapes).
     """
-    source = str(Path(path).expanduser())
     stored = read_state_dict(path, prefix)
+    apply_weights(net, stored, str(Path(path).expanduser()))
+    return stored
+
+
+def apply_weights(net: nn.Module, stored: StoredWeights, source: str) -> None:
+    """Load weights read by :func:`read_state_dict` (from the file ``source``) into ``net``, in place.
+
+    Raises:
+        EvdepthInputError: as :func:`load_weights`.
+    """
     weights = stored.weights
     expected = net.state_dict()
     for key, value in expected.items():
@@ -145,4 +160,3 @@ def load_weights(net: nn.Module, path: str | os.PathLike, prefix: str = NET_PREF
             f"unexpected key (and {len(extra) - 1} more)",
         )
     net.load_state_dict(weights)
-    return stored

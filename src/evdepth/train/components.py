@@ -5,7 +5,9 @@ The network and the CM backend come from :mod:`evdepth.components` (shared with 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -33,16 +35,19 @@ def learning_config(schedule_cfg: DictConfig, **overrides: object) -> LearningCo
 
 
 def dataset_files(
-    dataset_cfg: DictConfig,
+    dataset_cfg: DictConfig | Mapping[str, Any],
     cache_root: str,
     split: str,
     count: int | None,
     source: str,
     generate_workers: int = 2,
 ) -> list[Path]:
-    """The first ``count`` (None: all) files of ``split`` of a dataset (generated if not cached)."""
+    """The first ``count`` (None: all) files of ``split`` of a dataset (generated if not cached); the
+    dataset config is a config section or plain containers."""
+    if isinstance(dataset_cfg, DictConfig):
+        dataset_cfg = OmegaConf.to_container(dataset_cfg, resolve=True)
     cached = ensure_dataset(
-        OmegaConf.to_container(dataset_cfg, resolve=True),
+        dataset_cfg,
         cache_root,
         num_workers=generate_workers,
         progress=False,

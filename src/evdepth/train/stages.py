@@ -36,6 +36,7 @@ from evdepth.data.cache import split_is_empty
 from evdepth.data.stream import EventStream, first_item
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
+from evdepth.eval.protocol import OFFLINE_SCHEDULE, run_protocol
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import (
@@ -208,37 +209,39 @@ def evaluate_stage(
     cfg: DictConfig,
     net: torch.nn.Module,
     backend: CMBackend,
-    learning: LearningConfig,
-    dataset_cfg: DictConfig,
     run: TrainingRun | None,
     run_dir: Path,
     device: torch.device,
 ) -> EvalResult | None:
     """Evaluate the final net on held-out sequences (``cfg.evaluate``); log and write ``eval.json``.
 
-    None if ``evaluate.enabled`` is false.
+    The data and settings are the job's :func:`~evdepth.eval.protocol.run_protocol`, as ``evdepth-eval``
+    reads them from a checkpoint of the job. None if ``evaluate.enabled`` is false.
     """
     ev = cfg.evaluate
     if not ev.enabled:
         return None
+    protocol = run_protocol(job_config(cfg), OFFLINE_SCHEDULE)
     files = dataset_files(
-        dataset_cfg, cfg.cache_root, ev.split, ev.sequences, "evaluate", cfg.data.generate_workers
+        protocol.dataset,
+        cfg.cache_root,
+        protocol.split,
+        protocol.sequences,
+        "evaluate",
+        cfg.data.generate_workers,
     )
     result = evaluate_sequences(
         net,
         files,
         backend,
-        window=learning.window,
-        base=learning.base,
-        max_bins=ev.max_bins,
+        **protocol.evaluate_arguments(),
         device=device,
         image_every=ev.image_every,
         max_image_windows=ev.max_image_windows,
-        min_events=dataset_cfg.get("min_events_per_bin", MIN_EVENTS_PER_BIN),
         progress=False,
     )
     summary = {
-        "split": ev.split,
+        "split": protocol.split,
         "files": [str(f) for f in files],
         "n_frames": result.n_frames,
         "metrics": result.metrics,
@@ -249,11 +252,11 @@ def evaluate_stage(
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(summary, indent=2))
     if run is not None:
-        run.log_metrics({f"{ev.split}/{k}": v for k, v in result.metrics.items()})
-        run.log_metrics({f"{ev.split}_baseline/{k}": v for k, v in result.baseline.items()})
-        run.log_metrics({f"{ev.split}_reference/{k}": v for k, v in result.reference.items()})
+        run.log_metrics({f"{protocol.split}/{k}": v for k, v in result.metrics.items()})
+        run.log_metrics({f"{protocol.split}_baseline/{k}": v for k, v in result.baseline.items()})
+        run.log_metrics({f"{protocol.split}_reference/{k}": v for k, v in result.reference.items()})
         run.log_artifact(path)
-        run.log_images(result.images, f"images/{ev.split}")
+        run.log_images(result.images, f"images/{protocol.split}")
     return result
 
 
@@ -321,9 +324,7 @@ def offline_stage(
         result.curve = curve.points
         _save_curve(curve.points, run_dir, name, run)
     if trainer.is_global_zero:
-        evaluated = evaluate_stage(
-            cfg, module.net, backend, learning, dataset_cfg, run, run_dir, module.device
-        )
+        evaluated = evaluate_stage(cfg, module.net, backend, run, run_dir, module.device)
         if evaluated is not None:
             result.metrics, result.baseline = evaluated.metrics, evaluated.baseline
         if run is not None and cfg.logger.log_checkpoints:

@@ -1,0 +1,177 @@
+"""``evdepth-eval``'s settings from the training run of its checkpoint (docs/design.md §8).
+
+A checkpoint of ``evdepth-train`` records its job's resolved config (``checkpoint["evdepth"]["config"]``;
+its MLflow run holds the same as the ``config.yaml`` artifact). By default ``evdepth-eval`` evaluates what
+that run's own held-out evaluation evaluated, the way it did: the eval keys of :data:`PROTOCOL_KEYS` take
+the run's :func:`~evdepth.eval.protocol.run_protocol` (the function training reads them with; the window is
+the run's ``schedule.window`` / ``schedule.base``), and ``model`` and ``backend`` the run's sections.
+
+A key set on the command line keeps the user's value: a group choice (``dataset=mvsec``, ``backend=kernel``)
+or a whole value (``window=5``) replaces the run's, a key inside a section (``dataset.splits.test=2``)
+changes that key of the run's section. ``backend.window`` / ``backend.base`` set ``window`` / ``base`` too
+(``conf/eval.yaml`` interpolates them). With ``data_path`` the files are the user's: the run's ``split``
+and ``max_sequences`` are not taken.
+
+A checkpoint without a recorded config (a plain state dict) says nothing about its data: the command line
+must name it (``dataset=<name>`` or ``data_path=<file or folder>``).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import DictConfig, ListConfig, OmegaConf
+
+from evdepth.errors import input_error
+from evdepth.eval.protocol import HeldOutProtocol, run_protocol
+
+#: Eval keys of the held-out protocol -> the :class:`~evdepth.eval.protocol.HeldOutProtocol` field.
+PROTOCOL_KEYS = {
+    "dataset": "dataset",
+    "split": "split",
+    "max_sequences": "sequences",
+    "max_bins": "max_bins",
+    "window": "window",
+    "base": "base",
+}
+#: Sections taken from the run as they are: its network and its CM backend.
+RUN_SECTIONS = ("model", "backend")
+#: Eval keys that interpolate another (``conf/eval.yaml``): setting the source sets them.
+INTERPOLATED = {"backend.window": "window", "backend.base": "base"}
+#: The run's choice of files, not taken when ``data_path`` names the data.
+FILE_CHOICE = ("split", "max_sequences")
+
+
+@dataclass
+class RunSettings:
+    """The eval config to run and what of it came from the training run.
+
+    ``taken``: eval key -> the run's value (a section as a short description); ``kept``: the keys the run
+    would set that the command line set; ``source``: where the run's config was read (None: nowhere, the
+    config as composed).
+    """
+
+    cfg: DictConfig
+    taken: dict[str, Any] = field(default_factory=dict)
+    kept: list[str] = field(default_factory=list)
+    source: str | None = None
+
+
+def command_line_keys(overrides: Sequence[str]) -> set[str]:
+    """The config keys (groups and dotted keys) that the command-line ``overrides`` set, ``hydra.*`` left
+    out, with the keys that interpolate them (:data:`INTERPOLATED`)."""
+    parsed = OverridesParser.create().parse_overrides(list(overrides))
+    keys = {o.key_or_group for o in parsed if o.key_or_group.split(".")[0] != "hydra"}
+    return keys | {INTERPOLATED[k] for k in keys if k in INTERPOLATED}
+
+
+def eval_protocol(cfg: DictConfig) -> HeldOutProtocol:
+    """The held-out protocol of the eval config ``cfg`` (its :data:`PROTOCOL_KEYS`)."""
+    values = OmegaConf.to_container(cfg, resolve=True)
+    return HeldOutProtocol(**{name: values[key] for key, name in PROTOCOL_KEYS.items()})
+
+
+def run_values(train_cfg: Mapping[str, Any], schedule: str | None, source: str) -> dict[str, Any]:
+    """The eval config values that the training run of ``train_cfg`` sets (eval key -> value), for a
+    checkpoint of the schedule module ``schedule``; ``source`` names the config in errors."""
+    protocol = run_protocol(train_cfg, schedule, source)
+    values = {key: getattr(protocol, name) for key, name in PROTOCOL_KEYS.items()}
+    for key in RUN_SECTIONS:
+        if not isinstance(train_cfg.get(key), Mapping):
+            raise input_error(source, key, "the section in the training run's recorded config", "missing")
+        values[key] = train_cfg[key]
+    return values
+
+
+_ABSENT = object()
+
+
+def _user_value(cfg: DictConfig, key: str) -> tuple[bool, Any]:
+    """(present, plain value) of the dotted ``key`` in the composed ``cfg``."""
+    node = OmegaConf.select(cfg, key, default=_ABSENT)
+    if node is _ABSENT:
+        return False, None
+    if isinstance(node, DictConfig | ListConfig):
+        return True, OmegaConf.to_container(node, resolve=True)
+    return True, node
+
+
+def _set_in(section: dict[str, Any], key: str, present: bool, value: Any) -> None:
+    """Set (or, when not ``present``, remove) the dotted ``key`` in the nested dict ``section``."""
+    *parents, leaf = key.split(".")
+    for part in parents:
+        section = section.setdefault(part, {})
+    if present:
+        section[leaf] = value
+    else:
+        section.pop(leaf, None)
+
+
+def summary(key: str, value: Any) -> str:
+    """A short description of the run's ``value`` of eval key ``key`` (a section by its name)."""
+    if key == "dataset":
+        size = f" {value['height']}x{value['width']}" if {"height", "width"} <= set(value) else ""
+        return f"{value.get('name', value.get('kind'))}{size}"
+    if key == "backend":
+        return f"{value.get('name')} ({value.get('motion', 'iterative')} motion)"
+    if key == "model":
+        return str(value.get("_target_", "?")).rsplit(".", 1)[-1]
+    return "null" if value is None else str(value)
+
+
+def with_run_settings(
+    cfg: DictConfig,
+    train_cfg: Mapping[str, Any],
+    schedule: str | None,
+    user_keys: set[str],
+    source: str,
+) -> RunSettings:
+    """``cfg`` (the composed eval config) with the training run's values (module docstring) where the
+    command line (``user_keys``, :func:`command_line_keys`) did not set them."""
+    values = OmegaConf.to_container(cfg, resolve=True)
+    settings = RunSettings(cfg, source=source)
+    for key, value in run_values(train_cfg, schedule, source).items():
+        if key in user_keys:
+            settings.kept.append(key)
+            continue
+        if cfg.data_path is not None and key in FILE_CHOICE:
+            continue
+        if isinstance(value, Mapping):
+            section = copy.deepcopy(dict(value))
+            inner = sorted(k for k in user_keys if k.startswith(f"{key}."))
+            for dotted in inner:
+                _set_in(section, dotted[len(key) + 1 :], *_user_value(cfg, dotted))
+            settings.kept += inner
+            values[key] = section
+        else:
+            values[key] = value
+        settings.taken[key] = summary(key, value)
+    settings.cfg = OmegaConf.create(values)
+    OmegaConf.set_struct(settings.cfg, True)
+    return settings
+
+
+def require_named_data(cfg: DictConfig, user_keys: set[str], ckpt: str) -> None:
+    """A clear error unless the command line names the data of a checkpoint that records no config."""
+    if "dataset" not in user_keys and cfg.data_path is None:
+        raise input_error(
+            ckpt,
+            "evdepth.config",
+            "a checkpoint of evdepth-train (it records its run's dataset) or the data named on the command "
+            "line: dataset=<name> or data_path=<file or folder>",
+            "no recorded training config (a plain state dict)",
+        )
+
+
+def describe(taken: Mapping[str, str], kept: Sequence[str], source: str | None) -> str | None:
+    """One line: which settings came from the run (and which the command line set); None if none did."""
+    if source is None:
+        return None
+    line = f"from the training run ({source}): " + (
+        ", ".join(f"{k}={v}" for k, v in taken.items()) or "nothing"
+    )
+    return line + (f"; set on the command line: {', '.join(kept)}" if kept else "")
