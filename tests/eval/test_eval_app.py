@@ -38,6 +38,11 @@ def _cfg(overrides: list[str]):
         return compose(config_name="eval", overrides=overrides)
 
 
+def _run(overrides: list[str], run_dir: Path):
+    """evdepth-eval in this process, with ``overrides`` as its command line."""
+    return run(_cfg(overrides), run_dir, overrides)
+
+
 def _lightning_checkpoint(net: torch.nn.Module, path: Path, step: int = 42) -> Path:
     state = {f"net.{k}": v for k, v in net.state_dict().items()}
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -70,7 +75,7 @@ def test_help_works():
 
 
 def test_evaluates_checkpoint_on_data_path(tmp_path, data_dir, ckpt):
-    result, doc = run(_cfg([f"ckpt={ckpt}", f"data_path={data_dir}", *FAST]), tmp_path)
+    result, doc = _run([f"ckpt={ckpt}", f"data_path={data_dir}", *FAST], tmp_path)
     written = json.loads((tmp_path / "eval.json").read_text())
     assert written["metrics"] == pytest.approx(result.metrics) and written["global_step"] == 42
     assert written["run_id"] is None and written["sequences"] == [str(data_dir / "a.h5")]
@@ -86,16 +91,16 @@ def test_evaluates_checkpoint_on_data_path(tmp_path, data_dir, ckpt):
 def test_bad_input_errors(tmp_path, data_dir, ckpt):
     small = _lightning_checkpoint(DepthPoseNet(hidden_channels=32), tmp_path / "small.ckpt")
     with pytest.raises(EvdepthInputError, match=r"memory\..*\(192, 64, 3, 3\).*\(96, 64, 3, 3\)"):
-        run(_cfg([f"ckpt={small}", f"data_path={data_dir}", *FAST]), tmp_path)
+        _run([f"ckpt={small}", f"data_path={data_dir}", *FAST], tmp_path)
     with pytest.raises(EvdepthInputError, match="does not exist"):
-        run(_cfg([f"ckpt={tmp_path / 'nope.ckpt'}", f"data_path={data_dir}", *FAST]), tmp_path)
+        _run([f"ckpt={tmp_path / 'nope.ckpt'}", f"data_path={data_dir}", *FAST], tmp_path)
     with pytest.raises(EvdepthInputError, match="data_path.*does not exist"):
-        run(_cfg([f"ckpt={ckpt}", f"data_path={tmp_path / 'no_data'}", *FAST]), tmp_path)
+        _run([f"ckpt={ckpt}", f"data_path={tmp_path / 'no_data'}", *FAST], tmp_path)
     (tmp_path / "empty").mkdir()
     with pytest.raises(EvdepthInputError, match="no sequence file"):
-        run(_cfg([f"ckpt={ckpt}", f"data_path={tmp_path / 'empty'}", *FAST]), tmp_path)
+        _run([f"ckpt={ckpt}", f"data_path={tmp_path / 'empty'}", *FAST], tmp_path)
     with pytest.raises(EvdepthInputError, match="exactly one of ckpt"):
-        run(_cfg([f"data_path={data_dir}", *FAST]), tmp_path)
+        _run([f"data_path={data_dir}", *FAST], tmp_path)
 
 
 @pytest.mark.slow
@@ -114,7 +119,7 @@ def test_mlflow_run_round_trip(tmp_path, data_dir, ckpt, monkeypatch):
     client.log_artifact(run_id, str(ckpt), "checkpoints")
     client.set_terminated(run_id)
 
-    result, doc = run(_cfg([f"run_id={run_id}", f"data_path={data_dir}", *FAST]), tmp_path / "by_id")
+    result, doc = _run([f"run_id={run_id}", f"data_path={data_dir}", *FAST], tmp_path / "by_id")
     assert doc["run_id"] == run_id and Path(doc["checkpoint"]).name == "last.ckpt"
     logged = client.get_run(run_id).data.metrics
     assert logged["eval/abs_rel"] == pytest.approx(result.metrics["abs_rel"])
@@ -129,11 +134,11 @@ def test_mlflow_run_round_trip(tmp_path, data_dir, ckpt, monkeypatch):
     run_dir = tmp_path / "train_run" / "checkpoints"
     local = _lightning_checkpoint(DepthPoseNet(), run_dir / "step_000007.ckpt", step=7)
     write_run_record(run_dir, RunRecord(tracking_uri=uri, experiment_id=exp, run_id=run_id))
-    run(_cfg([f"ckpt='{local}'", f"data_path={data_dir}", *FAST]), tmp_path / "by_file")
+    _run([f"ckpt='{local}'", f"data_path={data_dir}", *FAST], tmp_path / "by_file")
     assert [m.step for m in client.get_metric_history(run_id, "eval/rsat")] == [42, 7]
 
     with pytest.raises(EvdepthInputError, match="run_id.*'0123456789abcdef'"):
-        run(_cfg(["run_id=0123456789abcdef", f"data_path={data_dir}", *FAST]), tmp_path / "unknown")
+        _run(["run_id=0123456789abcdef", f"data_path={data_dir}", *FAST], tmp_path / "unknown")
 
 
 @pytest.mark.slow
@@ -142,6 +147,7 @@ def test_default_synthetic_test_split(tmp_path, ckpt):
         f"ckpt={ckpt}",
         f"cache_root={tmp_path / 'cache'}",
         "num_workers=0",
+        "dataset=synthetic",  # the checkpoint records no config: the data is named
         "dataset.height=40",
         "dataset.width=48",
         "dataset.sequence_duration=0.1",
@@ -150,7 +156,7 @@ def test_default_synthetic_test_split(tmp_path, ckpt):
         "dataset.splits.test=1",
         *FAST,
     ]
-    result, doc = run(_cfg(overrides), tmp_path / "run")
+    result, doc = _run(overrides, tmp_path / "run")
     assert "(test)" in doc["data"] and len(doc["sequences"]) == 1
     assert result.n_frames == 5 and all(v == v for v in result.metrics.values())
 
@@ -173,7 +179,7 @@ def test_a_checkpoint_that_runs_code_is_refused_by_file_and_by_run_id(tmp_path, 
     evil.parent.mkdir()
     torch.save(torch.load(ckpt, weights_only=True) | {"payload": Payload(marker)}, evil)
     with pytest.raises(EvdepthInputError, match=r"last.ckpt.*builtins.exec.*refused, nothing of it was run"):
-        run(_cfg([f"ckpt={evil}", f"data_path={data_dir}", *FAST]), tmp_path / "by_file")
+        _run([f"ckpt={evil}", f"data_path={data_dir}", *FAST], tmp_path / "by_file")
     # The same file as a run's artifact on a (shared) tracking store.
     uri = f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
@@ -185,6 +191,6 @@ def test_a_checkpoint_that_runs_code_is_refused_by_file_and_by_run_id(tmp_path, 
     run_id = client.create_run(exp).info.run_id
     client.log_artifact(run_id, str(evil), "checkpoints")
     with pytest.raises(EvdepthInputError, match=r"builtins.exec.*refused"):
-        run(_cfg([f"run_id={run_id}", f"data_path={data_dir}", *FAST]), tmp_path / "by_id")
+        _run([f"run_id={run_id}", f"data_path={data_dir}", *FAST], tmp_path / "by_id")
     assert not marker.exists()
     assert client.get_run(run_id).data.metrics == {}  # nothing was evaluated or logged back
