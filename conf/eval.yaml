@@ -22,7 +22,8 @@ tracking_uri: null    # MLflow store (null: MLFLOW_TRACKING_URI or the project-l
 log_to_run: true      # log the evaluation into the checkpoint's MLflow run when there is one
 
 # Held-out data: the `split` of the cached `dataset` (generated on first use), unless data_path is given
-# (a sequence file, or a folder of *.h5 sequence files; split and max_sequences are then not the run's).
+# (a sequence file, or a folder of *.h5 sequence files). Naming the data (dataset=<name> or data_path=)
+# leaves split, max_sequences and max_bins as set here, not the run's.
 split: test           # [run] evaluate.split (an online checkpoint: schedule.heldout.split)
 data_path: null
 cache_root: ${oc.env:EVDEPTH_DATA_DIR,data_cache}

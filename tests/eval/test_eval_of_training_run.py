@@ -103,7 +103,7 @@ def test_command_line_settings_win_over_the_runs(smoke, tmp_path):
     assert doc["config"]["window"] == 10 and doc["config"]["dataset"]["name"] == "eval_of_training_run"
     assert {"max_bins", "base", "backend.base"} <= set(doc["set_on_command_line"])
     assert "max_bins" not in doc["from_run"] and doc["from_run"]["backend"] == "batched (iterative motion)"
-    # A key inside a run section changes that key of the run's section; data_path names the files.
+    # A key inside a run section changes that key of the run's section; data_path names the data.
     held_out = doc["sequences"][0]
     _, doc = _evaluate(
         [*base, f"data_path={held_out}", "dataset.min_events_per_bin=5", "backend.motion=linear"],
@@ -112,8 +112,9 @@ def test_command_line_settings_win_over_the_runs(smoke, tmp_path):
     dataset = doc["config"]["dataset"]
     assert dataset["name"] == "eval_of_training_run" and dataset["min_events_per_bin"] == 5
     assert doc["config"]["backend"] == {"name": "batched", "motion": "linear", "window": 10, "base": 5}
-    assert "split" not in doc["from_run"] and "max_sequences" not in doc["from_run"]
-    assert doc["sequences"] == [held_out] and doc["n_frames"] == 20  # the run's max_bins
+    assert not {"split", "max_sequences", "max_bins"} & set(doc["from_run"])  # the data is named
+    assert doc["from_run"]["base"] == "3" and doc["config"]["max_bins"] is None
+    assert doc["sequences"] == [held_out] and doc["n_frames"] == 30  # all 30 bins of the 0.6 s sequence
 
 
 def test_a_plain_state_dict_needs_the_data_named(smoke, tmp_path):
@@ -137,6 +138,7 @@ def test_a_plain_state_dict_needs_the_data_named(smoke, tmp_path):
     )
     assert doc["run_config"] is None and doc["from_run"] == {}
     assert doc["config"]["base"] == 5 and doc["n_frames"] == 20
+    assert len(list(cache.iterdir())) == 1  # the same dataset, by its keys: found in the cache
 
 
 def test_run_id_of_a_run_whose_checkpoint_is_a_state_dict_uses_its_logged_config(smoke, tmp_path):

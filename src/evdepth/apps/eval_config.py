@@ -9,8 +9,8 @@ the run's ``schedule.window`` / ``schedule.base``), and ``model`` and ``backend`
 A key set on the command line keeps the user's value: a group choice (``dataset=mvsec``, ``backend=kernel``)
 or a whole value (``window=5``) replaces the run's, a key inside a section (``dataset.splits.test=2``)
 changes that key of the run's section. ``backend.window`` / ``backend.base`` set ``window`` / ``base`` too
-(``conf/eval.yaml`` interpolates them). With ``data_path`` the files are the user's: the run's ``split``
-and ``max_sequences`` are not taken.
+(``conf/eval.yaml`` interpolates them). Where the command line names the data (``dataset=<name>`` or
+``data_path=``), the run's choice within its data (``split``, ``max_sequences``, ``max_bins``) is not taken.
 
 A checkpoint without a recorded config (a plain state dict) says nothing about its data: the command line
 must name it (``dataset=<name>`` or ``data_path=<file or folder>``).
@@ -42,8 +42,9 @@ PROTOCOL_KEYS = {
 RUN_SECTIONS = ("model", "backend")
 #: Eval keys that interpolate another (``conf/eval.yaml``): setting the source sets them.
 INTERPOLATED = {"backend.window": "window", "backend.base": "base"}
-#: The run's choice of files, not taken when ``data_path`` names the data.
-FILE_CHOICE = ("split", "max_sequences")
+#: The run's choice of data within its dataset, not taken when the command line names the data (a
+#: ``dataset=`` group choice or ``data_path``).
+DATA_CHOICE = ("split", "max_sequences", "max_bins")
 
 
 @dataclass
@@ -138,7 +139,7 @@ def with_run_settings(
         if key in user_keys:
             settings.kept.append(key)
             continue
-        if cfg.data_path is not None and key in FILE_CHOICE:
+        if key in DATA_CHOICE and names_data(cfg, user_keys):
             continue
         if isinstance(value, Mapping):
             section = copy.deepcopy(dict(value))
@@ -155,9 +156,14 @@ def with_run_settings(
     return settings
 
 
+def names_data(cfg: DictConfig, user_keys: set[str]) -> bool:
+    """Whether the command line names the data: a ``dataset=`` group choice or ``data_path``."""
+    return "dataset" in user_keys or cfg.data_path is not None
+
+
 def require_named_data(cfg: DictConfig, user_keys: set[str], ckpt: str) -> None:
     """A clear error unless the command line names the data of a checkpoint that records no config."""
-    if "dataset" not in user_keys and cfg.data_path is None:
+    if not names_data(cfg, user_keys):
         raise input_error(
             ckpt,
             "evdepth.config",

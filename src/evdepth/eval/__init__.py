@@ -4,6 +4,8 @@ the paper's tables, the DSEC submission.
 - :mod:`evdepth.eval.metrics`: per-frame depth and disparity metrics, the constant-depth baseline, the
   per-dataset accumulator (numpy only);
 - :mod:`evdepth.eval.evaluate`: :func:`evaluate_sequences` -> :class:`EvalResult`;
+- :mod:`evdepth.eval.protocol`: a training run's held-out evaluation read from its config (``run_protocol``),
+  shared by training and ``evdepth-eval``;
 - :mod:`evdepth.eval.images`: the pictures of an evaluated window;
 - :mod:`evdepth.eval.weights`: network weights from a checkpoint or state_dict file;
 - :mod:`evdepth.eval.report`: text table and JSON summary;
