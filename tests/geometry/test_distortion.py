@@ -93,3 +93,32 @@ def test_crop_and_subsample_keep_k_and_maps_consistent() -> None:
     np.testing.assert_allclose(cam.rect_to_raw[1, 2], [4 + 4.5, 2 + 2.5])
     with pytest.raises(EvdepthInputError, match=r"divisible by subsample=2"):
         crop_and_subsample(RectifiedCamera(K, H, W, H, W, grid, grid), CropBox(0, 0, 9, 16), 2)
+
+
+def _camera(fx: float = FX, k1: float = 0.0) -> DistortedCamera:
+    return DistortedCamera(fx, fx, CX, CY, "radtan", (k1, 0.0, 0.0, 0.0), W, H, source="camchain.yaml")
+
+
+# Degenerate calibrations (issue 30), one row each: the camera, R, P, and the words of the one-line error
+# naming the calibration file. Each converted with rc 0 and no warning before.
+DEGENERATE = {
+    "zero rectification matrix": (_camera(), np.zeros((3, 3)), P, r"rectification_matrix.*a rotation"),
+    "reflection as rectification": (_camera(), np.diag([1.0, 1.0, -1.0]), P, r"rectification_matrix"),
+    "all-zero projection": (_camera(), np.eye(3), np.zeros((3, 4)), r"projection_matrix.*fx, fy > 0"),
+    "negative projection": (_camera(), np.eye(3), -P, r"projection_matrix.*fx, fy > 0"),
+    "projection with fx = 0": (_camera(), np.eye(3), np.diag([0.0, FY, 1.0]), r"projection_matrix"),
+    "distortion k1 = 1e6": (_camera(k1=1e6), np.eye(3), P, r"calibration.*rectified pixels see the raw"),
+    "fx = 1e300": (_camera(fx=1e300), np.eye(3), P, r"calibration.*rectified pixels see the raw"),
+}
+
+
+@pytest.mark.parametrize("case", DEGENERATE, ids=list(DEGENERATE))
+def test_degenerate_calibrations_are_refused_naming_the_file(case: str) -> None:
+    camera, R, projection, words = DEGENERATE[case]
+    with pytest.raises(EvdepthInputError, match=rf"camchain\.yaml.*{words}"):
+        rectification_maps(camera, R, projection, H, W)
+
+
+def test_fx_zero_in_the_raw_intrinsics_is_refused() -> None:
+    with pytest.raises(EvdepthInputError, match=r"camchain\.yaml.*intrinsics.*fx, fy > 0"):
+        _camera(fx=0.0)

@@ -27,6 +27,12 @@ from evdepth.errors import input_error
 
 DISTORTION_MODELS = ("equidistant", "radtan")
 _COEFF_COUNTS = {"equidistant": (4,), "radtan": (4, 5)}
+#: A calibration whose rectified image has fewer than this share of its pixels seeing the raw sensor is
+#: refused as degenerate (real calibrations are well above 0.8; a distortion k1 = 1e6 squeezed the sensor into
+#: 27 columns).
+MIN_RECTIFIED_SHARE = 0.5
+# Tolerance of the rectification rotation's orthonormality (R R^T = I).
+_ROTATION_TOLERANCE = 1e-3
 # cv2.undistortPoints stopping rule (radtan inversion): iterations, residual [normalised units].
 _RADTAN_ITERATIONS = 100
 _RADTAN_EPSILON = 1e-10
@@ -94,7 +100,20 @@ def _check_rectification(
         raise input_error(
             camera.source, "projection_matrix", "a finite 3 x 3 or 3 x 4 matrix", f"shape {P.shape}"
         )
-    return R, P[:, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=_ROTATION_TOLERANCE) or np.linalg.det(R) <= 0:
+        raise input_error(
+            camera.source, "rectification_matrix", "a rotation (R R^T = I, det R = 1)", R.tolist()
+        )
+    K_rect = P[:, :3]
+    pinhole = K_rect[0, 0] > 0 and K_rect[1, 1] > 0 and np.allclose(K_rect[2], [0, 0, 1])
+    if not pinhole or K_rect[1, 0] != 0 or K_rect[2, 0] != 0:
+        raise input_error(
+            camera.source,
+            "projection_matrix",
+            "a pinhole [fx s cx; 0 fy cy; 0 0 1] with fx, fy > 0",
+            P.tolist(),
+        )
+    return R, K_rect
 
 
 def undistort_points(camera: DistortedCamera, points: np.ndarray, R: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -141,4 +160,26 @@ def rectification_maps(
     )
     raw = np.stack([xs.ravel(), ys.ravel()], axis=1)
     raw_to_rect = undistort_points(camera, raw, R, K_rect).reshape(camera.height, camera.width, 2)
+    _check_coverage(camera, rect_to_raw)
     return raw_to_rect.astype(np.float32), rect_to_raw
+
+
+def _inside(xy: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Which (x, y) of ``xy`` (..., 2) lie in the ``height`` x ``width`` image (NaN does not)."""
+    x, y = xy[..., 0], xy[..., 1]
+    return (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
+
+
+def _check_coverage(camera: DistortedCamera, rect_to_raw: np.ndarray) -> None:
+    """Refuse a degenerate calibration: most rectified pixels see no raw pixel (:data:`MIN_RECTIFIED_SHARE`),
+    as when a huge focal length or distortion squeezes the sensor into a few columns."""
+    height, width = rect_to_raw.shape[:2]
+    seen = float(np.mean(_inside(rect_to_raw, camera.height, camera.width)))
+    if seen < MIN_RECTIFIED_SHARE:
+        raise input_error(
+            camera.source,
+            "calibration",
+            f"a rectification in which at least {MIN_RECTIFIED_SHARE:.0%} of the {width} x {height} "
+            "rectified pixels see the raw sensor",
+            f"{seen:.1%} of them (a degenerate intrinsics, distortion or projection?)",
+        )

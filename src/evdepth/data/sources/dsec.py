@@ -29,11 +29,11 @@ import cv2
 import h5py
 import hdf5plugin  # noqa: F401  (registers the Blosc filter DSEC files are compressed with)
 import numpy as np
-import yaml
 
 from evdepth.checks import check_int
 from evdepth.data.sources.recording import DepthFrame, EventChunk, Recording, RectifiedCamera
 from evdepth.data.sources.sequence_lists import check_folder, dataset_root, sequence_lists
+from evdepth.data.sources.text_files import read_yaml
 from evdepth.errors import input_error
 from evdepth.geometry.distortion import DistortedCamera, rectification_maps
 
@@ -114,12 +114,7 @@ def read_calibration(path: Path) -> DsecCalibration:
     missing, the raw camera is not a radtan pinhole, or Q does not describe a rectified stereo pair.
     """
     path = Path(path)
-    if not path.is_file():
-        raise input_error(str(path), "cam_to_cam.yaml", "an existing DSEC calibration file", "no such file")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise input_error(str(path), "cam_to_cam.yaml", "valid YAML", str(error).splitlines()[0]) from None
+    doc = read_yaml(path, "DSEC calibration file cam_to_cam.yaml")
     intrinsics = _require(doc, "intrinsics", path, "intrinsics")
     raw = _require(intrinsics, RAW_CAMERA, path, f"intrinsics.{RAW_CAMERA}")
     rect = _require(intrinsics, RECTIFIED_CAMERA, path, f"intrinsics.{RECTIFIED_CAMERA}")

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from evdepth.data.sources.text_files import finite_numbers, read_yaml
 from evdepth.errors import input_error
 from evdepth.geometry.distortion import DistortedCamera
 
@@ -48,12 +48,7 @@ def read_kalibr_camera(path: str | Path, camera: str = "cam0") -> KalibrCamera:
     """The ``camera`` entry of the Kalibr camchain YAML ``path`` (errors name the file and field)."""
     path = Path(path)
     source = str(path)
-    if not path.is_file():
-        raise input_error(source, "file", "an existing Kalibr camchain YAML", "no such file")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as e:
-        raise input_error(source, "file", "a readable YAML file", f"unreadable ({e})") from e
+    doc = read_yaml(path, "Kalibr camchain YAML")
     if not isinstance(doc, dict) or not isinstance(doc.get(camera), dict):
         raise input_error(source, camera, f"a camera entry '{camera}'", "missing")
     entry = doc[camera]
@@ -61,12 +56,12 @@ def read_kalibr_camera(path: str | Path, camera: str = "cam0") -> KalibrCamera:
         if key not in entry:
             raise input_error(source, f"{camera}.{key}", "a camera field", "missing")
     intr, res, coeffs = entry["intrinsics"], entry["resolution"], entry["distortion_coeffs"]
-    if not isinstance(intr, list) or len(intr) != 4:
-        raise input_error(source, f"{camera}.intrinsics", "[fu, fv, pu, pv] in pixels", repr(intr))
+    intr = finite_numbers(source, f"{camera}.intrinsics", intr, (4,))  # [fu, fv, pu, pv] in pixels
     if not isinstance(res, list) or len(res) != 2 or not all(isinstance(v, int) and v > 0 for v in res):
         raise input_error(source, f"{camera}.resolution", "[width, height] in pixels", repr(res))
-    if not isinstance(coeffs, list) or not all(isinstance(v, int | float) for v in coeffs):
+    if not isinstance(coeffs, list):
         raise input_error(source, f"{camera}.distortion_coeffs", "a list of numbers", repr(coeffs))
+    coeffs = finite_numbers(source, f"{camera}.distortion_coeffs", coeffs)
     model = DistortedCamera(
         fx=float(intr[0]),
         fy=float(intr[1]),

@@ -25,12 +25,12 @@ from itertools import islice
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from evdepth.checks import check_int, check_number
 from evdepth.data.sources.kalibr import read_kalibr_camera
 from evdepth.data.sources.recording import CropBox, EventChunk, Recording, RectifiedCamera, crop_and_subsample
 from evdepth.data.sources.sequence_lists import check_folder, dataset_root, sequence_lists
+from evdepth.data.sources.text_files import finite_numbers, read_yaml
 from evdepth.errors import input_error
 from evdepth.geometry.distortion import rectification_maps
 
@@ -197,7 +197,7 @@ def calibration_file(root: Path, calibration: str) -> Path:
 def read_cam_imu(path: Path) -> tuple[np.ndarray, float]:
     """``cam0.T_cam_imu`` (4, 4) float64 and ``cam0.timeshift_cam_imu`` [s] (0 if absent) of a camchain
     YAML; also checks ``cam0.camera_model`` is ``pinhole``."""
-    doc = yaml.safe_load(Path(path).read_text())
+    doc = read_yaml(path, "Kalibr camchain YAML")
     entry = doc.get(CAMERA) if isinstance(doc, dict) else None
     if not isinstance(entry, dict) or "T_cam_imu" not in entry:
         raise input_error(
@@ -206,14 +206,17 @@ def read_cam_imu(path: Path) -> tuple[np.ndarray, float]:
     model = entry.get("camera_model")
     if model != "pinhole":
         raise input_error(str(path), f"{CAMERA}.camera_model", "'pinhole'", repr(model))
-    T = np.asarray(entry["T_cam_imu"], dtype=np.float64)
+    T = finite_numbers(str(path), f"{CAMERA}.T_cam_imu", entry["T_cam_imu"], (4, 4))
     if (
         T.shape != (4, 4)
         or not np.allclose(T[3], [0, 0, 0, 1])
         or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6)
     ):
         raise input_error(str(path), f"{CAMERA}.T_cam_imu", "a rigid 4 x 4 transform", f"shape {T.shape}")
-    return T, float(entry.get("timeshift_cam_imu", 0.0))
+    timeshift = finite_numbers(
+        str(path), f"{CAMERA}.timeshift_cam_imu", entry.get("timeshift_cam_imu", 0.0), ()
+    )
+    return T, float(timeshift)
 
 
 def rectified_camera(calibration: Path, cfg: dict) -> RectifiedCamera:
