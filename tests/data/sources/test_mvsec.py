@@ -254,3 +254,28 @@ def test_evdepth_data_converts_and_previews_and_clips_read_it(tmp_path) -> None:
     assert clip.frames.shape == (4, 2, 8, 10) and clip.frames.sum() > 0
     assert clip.depth is not None and clip.rel_pose is not None
     assert flipped.frames.sum() == pytest.approx(clip.frames.sum())
+
+
+def test_events_all_at_one_time_name_the_data_file_not_the_cache(tmp_path) -> None:
+    events = EVENTS.copy()
+    events[:, 2] = 100.0
+    _write(tmp_path, events)
+    with pytest.raises(
+        EvdepthInputError, match=r"outdoor_day1_data\.hdf5: field 't'.*spanning at least a bin"
+    ):
+        ensure_dataset(mvsec_config(tmp_path), tmp_path / "cache", num_workers=0, progress=False)
+
+
+def test_an_events_dataset_larger_than_what_was_written_is_named(tmp_path) -> None:
+    """A dataset allocated for 10^10 rows with only the first ones written reads zeros at its end: named as
+    the data file's unsorted rows (it said the recording lasts -100 s and blamed dataset.spans)."""
+    paths = _write(tmp_path)
+    with h5py.File(paths["data"], "r+") as f:
+        written = f["davis/left/events"][...]
+        del f["davis/left/events"]
+        ds = f.create_dataset("davis/left/events", shape=(10**10, 4), dtype=np.float64, chunks=(1024, 4))
+        ds[: len(written)] = written
+    with pytest.raises(
+        EvdepthInputError, match=r"outdoor_day1_data\.hdf5.*10000000000 rows.*before the first"
+    ):
+        mvsec.recordings(mvsec_config(tmp_path))

@@ -259,6 +259,13 @@ def convert_recording(
                 f"none of {checker.seen} (outside the image: {outside})",
             )
         bins = binner.finish()
+        if bins.n_bins == 0:
+            raise input_error(
+                rec.events_source,
+                "t",
+                f"events spanning at least a bin (dataset.bin_duration = {bin_duration!r} s)",
+                f"{written} events in [{rec.t_start!r}, {rec.t_end!r}) s",
+            )
         writer.set_bins(bins.offsets, bins.t_edges)
         depth_stats = _write_depth(writer, rec, bins.t_edges)
         pose_outside = 0

@@ -242,6 +242,13 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
             raise input_error(str(data_path), EVENTS_KEY, "at least one event", "0 events")
         t_first = float(_read(ds, data_path, EVENTS_KEY, 0)[2])
         t_last = float(_read(ds, data_path, EVENTS_KEY, ds.shape[0] - 1)[2])
+        if not t_last >= t_first:  # e.g. a dataset allocated larger than what was written (zero rows)
+            raise input_error(
+                str(data_path),
+                EVENTS_KEY,
+                f"time-sorted events over all {ds.shape[0]} rows",
+                f"the last row's t = {t_last!r} s before the first's {t_first!r} s",
+            )
         span = (cfg.get("spans") or {}).get(sequence)
         if span is None:
             t_start, t_end = t_first, float(np.nextafter(t_last, np.inf))
