@@ -1,21 +1,25 @@
 # An iniVation AEDAT 4.0 recording (DVXplorer, DAVIS; the paper's drone camera), decoded by the `aedat`
 # package. One file is one recording: evdepth-data dataset=aedat4 dataset.path=<recording.aedat4>.
-# Reader: evdepth.data.sources.aedat4 (docs/design.md §9.5).
+# The sensor size comes from the file. Reader: evdepth.data.sources.aedat4 (docs/design.md §9.5).
 kind: aedat4
 name: aedat4
 path: ???              # the .aedat4 recording
 split: train           # the split the recording belongs to (train, val or test)
 stream_id: null        # the event stream to read (null: the file's only event stream)
 # Calibration: a YAML (K 3x3, distortion_model radtan|equidistant|none, distortion_coeffs, resolution
-# [width, height]) or a DV calibration XML (OpenCV FileStorage). null: an ideal pinhole with the assumed
-# focal_length below and the principal point at the sensor centre (a warning; recorded in the provenance).
+# [width, height]) or a DV calibration XML (OpenCV FileStorage). null: an ideal pinhole centred on the
+# sensor with the assumed focal length below (a warning; recorded in the provenance).
 calibration: null
 calibration_camera: null  # the camera node of a DV calibration XML holding several (null: its only one)
-focal_length: 320.0    # px of the raw sensor, assumed only when calibration is null
-crop: null             # [top, left, bottom, right] of the rectified sensor image (null: all of it)
-subsample: 4           # the paper's drone: every 4th pixel, 640 x 480 -> 160 x 120
-height: 120            # px, the output size the sensor, crop and subsample must give (the paper's drone)
-width: 160
+focal_length: null     # px of the raw sensor, assumed only when calibration is null (null: from the field of view)
+assumed_hfov_deg: 90.0 # without calibration and focal_length: f = (sensor width / 2) / tan(hfov / 2)
+crop: null             # [top, left, bottom, right] of the rectified sensor image (null: all of it, fitted below)
+subsample: 4           # the paper's drone: every 4th pixel, a 640 x 480 DVXplorer -> 160 x 120
+# The output size must be a multiple of this (the depth network halves its input 3 times: 8); a sensor that
+# is not a multiple of subsample x size_multiple is centre-cropped to one (logged, in the provenance).
+size_multiple: 8
+height: null           # px of the output; null: what the sensor, crop and subsample give (else checked)
+width: null
 bin_duration: 0.01     # s
 bin_cap: null          # max events per bin (null = no cap)
 min_events_per_bin: 10

@@ -117,7 +117,8 @@ def validate_dataset_config(cfg: Mapping) -> dict:
     """Check a dataset config (the ``dataset`` Hydra group) and return it as a plain dict.
 
     Required keys: ``kind`` (one of :data:`GENERATORS` or of the real-data
-    :data:`~evdepth.data.sources.SOURCES`), ``name`` (folder-safe), ``height``, ``width`` (pixels),
+    :data:`~evdepth.data.sources.SOURCES`), ``name`` (folder-safe), ``height``, ``width`` (pixels; null for a
+    source whose reader takes the size from the file),
     ``bin_duration`` (s, > 0), ``bin_cap`` (null or events >= 1), ``min_events_per_bin`` (>= 0); for
     generated kinds also ``sequence_duration`` (s, > 0), ``splits`` ({train, val, test} counts >= 0,
     total > 0) and ``seed`` (integer >= 0); a source kind's other keys are checked by its reader's
@@ -133,8 +134,10 @@ def validate_dataset_config(cfg: Mapping) -> dict:
     name = cfg.get("name")
     if not isinstance(name, str) or not _NAME_PATTERN.match(name):
         raise input_error("dataset.name", "name", "a folder-safe name (letters, digits, _ . -)", repr(name))
-    _positive_int(cfg, "height")
-    _positive_int(cfg, "width")
+    for key in ("height", "width"):
+        # A single-sensor source may take its size from the file (null); its reader checks the key.
+        if not (kind in SOURCES and cfg.get(key) is None):
+            _positive_int(cfg, key)
     _positive_float(cfg, "bin_duration")
     if cfg.get("bin_cap") is not None:
         _positive_int(cfg, "bin_cap")

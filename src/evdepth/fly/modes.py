@@ -68,7 +68,7 @@ def checkpoint_size(stored: object) -> tuple[int, int] | None:
         return None
     config = (stored.get("evdepth") or {}).get("config") or {}
     dataset = config.get("dataset") if isinstance(config, Mapping) else None
-    if isinstance(dataset, Mapping) and "height" in dataset and "width" in dataset:
+    if isinstance(dataset, Mapping) and all(isinstance(dataset.get(k), int) for k in ("height", "width")):
         return int(dataset["height"]), int(dataset["width"])
     return None
 

@@ -13,7 +13,7 @@ import yaml
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
-from evdepth.data.sources import aedat4
+from evdepth.data.sources import aedat4, sensor
 from evdepth.errors import EvdepthInputError
 
 REAL_AEDAT4 = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "dvxplorer_sample.aedat4"
@@ -41,8 +41,10 @@ def config(path: Path | str, **overrides) -> dict:
         "calibration": None,
         "calibration_camera": None,
         "focal_length": 300.0,
+        "assumed_hfov_deg": 90.0,
         "crop": None,
         "subsample": 1,
+        "size_multiple": 1,
         "height": 240,
         "width": 320,
         "bin_duration": 0.01,
@@ -105,9 +107,9 @@ def test_the_real_dvxplorer_recording_reads_end_to_end():
 
 
 def test_without_calibration_the_camera_is_an_assumed_ideal_pinhole(caplog):
-    with caplog.at_level(logging.WARNING, logger="evdepth.data.sources.aedat4"):
+    with caplog.at_level(logging.WARNING, logger="evdepth.data.sources.sensor"):
         rec = aedat4.recording(config(real_file(), focal_length=300.0, subsample=4, height=60, width=80))
-    assert "ideal pinhole" in caplog.text and "assumed focal length 300.0 px" in caplog.text
+    assert "ideal pinhole" in caplog.text and "assumed focal length 300 px" in caplog.text
     assert "ideal pinhole" in rec.provenance["camera"] and rec.provenance["distortion_model"] == "none"
     # Subsampling by 4 with pixel-area centres: f / 4, c' = (c + 0.5) / 4 - 0.5 with c = (W - 1) / 2.
     cam = rec.camera
@@ -155,20 +157,20 @@ def test_a_yaml_calibration_sets_the_camera_and_must_fit_the_sensor(tmp_path):
         aedat4.recording(config(real_file(), calibration=str(unknown)))
     missing = write_yaml_calibration(tmp_path / "missing.yaml", drop="K")
     with pytest.raises(EvdepthInputError, match=r"missing\.yaml: field 'K'"):
-        aedat4.read_yaml_calibration(missing)
+        sensor.read_yaml_calibration(missing)
 
 
 def test_a_dv_calibration_xml_is_read_through_opencv_filestorage(tmp_path):
-    model = aedat4.read_dv_calibration(write_dv_xml(tmp_path / "calibration.xml"), None)
+    model = sensor.read_dv_calibration(write_dv_xml(tmp_path / "calibration.xml"), None)
     np.testing.assert_array_equal(model.K, K_CAL)
     assert model.coeffs == (-0.1, 0.05, 0.001, -0.002, 0.0) and model.model == "radtan"
     assert (model.width, model.height) == (320, 240) and "DVXplorer_DXA00093" in model.description
-    fisheye = aedat4.read_dv_calibration(write_dv_xml(tmp_path / "fisheye.xml", fisheye=1), None)
+    fisheye = sensor.read_dv_calibration(write_dv_xml(tmp_path / "fisheye.xml", fisheye=1), None)
     assert fisheye.model == "equidistant"
     two = write_dv_xml(tmp_path / "two.xml", cameras=("cam_a", "cam_b"))
     with pytest.raises(EvdepthInputError, match=r"two\.xml: field 'camera'.*\['cam_a', 'cam_b'\]"):
-        aedat4.read_dv_calibration(two, None)
-    assert "cam_b" in aedat4.read_dv_calibration(two, "cam_b").description
+        sensor.read_dv_calibration(two, None)
+    assert "cam_b" in sensor.read_dv_calibration(two, "cam_b").description
     wide = write_dv_xml(tmp_path / "wide.xml", width=640)
     with pytest.raises(EvdepthInputError, match=r"wide\.xml: field 'resolution'"):
         aedat4.recording(config(real_file(), calibration=str(wide)))
@@ -215,26 +217,72 @@ def test_missing_files_and_bad_config_values_are_named(tmp_path):
     with pytest.raises(EvdepthInputError, match=r"dataset\.calibration.*no_calib\.yaml"):
         aedat4.recording(config(real_file(), calibration=str(tmp_path / "no_calib.yaml")))
     with pytest.raises(EvdepthInputError, match=r"dataset\.focal_length"):
-        aedat4.validate(config(tmp_path / "x.aedat4", focal_length=None))
+        aedat4.validate(config(tmp_path / "x.aedat4", focal_length=-1.0))
+    with pytest.raises(EvdepthInputError, match=r"dataset\.assumed_hfov_deg"):
+        aedat4.validate(config(tmp_path / "x.aedat4", focal_length=None, assumed_hfov_deg=180.0))
     with pytest.raises(EvdepthInputError, match=r"dataset\.split"):
         aedat4.validate(config(tmp_path / "x.aedat4", split="holdout"))
     with pytest.raises(
         EvdepthInputError,
-        match=r"dataset\.crop/subsample: field 'height': expected dataset\.height = 120.*240",
+        match=r"dataset\.crop/subsample: field 'height': expected dataset\.height = 120 .*"
+        r"set dataset\.height=240, or null.*found 240",
     ):
         aedat4.recording(config(real_file(), height=120, width=160))
 
 
-def test_the_dataset_config_composes_with_evdepth_train():
+def compose_dataset(*overrides: str) -> dict:
     with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
-        cfg = compose(config_name="train", overrides=["dataset=aedat4", "dataset.path=/data/flight.aedat4"])
-    plain = OmegaConf.to_container(cfg.dataset, resolve=True)
+        cfg = compose(config_name="train", overrides=["dataset=aedat4", *overrides])
+    return OmegaConf.to_container(cfg.dataset, resolve=True)
+
+
+def test_the_dataset_config_composes_with_evdepth_train():
+    from evdepth.model.depth_pose_net import DOWNSAMPLING
+
+    plain = compose_dataset("dataset.path=/data/flight.aedat4")
     assert plain["kind"] == "aedat4" and plain["path"] == "/data/flight.aedat4"
-    assert plain["subsample"] == 4 and plain["calibration"] is None and plain["focal_length"] > 0
-    # The paper's drone camera: a 640 x 480 DVXplorer subsampled to 160 x 120.
-    assert (
-        (640 // plain["subsample"], 480 // plain["subsample"])
-        == (plain["width"], plain["height"])
-        == (160, 120)
-    )
+    assert plain["subsample"] == 4 and plain["calibration"] is None and plain["focal_length"] is None
+    # The size comes from the sensor; the output is fitted to the network's constraint.
+    assert plain["height"] is None and plain["width"] is None and plain["size_multiple"] == DOWNSAMPLING
     aedat4.validate(plain)
+
+
+def test_the_real_recording_takes_its_size_from_the_sensor_with_the_default_config(caplog):
+    """The defaults on the real 320 x 240 DVXplorer: subsample 4 gives 80 x 60, not a multiple of 8, so the
+    sensor is centre-cropped to 320 x 224 (rows 8..232) -> 80 x 56; the assumed focal length is the
+    90 deg field of view over 320 px (160 px), not the 640 x 480 camera's 320 px."""
+    plain = compose_dataset(f"dataset.path={real_file()}")
+    with caplog.at_level(logging.INFO, logger="evdepth.data.sources.sensor"):
+        [(_, rec)] = aedat4.recordings(plain)
+    cam = rec.camera
+    assert (cam.height, cam.width, cam.raw_height, cam.raw_width) == (56, 80, 240, 320)
+    assert rec.provenance["crop"] == [8, 0, 232, 320] and rec.provenance["fitted_crop"] is True
+    assert rec.provenance["output_size"] == [56, 80]
+    assert "centre-cropped to dataset.crop=[8,0,232,320]" in caplog.text
+    assert (
+        "assumed focal length 160 px (a 90 deg horizontal field of view over the 320 px sensor" in caplog.text
+    )
+    # f = 160 px over 4: 40; the principal point (159.5, 119.5) moved by the crop (row 8) and subsampled.
+    np.testing.assert_allclose(
+        cam.K, [[40.0, 0, (159.5 + 0.5) / 4 - 0.5], [0, 40.0, (111.5 + 0.5) / 4 - 0.5], [0, 0, 1]]
+    )
+
+
+def test_a_sensor_that_does_not_fit_is_cropped_or_refused_with_the_override_that_works():
+    """A DAVIS346 (346 x 260) with subsample 4: the default config crops to 320 x 256 -> 80 x 64; an explicit
+    crop that does not fit is refused with the crop that would."""
+    plain = compose_dataset("dataset.path=davis346.aedat4")
+    model = sensor.assumed_pinhole(346, 260, 173.0, "test")
+    fit = sensor.sensor_camera(plain, model)
+    assert (fit.camera.height, fit.camera.width) == (64, 80) and fit.fitted
+    assert (fit.crop.top, fit.crop.left, fit.crop.bottom, fit.crop.right) == (2, 13, 258, 333)
+    with pytest.raises(
+        EvdepthInputError,
+        match=r"dataset\.crop: field 'crop': expected a crop whose height and width are multiples of "
+        r"subsample x size_multiple = 32 \(e\.g\. dataset\.crop=\[2,13,258,333\]\), found 260 x 346",
+    ):
+        sensor.sensor_camera({**plain, "crop": [0, 0, 260, 346]}, model)
+    exact = sensor.sensor_camera({**plain, "crop": [2, 13, 258, 333], "height": 64, "width": 80}, model)
+    assert not exact.fitted and (exact.camera.height, exact.camera.width) == (64, 80)
+    with pytest.raises(EvdepthInputError, match=r"at least 32 x 32 px.*lower dataset\.subsample"):
+        sensor.sensor_camera(plain, sensor.assumed_pinhole(30, 20, 15.0, "test"))
