@@ -21,6 +21,8 @@ SOURCES: dict[str, str] = {
     "dsec": "evdepth.data.sources.dsec",
     "uzh_fpv": "evdepth.data.sources.uzh_fpv",
     "aedat4": "evdepth.data.sources.aedat4",
+    "prophesee": "evdepth.data.sources.prophesee",
+    "rosbag": "evdepth.data.sources.rosbag",
 }
 
 

@@ -22,7 +22,7 @@ import aedat
 import numpy as np
 
 from evdepth.checks import check_int
-from evdepth.data.sources.recording import EventChunk, Recording
+from evdepth.data.sources.recording import EventChunk, Recording, check_event_times
 from evdepth.data.sources.sensor import camera_model, sensor_camera, validate_sensor_config
 from evdepth.errors import input_error
 
@@ -83,21 +83,12 @@ def scan_events(path: Path, stream_id: int | None) -> EventStreamInfo:
         if not len(events):
             continue
         t = events["t"].astype(np.int64)
-        _check_times(path, t, last, n)
+        check_event_times(str(path), t, last, n)
         first = int(t[0]) if first is None else first
         last, n = int(t[-1]), n + len(t)
     if n == 0:
         raise input_error(str(path), "events", "at least one event in the event stream", "none")
     return EventStreamInfo(chosen, size[0], size[1], n, first, last)
-
-
-def _check_times(path: Path, t: np.ndarray, previous: int | None, first_event: int) -> None:
-    steps = np.diff(t, prepend=t[0] if previous is None else previous)
-    if np.any(steps < 0):
-        i = int(np.argmax(steps < 0))
-        before = int(t[i - 1]) if i > 0 else previous
-        found = f"{int(t[i])} after {before} at event {first_event + i}"
-        raise input_error(str(path), "events.t", "non-decreasing timestamps [µs]", found)
 
 
 def iter_events(path: Path, stream_id: int, chunk_events: int, t0_us: int) -> Iterator[EventChunk]:

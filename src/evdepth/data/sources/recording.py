@@ -227,3 +227,29 @@ class Recording:
                 "a finite span t_end > t_start [s]",
                 (self.t_start, self.t_end),
             )
+
+
+def check_event_times(
+    source: str, t: np.ndarray, previous: int | None, first_event: int, max_gap: int | None = None
+) -> None:
+    """A clear error naming ``source`` and the event's index in the stream where integer timestamps ``t``
+    (N,) [µs] go backwards (from ``previous``, the last timestamp of the chunk before, or None) or jump by
+    more than ``max_gap`` µs (a decoder's unwrapping of a timestamp that went backwards, or an overflow)."""
+    if not len(t):
+        return
+    steps = np.diff(t, prepend=t[0] if previous is None else previous)
+    if np.any(steps < 0):
+        i = int(np.argmax(steps < 0))
+        before = int(t[i - 1]) if i > 0 else previous
+        found = f"{int(t[i])} after {before} at event {first_event + i}"
+        raise input_error(source, "events.t", "non-decreasing timestamps [µs]", found)
+    if max_gap is not None and np.any(steps > max_gap):
+        i = int(np.argmax(steps > max_gap))
+        before = int(t[i - 1]) if i > 0 else previous
+        expected = (
+            f"steps of at most {max_gap} µs between events (dataset.max_time_gap_s; a larger jump is a "
+            "timestamp that went backwards or overflowed)"
+        )
+        raise input_error(
+            source, "events.t", expected, f"{int(t[i])} after {before} at event {first_event + i}"
+        )
