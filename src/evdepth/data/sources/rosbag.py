@@ -1,0 +1,401 @@
+"""ROS bag reader (ROS 1 ``.bag``, ROS 2 folders of ``.db3`` / ``.mcap``), through the pure-Python
+``rosbags`` package (no ROS install).
+
+One bag (``dataset.path``) is one recording. Topics:
+
+- ``dataset.events_topic`` (null: the bag's only event topic) of type ``dvs_msgs/msg/EventArray`` (MVSEC,
+  UZH-FPV, the rpg DVS driver: events ``x``, ``y``, ``ts``, ``polarity``, the sensor ``width`` × ``height``)
+  or ``event_camera_msgs/msg/EventPacket`` (the current ROS driver: ``encoding`` ``evt3``, whose payload is
+  decoded by ``evt3``, one decoder state over the packets; event ROS time = ``time_base`` + the decoded time,
+  the message's definition);
+- ``dataset.camera_info_topic`` (optional) ``sensor_msgs/msg/CameraInfo``: the first message is the
+  calibration (``K``, ``D``, ``plumb_bob`` = radtan or ``equidistant``) where ``dataset.calibration`` is null;
+- in the bag, or in ``dataset.gt_path`` where set (MVSEC ships ground truth in a second bag,
+  ``<sequence>_gt.bag``):
+- ``dataset.pose_topic`` (optional) ``geometry_msgs/msg/PoseStamped``: GT camera-to-world poses at the
+  header stamps (position [m], quaternion x, y, z, w);
+- ``dataset.depth_topic`` (optional) ``sensor_msgs/msg/Image`` ``32FC1`` [m] on the rectified sensor grid
+  (NaN and <= 0 = invalid): each output pixel takes the depth at the centre of its crop block.
+
+The custom message types are registered with the typestore from their ``.msg`` definitions below (a ROS 1
+bag carries its own definitions, a ROS 2 ``.db3`` bag does not). Times are integer µs (ROS ns floored)
+since the first event; a first pass counts the events and checks them (times never going backwards nor
+jumping by more than ``dataset.max_time_gap_s``, pixels on the sensor; errors name the bag and the message's
+index on its topic), the second streams :class:`EventChunk` values of about ``dataset.chunk_events``
+events. The camera, crop, subsample and output size follow :mod:`evdepth.data.sources.sensor`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from evdepth.checks import check_int, check_positive
+from evdepth.data.sources.recording import DepthFrame, EventChunk, Recording, check_event_times
+from evdepth.data.sources.sensor import (
+    CameraModel,
+    SensorCamera,
+    camera_model,
+    sensor_camera,
+    validate_sensor_config,
+)
+from evdepth.errors import input_error
+
+MICROSECONDS_PER_SECOND = 1e6
+NANOSECONDS_PER_MICROSECOND = 1000
+EVENT_ARRAY = "dvs_msgs/msg/EventArray"
+EVENT_PACKET = "event_camera_msgs/msg/EventPacket"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+IMAGE = "sensor_msgs/msg/Image"
+#: The custom message definitions (ROS .msg syntax), registered with the typestore.
+MESSAGE_DEFINITIONS = {
+    "dvs_msgs/msg/Event": "uint16 x\nuint16 y\ntime ts\nbool polarity\n",
+    EVENT_ARRAY: "std_msgs/Header header\nuint32 height\nuint32 width\ndvs_msgs/Event[] events\n",
+    EVENT_PACKET: (
+        "std_msgs/Header header\nuint32 height\nuint32 width\nuint64 seq\nuint64 time_base\nstring encoding\n"
+        "bool is_bigendian\nuint8[] events\n"
+    ),
+}
+EVENT_TYPES = (EVENT_ARRAY, EVENT_PACKET)
+PACKET_ENCODINGS = ("evt3",)
+ROS1_MAGIC = b"#ROSBAG"
+DISTORTION_MODELS = {"plumb_bob": "radtan", "radtan": "radtan", "equidistant": "equidistant", "": "none"}
+
+
+def is_ros1_bag(path: Path) -> bool:
+    """Whether ``path`` is a ROS 1 bag file (its ``#ROSBAG`` magic); else it is read as a ROS 2 bag."""
+    if not path.is_file():
+        return False
+    with open(path, "rb") as f:
+        return f.read(len(ROS1_MAGIC)) == ROS1_MAGIC
+
+
+def typestore(ros1: bool):
+    """The ROS 1 Noetic or ROS 2 Humble typestore (their ``std_msgs/Header`` differ) with the event messages
+    registered."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    types = {}
+    for name, text in MESSAGE_DEFINITIONS.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+@contextmanager
+def open_bag(path: Path):
+    """An open ``rosbags`` AnyReader of the bag ``path`` (an error naming the file where it is no bag)."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Bag1Error
+    from rosbags.rosbag2 import ReaderError as Bag2Error
+
+    if not path.exists():
+        raise input_error(
+            str(path), "dataset.path", "an existing ROS bag (.bag file or ROS 2 folder)", "none"
+        )
+    try:
+        reader = AnyReader([path], default_typestore=typestore(is_ros1_bag(path)))
+        reader.open()
+    except (AnyReaderError, Bag1Error, Bag2Error, OSError, ValueError, KeyError) as error:
+        found = str(error) or type(error).__name__
+        raise input_error(str(path), "file", "a readable ROS 1 or ROS 2 bag", found) from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def _connections(reader, path: Path, topic: str | None, types: tuple[str, ...], key: str, required: bool):
+    """The connections of ``topic`` (or, for null, of the bag's only topic of ``types``)."""
+    typed = sorted({c.topic for c in reader.connections if c.msgtype in types})
+    if topic is None:
+        if not required:
+            return []
+        if len(typed) == 1:
+            topic = typed[0]
+        else:
+            expected = f"dataset.{key} naming one of the bag's topics of type {' or '.join(types)}: {typed}"
+            raise input_error(str(path), key, expected, "null")
+    found = [c for c in reader.connections if c.topic == topic]
+    if not found:
+        expected = f"one of the bag's topics of type {' or '.join(types)}: {typed}"
+        raise input_error(str(path), f"dataset.{key}", expected, repr(topic))
+    if any(c.msgtype not in types for c in found):
+        raise input_error(
+            str(path), f"dataset.{key}", f"a topic of type {' or '.join(types)}", found[0].msgtype
+        )
+    return found
+
+
+def _messages(reader, path: Path, connections, what: str):
+    """(index on the topic, message) of ``connections``, deserialized, in bag order; a message that cannot be
+    read is an error naming the bag, the topic and the index."""
+    from rosbags.rosbag1 import ReaderError as Bag1Error
+    from rosbags.rosbag2 import ReaderError as Bag2Error
+    from rosbags.serde import SerdeError
+
+    index = -1
+    try:
+        for index, (connection, _, raw) in enumerate(reader.messages(connections=connections)):
+            yield index, reader.deserialize(raw, connection.msgtype)
+    except (SerdeError, Bag1Error, Bag2Error, OSError, ValueError, KeyError, IndexError) as error:
+        found = f"message {index + 1} unreadable ({type(error).__name__}: {error})"
+        raise input_error(str(path), what, "complete messages (a truncated bag?)", found) from None
+
+
+def _stamp_us(stamp) -> int:
+    return int(stamp.sec) * 1_000_000 + int(stamp.nanosec) // NANOSECONDS_PER_MICROSECOND
+
+
+@dataclass(frozen=True)
+class EventTopic:
+    """The event topic of a bag: ``topic``, ``msgtype``, sensor ``width`` × ``height`` [px]."""
+
+    topic: str
+    msgtype: str
+    width: int
+    height: int
+
+
+def _decode(msg, msgtype: str, decoder, path: Path, index: int) -> tuple[np.ndarray, ...]:
+    """(t [µs] int64, x, y int64, on bool) of one event message."""
+    if msgtype == EVENT_ARRAY:
+        events = msg.events
+        t = np.fromiter((_stamp_us(e.ts) for e in events), dtype=np.int64, count=len(events))
+        x = np.fromiter((e.x for e in events), dtype=np.int64, count=len(events))
+        y = np.fromiter((e.y for e in events), dtype=np.int64, count=len(events))
+        on = np.fromiter((e.polarity for e in events), dtype=bool, count=len(events))
+        return t, x, y, on
+    if msg.encoding not in PACKET_ENCODINGS:
+        expected = f"EventPacket encodings this reader decodes {list(PACKET_ENCODINGS)}"
+        raise input_error(str(path), f"message {index}: encoding", expected, repr(msg.encoding))
+    try:
+        batch = decoder.feed(bytes(msg.events))
+    except (RuntimeError, ValueError) as error:
+        raise input_error(
+            str(path), f"message {index}: events", "complete EVT 3.0 words", str(error)
+        ) from None
+    t = msg.time_base // NANOSECONDS_PER_MICROSECOND + batch.t.astype(np.int64)
+    return t, batch.x.astype(np.int64), batch.y.astype(np.int64), batch.p.astype(bool)
+
+
+def _event_batches(path: Path, topic: str, msgtype: str, width: int, height: int):
+    """(message index, (t, x, y, on)) of every message of the event topic, in bag order."""
+    import evt3
+
+    decoder = evt3.Decoder(sensor_width=width, sensor_height=height)
+    with open_bag(path) as reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        for index, msg in _messages(reader, path, connections, f"topic {topic}"):
+            yield index, _decode(msg, msgtype, decoder, path, index)
+
+
+def event_topic(path: Path, topic: str | None) -> EventTopic:
+    """The event topic (``dataset.events_topic``) and its sensor size from the first message."""
+    with open_bag(path) as reader:
+        [connection, *_] = _connections(reader, path, topic, EVENT_TYPES, "events_topic", True)
+        for _, msg in _messages(reader, path, [connection], f"topic {connection.topic}"):
+            return EventTopic(connection.topic, connection.msgtype, int(msg.width), int(msg.height))
+    raise input_error(str(path), connection.topic, "at least one event message", "none")
+
+
+@dataclass(frozen=True)
+class BagScan:
+    """One pass over the event topic: ``n_events``, first and last timestamps [µs], ``messages``."""
+
+    n_events: int
+    t_first_us: int
+    t_last_us: int
+    messages: int
+
+
+def scan_events(path: Path, topic: EventTopic, max_gap_us: int) -> BagScan:
+    """Count the events and check times and pixels (errors name the bag, topic and message index)."""
+    n, first, last, messages = 0, None, None, 0
+    for index, (t, x, y, _) in _event_batches(path, topic.topic, topic.msgtype, topic.width, topic.height):
+        messages = index + 1
+        if not len(t):
+            continue
+        check_event_times(f"{path}: {topic.topic} message {index}", t, last, n, max_gap_us)
+        for name, values, size in (("x", x, topic.width), ("y", y, topic.height)):
+            bad = (values < 0) | (values >= size)
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                expected = f"pixels on the {topic.width} x {topic.height} sensor"
+                found = f"{int(values[i])} at event {n + i} (message {index})"
+                raise input_error(str(path), f"{topic.topic}: {name}", expected, found)
+        first = int(t[0]) if first is None else first
+        last, n = int(t[-1]), n + len(t)
+    if n == 0:
+        raise input_error(str(path), topic.topic, "at least one event", "none")
+    return BagScan(n, first, last, messages)
+
+
+def iter_events(path: Path, topic: EventTopic, chunk_events: int, t0_us: int) -> Iterator[EventChunk]:
+    """The events as :class:`EventChunk` values of at least ``chunk_events`` events (whole messages; the
+    last one smaller), t = (t − ``t0_us``) · 1e-6 s, p = ±1."""
+    pending: list[tuple[np.ndarray, ...]] = []
+    held = 0
+    for _, batch in _event_batches(path, topic.topic, topic.msgtype, topic.width, topic.height):
+        if len(batch[0]):
+            pending.append(batch)
+            held += len(batch[0])
+        if held >= chunk_events:
+            yield _chunk(pending, t0_us)
+            pending, held = [], 0
+    if pending:
+        yield _chunk(pending, t0_us)
+
+
+def _chunk(batches: list[tuple[np.ndarray, ...]], t0_us: int) -> EventChunk:
+    t, x, y, on = (np.concatenate(column) for column in zip(*batches, strict=True))
+    return EventChunk(
+        t=(t - t0_us).astype(np.float64) / MICROSECONDS_PER_SECOND,
+        x=x,
+        y=y,
+        p=np.where(on, 1, -1).astype(np.int8),
+    )
+
+
+def camera_info(path: Path, topic: str | None) -> CameraModel | None:
+    """The calibration of the first ``sensor_msgs/CameraInfo`` message of ``topic`` (None without one)."""
+    if topic is None:
+        return None
+    with open_bag(path) as reader:
+        connections = _connections(reader, path, topic, (CAMERA_INFO,), "camera_info_topic", False)
+        for index, msg in _messages(reader, path, connections, f"topic {topic}"):
+            model = DISTORTION_MODELS.get(msg.distortion_model)
+            if model is None:
+                expected = f"a CameraInfo distortion model among {sorted(DISTORTION_MODELS)}"
+                raise input_error(str(path), f"{topic} message {index}", expected, repr(msg.distortion_model))
+            K = np.asarray(msg.K if hasattr(msg, "K") else msg.k, dtype=np.float64).reshape(3, 3)
+            D = tuple(float(c) for c in (msg.D if hasattr(msg, "D") else msg.d))
+            if model == "none" or not any(D):
+                model, D = "none", ()
+            return CameraModel(K, model, D, int(msg.width), int(msg.height), f"CameraInfo {topic} of {path}")
+    raise input_error(
+        str(path), f"dataset.camera_info_topic {topic}", "at least one CameraInfo message", "none"
+    )
+
+
+def poses(path: Path, topic: str, t0_us: int) -> tuple[np.ndarray, np.ndarray]:
+    """GT camera-to-world poses of a ``geometry_msgs/PoseStamped`` topic: times (M,) [s since t0] and
+    matrices (M, 4, 4)."""
+    times, matrices = [], []
+    with open_bag(path) as reader:
+        connections = _connections(reader, path, topic, (POSE_STAMPED,), "pose_topic", False)
+        for _, msg in _messages(reader, path, connections, f"topic {topic}"):
+            q, p = msg.pose.orientation, msg.pose.position
+            x, y, z, w = (float(v) for v in (q.x, q.y, q.z, q.w))
+            norm = np.sqrt(x * x + y * y + z * z + w * w)
+            x, y, z, w = x / norm, y / norm, z / norm, w / norm
+            T = np.eye(4)
+            T[:3, :3] = [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+            T[:3, 3] = [float(p.x), float(p.y), float(p.z)]
+            times.append((_stamp_us(msg.header.stamp) - t0_us) / MICROSECONDS_PER_SECOND)
+            matrices.append(T)
+    if not times:
+        raise input_error(
+            str(path), f"dataset.pose_topic {topic}", "at least one PoseStamped message", "none"
+        )
+    return np.asarray(times), np.stack(matrices)
+
+
+def iter_depth(
+    path: Path, topic: str, t0_us: int, sensor: SensorCamera, subsample: int
+) -> Iterator[DepthFrame]:
+    """GT depth frames of a ``32FC1`` ``sensor_msgs/Image`` topic on the output grid (module docstring)."""
+    crop, cam = sensor.crop, sensor.camera
+    rows = crop.top + subsample * np.arange(cam.height) + subsample // 2
+    cols = crop.left + subsample * np.arange(cam.width) + subsample // 2
+    with open_bag(path) as reader:
+        connections = _connections(reader, path, topic, (IMAGE,), "depth_topic", False)
+        for index, msg in _messages(reader, path, connections, f"topic {topic}"):
+            if msg.encoding != "32FC1" or (msg.height, msg.width) != (cam.raw_height, cam.raw_width):
+                expected = f"32FC1 depth images of the {cam.raw_width} x {cam.raw_height} sensor"
+                found = f"{msg.encoding} {msg.width} x {msg.height}"
+                raise input_error(str(path), f"{topic} message {index}", expected, found)
+            dtype = ">f4" if msg.is_bigendian else "<f4"
+            image = np.frombuffer(bytes(msg.data), dtype=dtype).reshape(msg.height, msg.step // 4)
+            depth = image[np.ix_(rows, cols)].astype(np.float32)
+            depth[~(depth > 0) | ~np.isfinite(depth)] = 0.0
+            yield DepthFrame(t=(_stamp_us(msg.header.stamp) - t0_us) / MICROSECONDS_PER_SECOND, depth=depth)
+
+
+def validate(cfg: dict) -> None:
+    """Check a ``dataset=rosbag`` config before reading: the single-sensor keys
+    (:func:`~evdepth.data.sources.sensor.validate_sensor_config`), ``chunk_events`` >= 1,
+    ``max_time_gap_s`` > 0, the topics null or strings."""
+    validate_sensor_config(cfg, "a ROS bag (.bag file or ROS 2 folder)")
+    check_int("dataset.chunk_events", "chunk_events", cfg.get("chunk_events"), low=1)
+    check_positive("dataset.max_time_gap_s", "max_time_gap_s", cfg.get("max_time_gap_s"))
+    for key in ("events_topic", "camera_info_topic", "pose_topic", "depth_topic", "gt_path"):
+        if cfg.get(key) is not None and not isinstance(cfg[key], str):
+            raise input_error(f"dataset.{key}", key, "a topic name (gt_path: a bag) or null", repr(cfg[key]))
+
+
+def recording(cfg: dict) -> Recording:
+    """The :class:`Recording` of the bag ``dataset.path``, from its first to its last event."""
+    validate(cfg)
+    path = Path(cfg["path"])
+    topic = event_topic(path, cfg.get("events_topic"))
+    max_gap_us = round(cfg["max_time_gap_s"] * MICROSECONDS_PER_SECOND)
+    scan = scan_events(path, topic, max_gap_us)
+    carried = camera_info(path, cfg.get("camera_info_topic"))
+    sensor = sensor_camera(cfg, camera_model(cfg, topic.width, topic.height, carried))
+    chunk_events, t0 = cfg["chunk_events"], scan.t_first_us
+
+    def events() -> Iterator[EventChunk]:
+        return iter_events(path, topic, chunk_events, t0)
+
+    gt_path = Path(cfg["gt_path"]) if cfg.get("gt_path") is not None else path
+    depth = None
+    if cfg.get("depth_topic") is not None:
+        depth_topic, subsample = cfg["depth_topic"], cfg["subsample"]
+
+        def depth() -> Iterator[DepthFrame]:
+            return iter_depth(gt_path, depth_topic, t0, sensor, subsample)
+
+    gt_poses = poses(gt_path, cfg["pose_topic"], t0) if cfg.get("pose_topic") is not None else None
+    bags = [path] if gt_path == path else [path, gt_path]
+    files = [f for bag in bags for f in ([bag] if bag.is_file() else sorted(bag.rglob("*")))]
+    return Recording(
+        name=path.stem,
+        camera=sensor.camera,
+        t_start=0.0,
+        t_end=(scan.t_last_us - scan.t_first_us + 1) / MICROSECONDS_PER_SECOND,
+        events=events,
+        depth=depth,
+        poses=gt_poses,
+        events_source=f"{path}: {topic.topic}",
+        input_files=tuple(str(f) for f in files if f.is_file()),
+        provenance={
+            "source": "rosbag",
+            "file": str(path),
+            "events_topic": topic.topic,
+            "events_type": topic.msgtype,
+            "event_messages": scan.messages,
+            "gt_path": str(gt_path),
+            "camera_info_topic": cfg.get("camera_info_topic"),
+            "pose_topic": cfg.get("pose_topic"),
+            "depth_topic": cfg.get("depth_topic"),
+            "n_events": scan.n_events,
+            "t0_us": t0,
+            **sensor.provenance(cfg),
+        },
+    )
+
+
+def recordings(cfg: dict) -> list[tuple[str, Recording]]:
+    """The one (``dataset.split``, :class:`Recording`) pair of the bag ``dataset.path``."""
+    return [(cfg["split"], recording(cfg))]
