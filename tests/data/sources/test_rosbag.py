@@ -264,6 +264,15 @@ def test_bad_bags_are_named_with_the_topic_or_message(tmp_path):
         read(tmp_path / "nowhere.bag")
 
 
+def test_the_ros1_fast_path_declines_bytes_of_another_layout():
+    assert rosbag.ros1_event_array(b"short") is None
+    header = (0).to_bytes(4, "little") * 3 + (2).to_bytes(4, "little") + b"id" + bytes(8)
+    one_event = header + (1).to_bytes(4, "little") + bytes(13)
+    t, x, y, on = rosbag.ros1_event_array(one_event)
+    assert (t.tolist(), x.tolist(), on.tolist()) == ([0], [0], [False])
+    assert rosbag.ros1_event_array(one_event + b"x") is None  # a count that does not fit the bytes
+
+
 def test_the_presets_name_the_published_topics():
     mvsec = compose_dataset("rosbag_mvsec", "dataset.path=x.bag")
     assert mvsec["kind"] == "rosbag" and mvsec["events_topic"] == "/davis/left/events"

@@ -18,7 +18,8 @@ One bag (``dataset.path``) is one recording. Topics:
   (NaN and <= 0 = invalid): each output pixel takes the depth at the centre of its crop block.
 
 The custom message types are registered with the typestore from their ``.msg`` definitions below (a ROS 1
-bag carries its own definitions, a ROS 2 ``.db3`` bag does not). Times are integer µs (ROS ns floored)
+bag carries its own definitions, a ROS 2 ``.db3`` bag does not); ROS 1 EventArray messages are read with
+numpy from their serialized bytes (:func:`ros1_event_array`). Times are integer µs (ROS ns floored)
 since the first event; a first pass counts the events and checks them (times never going backwards nor
 jumping by more than ``dataset.max_time_gap_s``, pixels on the sensor; errors name the bag and the message's
 index on its topic), the second streams :class:`EventChunk` values of about ``dataset.chunk_events``
@@ -27,6 +28,7 @@ events. The camera, crop, subsample and output size follow :mod:`evdepth.data.so
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -64,6 +66,10 @@ MESSAGE_DEFINITIONS = {
 EVENT_TYPES = (EVENT_ARRAY, EVENT_PACKET)
 PACKET_ENCODINGS = ("evt3",)
 ROS1_MAGIC = b"#ROSBAG"
+#: A ROS 1 std_msgs/Header up to its frame_id's length: seq, stamp sec, stamp nsec, the length [bytes].
+ROS1_HEADER_BYTES = 16
+#: One ROS 1 serialized dvs_msgs/Event: packed, 13 bytes.
+ROS1_EVENT = np.dtype([("x", "<u2"), ("y", "<u2"), ("sec", "<u4"), ("nsec", "<u4"), ("polarity", "u1")])
 DISTORTION_MODELS = {"plumb_bob": "radtan", "radtan": "radtan", "equidistant": "equidistant", "": "none"}
 
 
@@ -133,9 +139,9 @@ def _connections(reader, path: Path, topic: str | None, types: tuple[str, ...], 
     return found
 
 
-def _messages(reader, path: Path, connections, what: str):
-    """(index on the topic, message) of ``connections``, deserialized, in bag order; a message that cannot be
-    read is an error naming the bag, the topic and the index."""
+def _messages(reader, path: Path, connections, what: str, deserialize: bool = True):
+    """(index on the topic, connection, message) of ``connections`` in bag order, the message deserialized
+    (or its raw bytes); a message that cannot be read is an error naming the bag, the topic and the index."""
     from rosbags.rosbag1 import ReaderError as Bag1Error
     from rosbags.rosbag2 import ReaderError as Bag2Error
     from rosbags.serde import SerdeError
@@ -143,7 +149,7 @@ def _messages(reader, path: Path, connections, what: str):
     index = -1
     try:
         for index, (connection, _, raw) in enumerate(reader.messages(connections=connections)):
-            yield index, reader.deserialize(raw, connection.msgtype)
+            yield index, connection, reader.deserialize(raw, connection.msgtype) if deserialize else raw
     except (SerdeError, Bag1Error, Bag2Error, OSError, ValueError, KeyError, IndexError) as error:
         found = f"message {index + 1} unreadable ({type(error).__name__}: {error})"
         raise input_error(str(path), what, "complete messages (a truncated bag?)", found) from None
@@ -185,22 +191,57 @@ def _decode(msg, msgtype: str, decoder, path: Path, index: int) -> tuple[np.ndar
     return t, batch.x.astype(np.int64), batch.y.astype(np.int64), batch.p.astype(bool)
 
 
+def ros1_event_array(raw: bytes) -> tuple[np.ndarray, ...] | None:
+    """(t [µs] int64, x, y int64, on bool) of a ROS 1 serialized ``dvs_msgs/EventArray`` read with numpy (the
+    header's seq, stamp and frame_id, height, width, the event count, then packed 13-byte events), or None
+    where the bytes do not have that layout (then the message is deserialized by ``rosbags``)."""
+    if len(raw) < ROS1_HEADER_BYTES:
+        return None
+    (frame_id_bytes,) = struct.unpack_from("<I", raw, ROS1_HEADER_BYTES - 4)
+    offset = ROS1_HEADER_BYTES + frame_id_bytes + 8  # height, width
+    if len(raw) < offset + 4:
+        return None
+    (count,) = struct.unpack_from("<I", raw, offset)
+    offset += 4
+    if len(raw) != offset + count * ROS1_EVENT.itemsize:
+        return None
+    events = np.frombuffer(raw, dtype=ROS1_EVENT, count=count, offset=offset)
+    t = (
+        events["sec"].astype(np.int64) * 1_000_000
+        + events["nsec"].astype(np.int64) // NANOSECONDS_PER_MICROSECOND
+    )
+    return t, events["x"].astype(np.int64), events["y"].astype(np.int64), events["polarity"] != 0
+
+
 def _event_batches(path: Path, topic: str, msgtype: str, width: int, height: int):
-    """(message index, (t, x, y, on)) of every message of the event topic, in bag order."""
+    """(message index, (t, x, y, on)) of every message of the event topic, in bag order; ROS 1 EventArray
+    messages through :func:`ros1_event_array` (about 100 times faster than deserializing each event)."""
     import evt3
+    from rosbags.serde import SerdeError
 
     decoder = evt3.Decoder(sensor_width=width, sensor_height=height)
+    fast = msgtype == EVENT_ARRAY and is_ros1_bag(path)
     with open_bag(path) as reader:
         connections = [c for c in reader.connections if c.topic == topic]
-        for index, msg in _messages(reader, path, connections, f"topic {topic}"):
-            yield index, _decode(msg, msgtype, decoder, path, index)
+        for index, connection, raw in _messages(
+            reader, path, connections, f"topic {topic}", deserialize=False
+        ):
+            batch = ros1_event_array(bytes(raw)) if fast else None
+            if batch is None:
+                try:
+                    msg = reader.deserialize(raw, connection.msgtype)
+                except (SerdeError, ValueError, KeyError, IndexError) as error:
+                    found = f"message {index} unreadable ({type(error).__name__}: {error})"
+                    raise input_error(str(path), f"topic {topic}", "complete messages", found) from None
+                batch = _decode(msg, msgtype, decoder, path, index)
+            yield index, batch
 
 
 def event_topic(path: Path, topic: str | None) -> EventTopic:
     """The event topic (``dataset.events_topic``) and its sensor size from the first message."""
     with open_bag(path) as reader:
         [connection, *_] = _connections(reader, path, topic, EVENT_TYPES, "events_topic", True)
-        for _, msg in _messages(reader, path, [connection], f"topic {connection.topic}"):
+        for _, _, msg in _messages(reader, path, [connection], f"topic {connection.topic}"):
             return EventTopic(connection.topic, connection.msgtype, int(msg.width), int(msg.height))
     raise input_error(str(path), connection.topic, "at least one event message", "none")
 
@@ -269,7 +310,7 @@ def camera_info(path: Path, topic: str | None) -> CameraModel | None:
         return None
     with open_bag(path) as reader:
         connections = _connections(reader, path, topic, (CAMERA_INFO,), "camera_info_topic", False)
-        for index, msg in _messages(reader, path, connections, f"topic {topic}"):
+        for index, _, msg in _messages(reader, path, connections, f"topic {topic}"):
             model = DISTORTION_MODELS.get(msg.distortion_model)
             if model is None:
                 expected = f"a CameraInfo distortion model among {sorted(DISTORTION_MODELS)}"
@@ -290,7 +331,7 @@ def poses(path: Path, topic: str, t0_us: int) -> tuple[np.ndarray, np.ndarray]:
     times, matrices = [], []
     with open_bag(path) as reader:
         connections = _connections(reader, path, topic, (POSE_STAMPED,), "pose_topic", False)
-        for _, msg in _messages(reader, path, connections, f"topic {topic}"):
+        for _, _, msg in _messages(reader, path, connections, f"topic {topic}"):
             q, p = msg.pose.orientation, msg.pose.position
             x, y, z, w = (float(v) for v in (q.x, q.y, q.z, q.w))
             norm = np.sqrt(x * x + y * y + z * z + w * w)
@@ -320,7 +361,7 @@ def iter_depth(
     cols = crop.left + subsample * np.arange(cam.width) + subsample // 2
     with open_bag(path) as reader:
         connections = _connections(reader, path, topic, (IMAGE,), "depth_topic", False)
-        for index, msg in _messages(reader, path, connections, f"topic {topic}"):
+        for index, _, msg in _messages(reader, path, connections, f"topic {topic}"):
             if msg.encoding != "32FC1" or (msg.height, msg.width) != (cam.raw_height, cam.raw_width):
                 expected = f"32FC1 depth images of the {cam.raw_width} x {cam.raw_height} sensor"
                 found = f"{msg.encoding} {msg.width} x {msg.height}"
