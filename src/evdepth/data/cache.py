@@ -29,8 +29,7 @@ Generators: ``GENERATORS[kind](cfg, seed) -> Sequence`` (picklable module-level 
 in worker processes). ``ensure_dataset(..., generator=...)`` injects another one (tests, converters).
 
 Real data: a ``kind`` of :data:`~evdepth.data.sources.SOURCES` (mvsec, dsec, uzh_fpv, aedat4, prophesee,
-rosbag) is
-converted instead of generated, once per recording, by :mod:`evdepth.data.sources.cached` (its key
+rosbag) is converted instead of generated, once per recording, by :mod:`evdepth.data.sources.cached` (its key
 covers the reader code and the input files' sizes and times), into the same layout.
 """
 
