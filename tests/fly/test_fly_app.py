@@ -125,3 +125,15 @@ def test_learning_carries_over_between_flights(tmp_path):
         runs[carry] = fly_app.run(cfg, tmp_path / f"carry_{carry}")["pt_ol"].records
     assert np.array_equal(runs[True][0].command, runs[False][0].command)
     assert not np.array_equal(runs[True][1].command, runs[False][1].command)
+
+
+def test_a_checkpoint_size_is_read_only_where_the_config_recorded_one():
+    """A checkpoint trained on a recording whose size came from the file records null dataset sizes."""
+    from evdepth.fly.modes import checkpoint_size
+
+    def stored(dataset: dict) -> dict:
+        return {"evdepth": {"config": {"dataset": dataset}}}
+
+    assert checkpoint_size(stored({"height": 120, "width": 160})) == (120, 160)
+    assert checkpoint_size(stored({"height": None, "width": None})) is None
+    assert checkpoint_size({"state_dict": {}}) is None
