@@ -214,6 +214,12 @@ def test_timestamps_going_backwards_are_named(monkeypatch, tmp_path):
 def test_missing_files_and_bad_config_values_are_named(tmp_path):
     with pytest.raises(EvdepthInputError, match=r"nowhere\.aedat4: field 'dataset\.path'.*no such file"):
         aedat4.recording(config(tmp_path / "nowhere.aedat4"))
+    raw = tmp_path / "prophesee.aedat4"  # a Prophesee RAW file under an .aedat4 name
+    raw.write_bytes(b"% evt 3.0\n% geometry 640x480\n% end\n" + bytes(16))
+    with pytest.raises(
+        EvdepthInputError, match=r"prophesee\.aedat4: field 'file': expected a readable AEDAT 4\.0"
+    ):
+        aedat4.recording(config(raw))
     with pytest.raises(EvdepthInputError, match=r"dataset\.calibration.*no_calib\.yaml"):
         aedat4.recording(config(real_file(), calibration=str(tmp_path / "no_calib.yaml")))
     with pytest.raises(EvdepthInputError, match=r"dataset\.focal_length"):
