@@ -311,3 +311,26 @@ def test_evdepth_data_converts_an_mvsec_layout_bag_end_to_end(tmp_path):
         assert sf.depth_edges is not None and len(sf.depth_edges) == 2
         assert "cam_pose" in sf.gt_fields
     assert any(p.name.endswith("_depth.png") for p in written)
+
+
+def test_an_error_late_in_a_conversion_leaves_nothing_in_the_cache(tmp_path):
+    """The depth topic is read after the events are written: its error must not leave a partial file."""
+    from evdepth.apps.data import run
+
+    path = tmp_path / "outdoor.bag"
+    mvsec_like_bag(path, random_events(np.random.default_rng(10), 500, WIDTH, HEIGHT))
+    overrides = [
+        "dataset=rosbag_mvsec",
+        f"dataset.path={path}",
+        "dataset.depth_topic=/davis/left/events",
+        f"cache_root={tmp_path / 'cache'}",
+        "num_workers=0",
+        "progress=false",
+    ]
+    with initialize_config_module("evdepth.conf", version_base="1.3"):
+        cfg = compose("data", overrides=overrides)
+    with pytest.raises(
+        EvdepthInputError, match=r"outdoor\.bag: field 'dataset\.depth_topic'.*sensor_msgs/msg/Image"
+    ):
+        run(cfg, tmp_path / "run")
+    assert (tmp_path / "cache").is_dir() and not [p for p in (tmp_path / "cache").rglob("*") if p.is_file()]
