@@ -72,12 +72,17 @@ class BagWriter:
         )
         self.write(topic, rosbag.EVENT_ARRAY, int(t_ns[-1]), msg)
 
-    def camera_info(self, topic: str, ns: int) -> None:
+    def camera_info(self, topic: str, ns: int, P: np.ndarray | None = None) -> None:
         info = self.type(rosbag.CAMERA_INFO)
         roi = self.type("sensor_msgs/msg/RegionOfInterest")(
             x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
         )
-        matrices = {"D": np.zeros(5), "K": np.array(K), "R": np.eye(3).ravel(), "P": np.zeros(12)}
+        matrices = {
+            "D": np.zeros(5),
+            "K": np.array(K),
+            "R": np.eye(3).ravel(),
+            "P": np.zeros(12) if P is None else P.ravel(),
+        }
         if not self.ros1:
             matrices = {k.lower(): v for k, v in matrices.items()}
         msg = info(
@@ -262,6 +267,30 @@ def test_bad_bags_are_named_with_the_topic_or_message(tmp_path):
         read(mono)
     with pytest.raises(EvdepthInputError, match=r"nowhere\.bag: field 'dataset\.path'"):
         read(tmp_path / "nowhere.bag")
+
+
+def test_a_camera_info_with_a_projection_rectifies_onto_it(tmp_path):
+    """A rectified camera's CameraInfo (R, P set, as MVSEC's): events go through R onto P[:, :3], the frame of
+    its rectified depth; checked on one raw pixel against the pinhole algebra."""
+    P = np.array([[150.0, 0.0, 170.0, 0.0], [0.0, 150.0, 130.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    path = tmp_path / "rectified.bag"
+    t, x, y, p = random_events(np.random.default_rng(11), 100, WIDTH, HEIGHT)
+    with BagWriter(path, ros1=True) as bag:
+        bag.camera_info("/davis/left/camera_info", T0_NS, P=P)
+        bag.event_array("/davis/left/events", T0_NS + t * 1000, x, y, p)
+    cfg = compose_dataset(
+        "rosbag_mvsec", f"dataset.path={path}", "dataset.pose_topic=null", "dataset.depth_topic=null"
+    )
+    [(_, rec)] = rosbag.recordings(cfg)
+    top, left = rec.provenance["crop"][:2]
+    np.testing.assert_allclose(rec.camera.K, [[150.0, 0, 170.0 - left], [0, 150.0, 130.0 - top], [0, 0, 1]])
+    assert (
+        rec.provenance["K_rect"] == P[:, :3].tolist()
+        and "rectified by its R and P" in rec.provenance["camera"]
+    )
+    fx, fy, cx, cy = K[0], K[4], K[2], K[5]
+    expected = [150.0 * (200 - cx) / fx + 170.0 - left, 150.0 * (100 - cy) / fy + 130.0 - top]
+    np.testing.assert_allclose(rec.camera.raw_to_rect[100, 200], expected, atol=1e-3)
 
 
 def test_the_ros1_fast_path_declines_bytes_of_another_layout():

@@ -9,7 +9,9 @@ One bag (``dataset.path``) is one recording. Topics:
   decoded by ``evt3``, one decoder state over the packets; event ROS time = ``time_base`` + the decoded time,
   the message's definition);
 - ``dataset.camera_info_topic`` (optional) ``sensor_msgs/msg/CameraInfo``: the first message is the
-  calibration (``K``, ``D``, ``plumb_bob`` = radtan or ``equidistant``) where ``dataset.calibration`` is null;
+  calibration (``K``, ``D``, ``plumb_bob`` = radtan or ``equidistant``; where ``P`` is set, events are
+  rectified by ``R`` onto ``P[:, :3]``, the frame of a rectified depth topic such as MVSEC's
+  ``depth_image_rect``) where ``dataset.calibration`` is null;
 - in the bag, or in ``dataset.gt_path`` where set (MVSEC ships ground truth in a second bag,
   ``<sequence>_gt.bag``):
 - ``dataset.pose_topic`` (optional) ``geometry_msgs/msg/PoseStamped``: GT camera-to-world poses at the
@@ -315,11 +317,28 @@ def camera_info(path: Path, topic: str | None) -> CameraModel | None:
             if model is None:
                 expected = f"a CameraInfo distortion model among {sorted(DISTORTION_MODELS)}"
                 raise input_error(str(path), f"{topic} message {index}", expected, repr(msg.distortion_model))
-            K = np.asarray(msg.K if hasattr(msg, "K") else msg.k, dtype=np.float64).reshape(3, 3)
-            D = tuple(float(c) for c in (msg.D if hasattr(msg, "D") else msg.d))
+            fields = {name: getattr(msg, name, None) for name in ("K", "D", "R", "P")}
+            fields = {
+                k: v if v is not None else getattr(msg, k.lower()) for k, v in fields.items()
+            }  # ROS 2: k
+            K = np.asarray(fields["K"], dtype=np.float64).reshape(3, 3)
+            D = tuple(float(c) for c in fields["D"])
             if model == "none" or not any(D):
                 model, D = "none", ()
-            return CameraModel(K, model, D, int(msg.width), int(msg.height), f"CameraInfo {topic} of {path}")
+            R = np.asarray(fields["R"], dtype=np.float64).reshape(3, 3)
+            P = np.asarray(fields["P"], dtype=np.float64).reshape(3, 4)
+            # A CameraInfo of a rectified (stereo) camera: R rotates into the rectified frame, P projects it.
+            rectified = P[0, 0] > 0 and P[1, 1] > 0
+            return CameraModel(
+                K,
+                model,
+                D,
+                int(msg.width),
+                int(msg.height),
+                f"CameraInfo {topic} of {path}" + (" (rectified by its R and P)" if rectified else ""),
+                R=(R if np.any(R) else np.eye(3)) if rectified else None,
+                K_rect=P[:, :3] if rectified else None,
+            )
     raise input_error(
         str(path), f"dataset.camera_info_topic {topic}", "at least one CameraInfo message", "none"
     )

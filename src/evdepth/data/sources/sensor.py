@@ -53,7 +53,9 @@ SPLITS = ("train", "val", "test")
 @dataclass(frozen=True)
 class CameraModel:
     """A raw camera: ``K`` (3, 3) [px], ``model`` (one of :data:`CALIBRATION_MODELS`), ``coeffs``,
-    sensor ``width`` × ``height`` [px]; ``description`` says where it came from (for the provenance)."""
+    sensor ``width`` × ``height`` [px]; ``description`` says where it came from (for the provenance).
+    ``R`` (3, 3) and ``K_rect`` (3, 3) [px]: a rectification the calibration gives (a ROS CameraInfo's R and
+    P), None: undistorted to its own K (R = I)."""
 
     K: np.ndarray
     model: str
@@ -61,6 +63,8 @@ class CameraModel:
     width: int
     height: int
     description: str
+    R: np.ndarray | None = None
+    K_rect: np.ndarray | None = None
 
 
 def _check_K(K: np.ndarray, source: str, field: str) -> np.ndarray:
@@ -157,22 +161,22 @@ def assumed_pinhole(width: int, height: int, focal_length: float, origin: str) -
 
 
 def raw_camera(model: CameraModel, source: str) -> RectifiedCamera:
-    """The rectified camera of ``model`` before any crop: undistorted to its own K (identity maps for an
-    ideal pinhole)."""
-    if model.model == "none":
+    """The rectified camera of ``model`` before any crop: undistorted (and rotated by ``R``) to ``K_rect``,
+    else to its own K (identity maps for an ideal pinhole without rectification)."""
+    K_out = model.K if model.K_rect is None else model.K_rect
+    if model.model == "none" and model.R is None and model.K_rect is None:
         ys, xs = np.mgrid[0 : model.height, 0 : model.width].astype(np.float32)
         grid = np.stack([xs, ys], axis=-1)
         raw_to_rect, rect_to_raw = grid, grid
     else:
+        # An undistorted camera that is rectified all the same: radtan with zero coefficients.
+        kind, coeffs = (model.model, model.coeffs) if model.model != "none" else ("radtan", (0.0,) * 4)
         fx, fy, cx, cy = model.K[0, 0], model.K[1, 1], model.K[0, 2], model.K[1, 2]
-        distorted = DistortedCamera(
-            fx, fy, cx, cy, model.model, model.coeffs, model.width, model.height, source=source
-        )
-        raw_to_rect, rect_to_raw = rectification_maps(
-            distorted, np.eye(3), model.K, model.height, model.width
-        )
+        distorted = DistortedCamera(fx, fy, cx, cy, kind, coeffs, model.width, model.height, source=source)
+        R = np.eye(3) if model.R is None else model.R
+        raw_to_rect, rect_to_raw = rectification_maps(distorted, R, K_out, model.height, model.width)
     return RectifiedCamera(
-        K=model.K,
+        K=K_out,
         height=model.height,
         width=model.width,
         raw_height=model.height,
@@ -264,6 +268,8 @@ class SensorCamera:
             "calibration": cfg.get("calibration"),
             "camera": self.model.description,
             "K_raw": self.model.K.tolist(),
+            "R_rect": None if self.model.R is None else self.model.R.tolist(),
+            "K_rect": None if self.model.K_rect is None else self.model.K_rect.tolist(),
             "distortion_model": self.model.model,
             "distortion_coeffs": list(self.model.coeffs),
             "crop": [self.crop.top, self.crop.left, self.crop.bottom, self.crop.right],
