@@ -161,6 +161,9 @@ def test_an_event_array_bag_reads_events_calibration_poses_and_depth(ros1, tmp_p
     np.testing.assert_array_equal(np.concatenate([c.y for c in chunks]), events[2])
     np.testing.assert_array_equal(np.concatenate([c.p for c in chunks]), np.where(events[3] == 1, 1, -1))
     assert rec.provenance["t0_us"] == T0_NS // 1000 + events[0][0] and rec.provenance["event_messages"] == 4
+    assert set(rec.input_files) == (
+        {str(path)} if ros1 else {str(f) for f in path.iterdir()}
+    )  # the cache key
     # The calibration is the CameraInfo's K; 346 x 260 is cropped to 344 x 256 (a multiple of 8), centred.
     assert rec.provenance["camera"].startswith("CameraInfo /davis/left/camera_info")
     assert rec.provenance["crop"] == [2, 1, 258, 345] and (rec.camera.height, rec.camera.width) == (256, 344)

@@ -429,6 +429,8 @@ def recording(cfg: dict) -> Recording:
     gt_poses = poses(gt_path, cfg["pose_topic"], t0) if cfg.get("pose_topic") is not None else None
     bags = [path] if gt_path == path else [path, gt_path]
     files = [f for bag in bags for f in ([bag] if bag.is_file() else sorted(bag.rglob("*")))]
+    if cfg.get("calibration") is not None:
+        files.append(Path(cfg["calibration"]))
     return Recording(
         name=path.stem,
         camera=sensor.camera,
