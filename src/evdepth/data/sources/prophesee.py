@@ -24,7 +24,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import evt3
 import numpy as np
+from faery.extension import evt
 
 from evdepth.checks import check_int, check_positive
 from evdepth.data.sources.recording import EventChunk, Recording, check_event_times
@@ -116,13 +118,9 @@ def _batches(path: Path, header: RawHeader, chunk_events: int) -> Iterator[tuple
     """(t [µs] uint64, x, y, on bool) arrays of the file's CD events, in decoder batches, in file order."""
     try:
         if header.version == "evt3":
-            import evt3
-
             for batch in evt3.decode_file_batches(str(path), batch_bytes=chunk_events * EVT3_BYTES_PER_EVENT):
                 yield batch.t, batch.x, batch.y, batch.p.astype(bool)
         else:
-            from faery.extension import evt
-
             with evt.Decoder(str(path), (header.width, header.height), header.version) as decoder:
                 for packet in decoder:
                     if "events" in packet:

@@ -36,7 +36,13 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+import evt3
 import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag1 import ReaderError as Bag1Error
+from rosbags.rosbag2 import ReaderError as Bag2Error
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from evdepth.checks import check_int, check_positive
 from evdepth.data.sources.recording import DepthFrame, EventChunk, Recording, check_event_times
@@ -86,8 +92,6 @@ def is_ros1_bag(path: Path) -> bool:
 def typestore(ros1: bool):
     """The ROS 1 Noetic or ROS 2 Humble typestore (their ``std_msgs/Header`` differ) with the event messages
     registered."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     types = {}
     for name, text in MESSAGE_DEFINITIONS.items():
@@ -99,10 +103,6 @@ def typestore(ros1: bool):
 @contextmanager
 def open_bag(path: Path):
     """An open ``rosbags`` AnyReader of the bag ``path`` (an error naming the file where it is no bag)."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.rosbag1 import ReaderError as Bag1Error
-    from rosbags.rosbag2 import ReaderError as Bag2Error
-
     if not path.exists():
         raise input_error(
             str(path), "dataset.path", "an existing ROS bag (.bag file or ROS 2 folder)", "none"
@@ -144,10 +144,6 @@ def _connections(reader, path: Path, topic: str | None, types: tuple[str, ...], 
 def _messages(reader, path: Path, connections, what: str, deserialize: bool = True):
     """(index on the topic, connection, message) of ``connections`` in bag order, the message deserialized
     (or its raw bytes); a message that cannot be read is an error naming the bag, the topic and the index."""
-    from rosbags.rosbag1 import ReaderError as Bag1Error
-    from rosbags.rosbag2 import ReaderError as Bag2Error
-    from rosbags.serde import SerdeError
-
     index = -1
     try:
         for index, (connection, _, raw) in enumerate(reader.messages(connections=connections)):
@@ -217,10 +213,7 @@ def ros1_event_array(raw: bytes) -> tuple[np.ndarray, ...] | None:
 
 def _event_batches(path: Path, topic: str, msgtype: str, width: int, height: int):
     """(message index, (t, x, y, on)) of every message of the event topic, in bag order; ROS 1 EventArray
-    messages through :func:`ros1_event_array` (about 100 times faster than deserializing each event)."""
-    import evt3
-    from rosbags.serde import SerdeError
-
+    messages through :func:`ros1_event_array` (about 55 times faster than deserializing each event)."""
     decoder = evt3.Decoder(sensor_width=width, sensor_height=height)
     fast = msgtype == EVENT_ARRAY and is_ros1_bag(path)
     with open_bag(path) as reader:
