@@ -206,3 +206,15 @@ def test_bad_settings_are_one_clear_error(tmp_path, override, words):
     with pytest.raises(EvdepthInputError, match=words):
         fly_app.run(cfg, tmp_path / "run")
     assert not (tmp_path / "run" / "flights").exists()
+
+
+def test_a_checkpoint_size_is_read_only_where_the_config_recorded_one():
+    """A checkpoint trained on a recording whose size came from the file records null dataset sizes."""
+    from evdepth.fly.modes import checkpoint_size
+
+    def stored(dataset: dict) -> dict:
+        return {"evdepth": {"config": {"dataset": dataset}}}
+
+    assert checkpoint_size(stored({"height": 120, "width": 160})) == (120, 160)
+    assert checkpoint_size(stored({"height": None, "width": None})) is None
+    assert checkpoint_size({"state_dict": {}}) is None

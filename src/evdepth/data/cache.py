@@ -28,8 +28,8 @@ of the sequences they were writing removed; temporary files of a process killed 
 Generators: ``GENERATORS[kind](cfg, seed) -> Sequence`` (picklable module-level functions; they run
 in worker processes). ``ensure_dataset(..., generator=...)`` injects another one (tests, converters).
 
-Real data: a ``kind`` of :data:`~evdepth.data.sources.SOURCES` (mvsec, dsec, uzh_fpv, aedat4) is
-converted instead of generated, once per recording, by :mod:`evdepth.data.sources.cached` (its key
+Real data: a ``kind`` of :data:`~evdepth.data.sources.SOURCES` (mvsec, dsec, uzh_fpv, aedat4, prophesee,
+rosbag) is converted instead of generated, once per recording, by :mod:`evdepth.data.sources.cached` (its key
 covers the reader code and the input files' sizes and times), into the same layout.
 """
 
@@ -117,7 +117,8 @@ def validate_dataset_config(cfg: Mapping) -> dict:
     """Check a dataset config (the ``dataset`` Hydra group) and return it as a plain dict.
 
     Required keys: ``kind`` (one of :data:`GENERATORS` or of the real-data
-    :data:`~evdepth.data.sources.SOURCES`), ``name`` (folder-safe), ``height``, ``width`` (pixels),
+    :data:`~evdepth.data.sources.SOURCES`), ``name`` (folder-safe), ``height``, ``width`` (pixels; null for a
+    source whose reader takes the size from the file),
     ``bin_duration`` (s, > 0), ``bin_cap`` (null or events >= 1), ``min_events_per_bin`` (>= 0); for
     generated kinds also ``sequence_duration`` (s, > 0), ``splits`` ({train, val, test} counts >= 0,
     total > 0) and ``seed`` (integer >= 0); a source kind's other keys are checked by its reader's
@@ -133,8 +134,10 @@ def validate_dataset_config(cfg: Mapping) -> dict:
     name = cfg.get("name")
     if not isinstance(name, str) or not _NAME_PATTERN.match(name):
         raise input_error("dataset.name", "name", "a folder-safe name (letters, digits, _ . -)", repr(name))
-    _positive_int(cfg, "height")
-    _positive_int(cfg, "width")
+    for key in ("height", "width"):
+        # A single-sensor source may take its size from the file (null); its reader checks the key.
+        if not (kind in SOURCES and cfg.get(key) is None):
+            _positive_int(cfg, key)
     _positive_float(cfg, "bin_duration")
     if cfg.get("bin_cap") is not None:
         _positive_int(cfg, "bin_cap")
