@@ -197,3 +197,14 @@ def test_a_bin_duration_whose_bins_exceed_memory_is_refused_up_front(tmp_path) -
     with pytest.raises(EvdepthInputError, match=r"dataset\.bin_duration.*1e-12 s: 1e\+12 bins.*GB\)"):
         convert_recording(rec, tmp_path / "seq.h5", bin_duration=1e-12, bin_cap=None)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_poses_wholly_outside_the_events_are_refused(tmp_path) -> None:
+    """GT poses on another clock than the events (issue 30: every relative pose was 0, silently)."""
+    times = np.array([50.0, 51.0])
+    rec = chunked_recording(identity_camera(H, W), T, X, Y, P, poses=(times, np.tile(np.eye(4), (2, 1, 1))))
+    with pytest.raises(
+        EvdepthInputError, match=r"tiny: poses.*overlapping the events' span.*\[50\.0, 51\.0\]"
+    ):
+        convert_recording(rec, tmp_path / "seq.h5", bin_duration=0.25, bin_cap=None)
+    assert list(tmp_path.iterdir()) == []

@@ -83,7 +83,21 @@ def interpolate_poses(
 
 
 def edge_poses(times: np.ndarray, poses: np.ndarray, t_edges: np.ndarray, source: str) -> EdgePoses:
-    """The :class:`EdgePoses` of bin edges ``t_edges`` (n + 1,) [s] from recorded poses (module docstring)."""
+    """The :class:`EdgePoses` of bin edges ``t_edges`` (n + 1,) [s] from recorded poses (module docstring).
+
+    Raises:
+        EvdepthInputError: naming ``source``, when the poses do not overlap the edges' span at all (a clock
+            offset between the ground truth and the events: every relative pose would be 0).
+    """
+    times = np.asarray(times, dtype=np.float64)
+    if times.size and (times[-1] < t_edges[0] or times[0] > t_edges[-1]):
+        raise input_error(
+            source,
+            "timestamps",
+            f"poses overlapping the events' span [{float(t_edges[0])!r}, {float(t_edges[-1])!r}] s "
+            "(the same clock)",
+            f"poses in [{float(times[0])!r}, {float(times[-1])!r}] s",
+        )
     cam_pose, outside = interpolate_poses(times, poses, t_edges, source)
     inv = np.zeros_like(cam_pose[:-1])
     rot_t = np.swapaxes(cam_pose[:-1, :3, :3], 1, 2)
