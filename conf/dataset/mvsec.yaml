@@ -15,8 +15,15 @@ crop: [0, 1, 192, 345]
 height: 192            # px, the output image (the crop's size; divisible by 8 for the network)
 width: 344
 gt_rows: null          # GT depth is zeroed from this output row down (null = keep all rows of the crop)
-bin_duration: 0.01     # s
+bin_duration: 0.02     # s: the paper's 20 ms bins (supplement, "Training"; the authors' time_window: 0.02)
 bin_cap: null          # max events per bin (null = no cap)
+bin_cap_splits: [train, val, test]   # splits whose bins the cap shapes (no cap here: no effect)
+# GT depth is scored at the end of the bin whose span [start, end) holds its timestamp (the latest frame
+# of a bin if several: the authors' mvsec.py; the paper does not say); nearest_edge: the nearest bin edge.
+gt_timing: bin_end
+# Count frames: counted on raw pixels and remapped to the rectified grid with nearest-neighbour sampling
+# (integer counts, the authors' cv2.INTER_NEAREST); bilinear: this project's earlier interpolation.
+count_remap: nearest
 min_events_per_bin: 10
 chunk_events: 1000000  # event rows read per HDF5 slice (bounded memory)
 pose_convention: camera_to_world   # how davis/left/pose is stored: camera_to_world or world_to_camera

@@ -1,6 +1,7 @@
 # @package _global_
-# The paper's MVSEC recipe (Table 1): offline training on outdoor_day2 (45-650 s), evaluation on
-# outdoor_day1 and outdoor_night1 (MAE at 10 / 20 / 30 m, dense and event-masked, per-frame median scaling).
+# The paper's MVSEC recipe (Table 1; docs/paper-protocol.md): offline training on outdoor_day2 (45-650 s)
+# with 20 ms bins, batch 8, evaluation on outdoor_day1 and outdoor_night1 (Table 1 per sequence: MAE at
+# 10 / 20 / 30 m masked by events, and dense; per-frame median scaling).
 #   evdepth-data dataset=mvsec dataset.root=<folder>            # convert once into the cache (optional)
 #   evdepth-train experiment=mvsec data_root=<folder>           # convert if needed, train, evaluate
 # Binning, crop (192 x 344), splits and spans come from conf/dataset/mvsec.yaml; this file holds the training
@@ -20,10 +21,18 @@ data:
     polarity: 0.5
     left_right: 0.5
     time_reversal: 0.0
+# The paper's loss, L_CM + 0.05 L_geo (schedule.geo_weight): this project's warp-out guard and depth floor
+# (docs/design.md §4.1) are off; it collapsed only at lr 1e-2, not at 1e-3..3e-3 nor at the paper's 1e-4
+# (docs/paper-protocol.md). Switch them on with schedule.guard.weight=1.0 model.min_depth=0.1.
+model:
+  min_depth: 0.0
 schedule:
-  lr: 1.0e-4              # Adam (docs/design.md §7)
+  lr: 1.0e-4              # Adam, constant (paper §4.1 "Setup", supplement "Training")
+  geo_weight: 0.05        # λ (supplement, "Training")
+  guard:
+    weight: 0.0           # μ: off (the paper's loss)
 trainer:
-  max_epochs: 50          # paper scale (docs/design.md §7)
+  max_epochs: 50          # the paper's 50 epochs
 evaluate:
   split: test             # outdoor_day1, outdoor_night1: Table 1 in eval.json and MLflow
   image_every: 100

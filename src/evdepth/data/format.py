@@ -30,7 +30,8 @@ path                            dtype, shape           meaning
 ``/events/x_raw``, ``y_raw``    uint16 (N,)            the event's raw sensor pixel (column, row)
 ``/calib/rect_to_raw``          float32 (H, W, 2)      raw (x, y) each pixel samples (NaN = none);
                                                        attributes ``raw_height``, ``raw_width``,
-                                                       ``subsample`` (int)
+                                                       ``subsample`` (int), ``interpolation``
+                                                       (``nearest`` / ``bilinear``; absent: bilinear)
 ``/gt/depth_edges``             int64 (m,)             the edges that have a GT depth frame,
                                                        strictly increasing in [0, n]
 ``/gt/depth_times``             float64 (m,)           timestamp [s] of each of those GT frames
@@ -93,6 +94,10 @@ SCAN_CHUNK = 1 << 22
 _EVENT_FIELDS = {"t": np.float64, "x": np.float32, "y": np.float32, "p": np.int8}
 _RAW_FIELDS = {"x_raw": np.uint16, "y_raw": np.uint16}
 _RAW_ATTRS = ("raw_height", "raw_width", "subsample")
+# The remap interpolation of the count frames (RawRemap.interpolation); files written before it was an
+# attribute were remapped bilinearly.
+_INTERPOLATION_ATTR = "interpolation"
+LEGACY_INTERPOLATION = "bilinear"
 _COMPRESSIONS = (None, "lzf", "gzip")
 # h5py handles a forked child inherited from its parent (see SequenceFile._h5); never used again.
 _INHERITED_HANDLES: list[h5py.File] = []
@@ -383,6 +388,7 @@ class SequenceWriter:
             ds = calib.create_dataset("rect_to_raw", data=raw.rect_to_raw.astype(np.float32))
             for name in _RAW_ATTRS:
                 ds.attrs[name] = int(getattr(raw, name))
+            ds.attrs[_INTERPOLATION_ATTR] = raw.interpolation
 
     def __enter__(self) -> SequenceWriter:
         return self
@@ -686,7 +692,9 @@ class SequenceFile:
                 raise input_error(source, f"calib/rect_to_raw.attrs/{name}", "an attribute", "missing")
             value = ds.attrs[name]
             sizes[name] = check_int(source, f"calib/rect_to_raw.attrs/{name}", value.item(), low=1)
-        return RawRemap(np.asarray(ds[()]), source=source, **sizes)
+        interpolation = ds.attrs.get(_INTERPOLATION_ATTR, LEGACY_INTERPOLATION)
+        interpolation = interpolation.decode() if isinstance(interpolation, bytes) else str(interpolation)
+        return RawRemap(np.asarray(ds[()]), source=source, interpolation=interpolation, **sizes)
 
     # -- handle management -----------------------------------------------------------------------------
 

@@ -18,6 +18,8 @@ NEGATIVE_CHANNEL = 0
 POSITIVE_CHANNEL = 1
 # Where RawRemap sends output pixels without a raw pixel (NaN in rect_to_raw): far outside any sensor.
 _OUTSIDE = -1.0e6
+#: RawRemap's interpolations: name -> OpenCV flag. ``nearest`` keeps integer counts (the authors' remap).
+REMAP_INTERPOLATIONS: dict[str, int] = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR}
 
 
 def nearest_pixel(v: np.ndarray, size: int, field: str, source: str = "events") -> np.ndarray:
@@ -103,11 +105,13 @@ class RawRemap:
     Rectified event coordinates are not on a pixel grid, so counting them at their nearest output pixel
     leaves line artefacts where the rectification stretches the image (some output pixels get no raw
     pixel, others two). Instead each bin's events are counted on the raw sensor grid (integer raw
-    coordinates), and the count image is resampled onto the output grid with ``cv2.remap`` (bilinear)
-    through ``rect_to_raw``. With subsampling ``s`` an output pixel stands for an ``s x s`` block of
-    rectified pixels, so the raw counts are first summed over ``s x s`` blocks (a box sum centred on the
-    sampled position); for an undistorted camera this is exactly the count of the block. OpenCV's bilinear
-    remap quantises the sample positions to 1/32 pixel (``cv2.INTER_BITS``).
+    coordinates), and the count image is resampled onto the output grid with ``cv2.remap`` through
+    ``rect_to_raw``: ``interpolation="nearest"`` takes the count of the raw pixel nearest to each sampled
+    position (integer counts, the authors' ``cv2.INTER_NEAREST``; it also decides which output pixels hold
+    events for the event-masked metrics), ``"bilinear"`` blends the four around it (OpenCV quantises the
+    positions to 1/32 pixel, ``cv2.INTER_BITS``). With subsampling ``s`` an output pixel stands for an
+    ``s x s`` block of rectified pixels, so the raw counts are first summed over ``s x s`` blocks (a box sum
+    centred on the sampled position); for an undistorted camera this is exactly the count of the block.
 
     Attributes:
         rect_to_raw: (H, W, 2) float32 raw-sensor (x, y) [px] each output pixel samples; NaN = no raw pixel
@@ -115,6 +119,7 @@ class RawRemap:
         raw_height, raw_width: sensor size [px].
         subsample: output pixel size in rectified pixels (1 = none).
         source: the file or stream, named in errors.
+        interpolation: ``"nearest"`` or ``"bilinear"`` (:data:`REMAP_INTERPOLATIONS`).
     """
 
     rect_to_raw: np.ndarray
@@ -122,6 +127,7 @@ class RawRemap:
     raw_width: int
     subsample: int = 1
     source: str = "raw remap"
+    interpolation: str = "bilinear"
 
     def __post_init__(self) -> None:
         self.rect_to_raw = np.asarray(self.rect_to_raw, dtype=np.float32)
@@ -132,6 +138,9 @@ class RawRemap:
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise input_error(self.source, name, "a positive integer", repr(value))
             setattr(self, name, int(value))
+        if self.interpolation not in REMAP_INTERPOLATIONS:
+            expected = f"one of {sorted(REMAP_INTERPOLATIONS)}"
+            raise input_error(self.source, "interpolation", expected, repr(self.interpolation))
         # Box sums of s x s blocks are anchored at their top-left raw pixel, i.e. centred (s - 1) / 2 later.
         grid = self.rect_to_raw - 0.5 * (self.subsample - 1)
         # NaN becomes a position far outside the sensor: remap's constant border then gives 0 there.
@@ -176,7 +185,7 @@ class RawRemap:
             image,
             self._grid,
             None,
-            interpolation=cv2.INTER_LINEAR,
+            interpolation=REMAP_INTERPOLATIONS[self.interpolation],
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=0,
         )

@@ -106,6 +106,72 @@ def test_sparse_depth_at_nearest_edges_and_zero_elsewhere(tmp_path) -> None:
         assert not depth[[0, 2, 4]].any()
 
 
+def test_gt_at_the_end_of_the_bin_holding_its_timestamp(tmp_path) -> None:
+    d1, d2, d3 = (np.full((H, W), v, np.float32) for v in (2.0, 3.0, 4.0))
+    # 0.26 and 0.3 lie in bin 1 = [0.25, 0.5): the latest (0.3) is scored at its end, edge 2; 0.5 lies in
+    # bin 2 = [0.5, 0.75) (an edge belongs to the bin it starts): edge 3; 1.0 = t_end is outside.
+    frames = [DepthFrame(0.26, d1), DepthFrame(0.3, d2), DepthFrame(0.5, d3), DepthFrame(1.0, d3)]
+    rec = chunked_recording(identity_camera(H, W), T, X, Y, P, depth=frames)
+    report = convert_recording(rec, tmp_path / "seq.h5", bin_duration=0.25, bin_cap=None, gt_timing="bin_end")
+    assert (report.depth_frames, report.depth_frames_superseded, report.depth_frames_outside) == (2, 1, 1)
+    with SequenceFile(tmp_path / "seq.h5") as sf:
+        np.testing.assert_array_equal(sf.depth_edges, [2, 3])
+        np.testing.assert_allclose(sf.depth_times, [0.3, 0.5])
+        np.testing.assert_array_equal(sf.read_gt(0, 4)["depth"][2], d2)
+        assert sf.attrs["gt_timing"] == "bin_end"
+    # The nearest edge instead: 0.26 -> edge 1 (0.3 farther, superseded), 0.5 -> edge 2, 1.0 -> edge 4.
+    convert_recording(rec, tmp_path / "near.h5", bin_duration=0.25, bin_cap=None, gt_timing="nearest_edge")
+    with SequenceFile(tmp_path / "near.h5") as sf:
+        np.testing.assert_array_equal(sf.depth_edges, [1, 2, 4])
+    with pytest.raises(EvdepthInputError, match=r"dataset\.gt_timing.*'bin_start'"):
+        convert_recording(rec, tmp_path / "bad.h5", bin_duration=0.25, bin_cap=None, gt_timing="bin_start")
+
+
+def _shifted_camera(dx: float, dy: float):
+    """The identity camera whose output pixels sample the raw image at (x + dx, y + dy)."""
+    camera = identity_camera(H, W)
+    camera.rect_to_raw = camera.rect_to_raw + np.array([dx, dy], np.float32)
+    return camera
+
+
+@pytest.mark.parametrize("interpolation", ["nearest", "bilinear"])
+def test_count_frames_remap_with_the_recorded_interpolation(tmp_path, interpolation) -> None:
+    # Output pixel (u, v) samples raw (u + 0.3, v + 0.6): nearest takes raw (u, v + 1), bilinear blends.
+    rec = chunked_recording(_shifted_camera(0.3, 0.6), T, X, Y, P)
+    convert_recording(rec, tmp_path / "seq.h5", bin_duration=0.25, bin_cap=None, count_remap=interpolation)
+    raw = np.zeros((2, H, W), np.float32)
+    for x, y, p in zip(X[3:5], Y[3:5], P[3:5], strict=True):  # bin 1: two positive events at raw (2, 2)
+        raw[int(p > 0), y, x] += 1
+    if interpolation == "nearest":
+        expected = np.zeros_like(raw)
+        expected[:, :-1, :] = raw[:, 1:, :]  # v + 0.6 rounds to v + 1, u + 0.3 to u
+    else:
+        wx, wy = 0.3, 0.6
+        pad = np.pad(raw, ((0, 0), (0, 1), (0, 1)))
+        expected = (
+            (1 - wx) * (1 - wy) * pad[:, :-1, :-1]
+            + wx * (1 - wy) * pad[:, :-1, 1:]
+            + (1 - wx) * wy * pad[:, 1:, :-1]
+            + wx * wy * pad[:, 1:, 1:]
+        )
+    with SequenceFile(tmp_path / "seq.h5") as sf:
+        assert sf.raw_remap.interpolation == interpolation and sf.attrs["count_remap"] == interpolation
+        frames = read_clip(sf, 1, 2, min_events=1).frames[0]
+    np.testing.assert_allclose(frames, expected, atol=1 / 32)  # OpenCV's 1/32 px position quantisation
+    if interpolation == "nearest":
+        np.testing.assert_array_equal(frames, np.round(frames))  # integer counts
+        assert frames[1, 1, 2] == 2.0
+
+
+def test_files_without_an_interpolation_attribute_remap_bilinearly(tmp_path) -> None:
+    rec = chunked_recording(identity_camera(H, W), T, X, Y, P)
+    convert_recording(rec, tmp_path / "seq.h5", bin_duration=0.25, bin_cap=None, count_remap="nearest")
+    with h5py.File(tmp_path / "seq.h5", "a") as f:
+        del f["calib/rect_to_raw"].attrs["interpolation"]
+    with SequenceFile(tmp_path / "seq.h5") as sf:
+        assert sf.raw_remap.interpolation == "bilinear"
+
+
 def test_poses_become_relative_poses_per_bin(tmp_path) -> None:
     # Camera moving along +z at 2 m/s, rotating about y at 0.4 rad/s; poses at 0, 0.5, 1.0 s.
     def pose(t):

@@ -257,8 +257,46 @@ def test_the_dataset_config_composes_with_evdepth_train():
         480,
         640,
     )
-    assert len(plain["sequences"]["train"]) == 41 and len(plain["sequences"]["test"]) == 12
+    # The paper's split (supplement, "Training"): daylight interlaken_00_* and zurich_city_{04..08,11}_*.
+    interlaken = [f"interlaken_00_{c}" for c in "cdefg"]
+    zurich = [f"zurich_city_04_{c}" for c in "abcdef"] + ["zurich_city_05_a", "zurich_city_05_b"]
+    zurich += ["zurich_city_06_a", "zurich_city_07_a", "zurich_city_08_a"]
+    zurich += [f"zurich_city_11_{c}" for c in "abc"]
+    assert plain["sequences"]["train"] == interlaken + zurich
+    assert plain["sequences"]["val"] == ["thun_00_a"] and len(plain["sequences"]["test"]) == 12
     assert not set(plain["sequences"]["train"]) & set(plain["sequences"]["test"])
+    # The cap shapes the training bins only; GT at the end of its bin; nearest-neighbour count frames.
+    assert plain["bin_cap_splits"] == ["train"]
+    assert (plain["gt_timing"], plain["count_remap"]) == ("bin_end", "nearest")
+
+
+def test_the_cap_ends_training_bins_early_and_leaves_the_other_splits_uniform(tiny_root, tmp_path):
+    from evdepth.data.cache import ensure_dataset
+    from evdepth.data.format import SequenceFile
+
+    write_sequence(tiny_root / "train" / "seq_v")
+    cfg = config(
+        tiny_root, bin_cap=2, bin_cap_splits=["train"], sequences={"train": ["seq_a"], "val": ["seq_v"]}
+    )
+    cached = ensure_dataset(cfg, cache_root=tmp_path / "cache", num_workers=0, progress=False)
+    with SequenceFile(cached.files["train"][0]) as train, SequenceFile(cached.files["val"][0]) as val:
+        counts = np.diff(train.offsets)
+        # 6 events in the image within one 10 ms span: capped at 2 a bin (ended early), none discarded.
+        assert counts.max() <= 2 and counts.sum() == 6 and train.n_bins > 1
+        assert np.all(np.diff(train.t_edges[:-1]) < 0.01)  # every bin but the last ended before 10 ms
+        # The validation bins are not capped: one bin (the span is shorter than 10 ms) holds all 6.
+        np.testing.assert_array_equal(np.diff(val.offsets), [6])
+        assert train.attrs["bin_cap"] == 2 and val.attrs["bin_cap"] is None
+    with pytest.raises(EvdepthInputError, match=r"dataset\.bin_cap_splits.*\['training'\]"):
+        ensure_dataset({**cfg, "bin_cap_splits": ["training"]}, cache_root=tmp_path / "c2", num_workers=0)
+
+
+def test_a_missing_sequence_names_the_folder_and_the_sequences_there(tiny_root):
+    with pytest.raises(EvdepthInputError) as info:
+        dsec.validate(config(tiny_root, sequences={"train": ["seq_a", "zurich_city_04_a"]}))
+    message = str(info.value)
+    assert "\n" not in message and "zurich_city_04_a" in message
+    assert f"(sequences in {tiny_root / 'train'}: seq_a)" in message
 
 
 def test_a_sequence_converts_into_the_cache_with_depth_at_the_nearest_edges(tiny_root, tmp_path):
@@ -281,3 +319,20 @@ def test_a_sequence_converts_into_the_cache_with_depth_at_the_nearest_edges(tiny
     # Bins of 1 ms from t_start = 5.0001 s; the frames at 5.001 s and 5.002 s go to the nearest edges.
     np.testing.assert_array_equal(edges, [np.argmin(abs(t_edges - 5.001)), np.argmin(abs(t_edges - 5.002))])
     assert depth[edges[0], 1, 2] == pytest.approx(5.0) and depth[edges[1], 2, 4] == pytest.approx(2.5)
+
+
+def test_disparity_gt_is_scored_at_the_end_of_the_bin_holding_it(tiny_root, tmp_path):
+    from evdepth.data.cache import ensure_dataset
+    from evdepth.data.format import SequenceFile
+
+    # 2.5 ms bins from 5.0001 s: the frames at 5.001 s and 5.002 s both lie in bin 0; the later one is scored
+    # at its end (edge 1). The nearest edge would take 5.001 s to edge 0.
+    cfg = config(tiny_root, bin_duration=0.0025, gt_timing="bin_end", sequences={"train": ["seq_a"]})
+    cached = ensure_dataset(cfg, cache_root=tmp_path / "cache", num_workers=0, progress=False)
+    with SequenceFile(cached.files["train"][0]) as sf:
+        np.testing.assert_array_equal(sf.depth_edges, [1])
+        np.testing.assert_allclose(sf.depth_times, [5.002])
+        assert sf.read_gt(0, 2)["depth"][1, 2, 4] == pytest.approx(2.5)  # f*b / 4 px
+    nearest = ensure_dataset({**cfg, "gt_timing": "nearest_edge"}, cache_root=tmp_path / "c2", num_workers=0)
+    with SequenceFile(nearest.files["train"][0]) as sf:
+        np.testing.assert_array_equal(sf.depth_edges, [0, 1])

@@ -138,6 +138,7 @@ def test_converts_into_the_cache_once(tmp_path) -> None:
 
 
 def test_config_validation_accepts_the_source_kind(tmp_path) -> None:
+    _write(tmp_path)
     cfg = validate_dataset_config(mvsec_config(tmp_path))
     assert cfg["kind"] == "mvsec" and "sequence_duration" not in cfg
     with pytest.raises(EvdepthInputError, match=r"dataset\.crop"):
@@ -150,7 +151,12 @@ def test_missing_file_and_missing_key_are_named(tmp_path) -> None:
     cfg = mvsec_config(tmp_path)
     paths = _write(tmp_path)
     os.remove(paths["data"])
-    with pytest.raises(EvdepthInputError, match=r"outdoor_day1_data\.hdf5.*no such file"):
+    # Before any file is read: the sequence, the folder and the sequences there.
+    with pytest.raises(
+        EvdepthInputError,
+        match=rf"dataset\.sequences\.test: field 'outdoor_day1'.*no sequence 'outdoor_day1' there "
+        rf"\(sequences in {tmp_path}: none\)",
+    ):
         mvsec.recordings(cfg)
     with h5py.File(paths["data"], "w") as f:
         f.create_dataset("davis/right/events", data=EVENTS)

@@ -140,8 +140,11 @@ def test_missing_files_and_keys_are_named(tiny_root):
     with pytest.raises(EvdepthInputError, match=r"dataset\.sequences\.train: field 'flight_b'"):
         uzh_fpv.recordings(config(tiny_root, sequences={"train": ["flight_b"]}))
     (tiny_root / "flight_a" / "groundtruth.txt").unlink()
+    # A flight without GT trains (the paper's indoor_forward_{8,11,12}_davis), unless its split needs GT.
+    [(_, rec)] = uzh_fpv.recordings(config(tiny_root))
+    assert rec.poses is None and rec.provenance["groundtruth"] is None
     with pytest.raises(EvdepthInputError, match=r"groundtruth\.txt.*no such file"):
-        uzh_fpv.recordings(config(tiny_root))
+        uzh_fpv.recordings(config(tiny_root, require_gt=["train"]))
     (tiny_root / "flight_a" / "events.txt").unlink()
     with pytest.raises(EvdepthInputError, match=r"events\.txt.*no such file"):
         uzh_fpv.recordings(config(tiny_root))
@@ -203,6 +206,8 @@ def test_the_dataset_config_composes_with_evdepth_train():
     top, left, bottom, right = plain["crop"]
     assert ((bottom - top) // 2, (right - left) // 2) == (plain["height"], plain["width"]) == (128, 160)
     assert (plain["bin_duration"], plain["start_offset"]) == (0.01, 30.0)
+    assert plain["start_offsets"] == {"indoor_forward_12_davis": 20.0}
+    assert plain["preprocess"] == "raw_crop_subsample" and plain["require_gt"] == ["val", "test"]
     assert plain["sequences"]["val"] and not set(plain["sequences"]["train"]) & set(plain["sequences"]["val"])
 
 
@@ -228,3 +233,65 @@ def test_a_flight_converts_into_the_cache_from_the_start_offset_with_poses(tiny_
     np.testing.assert_allclose(t_edges, [10.4, 10.65, 10.9, 11.15, 11.25], atol=1e-9)
     np.testing.assert_allclose(K, [[10.0, 0, 2.5], [0, 11.0, 1.5], [0, 0, 1]])  # (7.5 - 2 + 0.5) / 2 - 0.5
     assert cam_pose.shape == (len(t_edges), 4, 4)
+
+
+def test_the_authors_raw_crop_keeps_every_second_pixel_and_counts_the_rest(tiny_root):
+    # Crop rows 2..10, columns 2..14 of the 12 x 16 sensor, every second pixel: a 4 x 6 raw grid.
+    cfg = config(tiny_root, preprocess="raw_crop_subsample", start_offset=0.0)
+    [(_, rec)] = uzh_fpv.recordings(cfg)
+    cam = rec.camera
+    assert (cam.height, cam.width, cam.raw_height, cam.raw_width, cam.subsample) == (4, 6, 4, 6, 1)
+    # K: the raw K shifted by the crop, then halved (index convention: raw x = 2 + 2 x').
+    np.testing.assert_allclose(cam.K, [[FU / 2, 0, (PU - 2) / 2], [0, FV / 2, (PV - 2) / 2], [0, 0, 1]])
+    chunks = list(rec.events())
+    x, y = np.concatenate([c.x for c in chunks]), np.concatenate([c.y for c in chunks])
+    # EVENTS: (0, 0) and (15, 11) lie outside the crop; (3, 4): x - 2 odd, dropped; (4, 4) -> (1, 1);
+    # (8, 6) -> (3, 2); (2, 9): y - 2 odd, dropped.
+    np.testing.assert_array_equal(x, [1, 3])
+    np.testing.assert_array_equal(y, [1, 2])
+    np.testing.assert_array_equal(np.concatenate([c.t for c in chunks]), [10.5, 10.9])
+    assert rec.provenance["left_out_by_preprocess"] == {
+        "events_outside_crop": 2,
+        "events_on_skipped_pixels": 2,
+    }
+    # Rectifying the grid (k = 0): its principal point is a fixed point.
+    cx, cy = (PU - 2) / 2, (PV - 2) / 2
+    np.testing.assert_allclose(cam.raw_to_rect[int(cy), int(cx)], [int(cx), int(cy)], atol=0.1)
+
+
+def test_the_two_preprocessings_differ_by_the_skipped_pixels_event_count(tmp_path):
+    """One event on every raw pixel of the sensor: the authors' way keeps 1 in 4 of the crop's events."""
+    write_camchain(tmp_path / "calib" / "camchain.yaml")
+    ys, xs = np.mgrid[0:RAW_H, 0:RAW_W]
+    events = [
+        (10.0 + 1e-3 * i, int(x), int(y), 1)
+        for i, (x, y) in enumerate(zip(xs.ravel(), ys.ravel(), strict=True))
+    ]
+    write_sequence(tmp_path / "flight_a", events=events)
+    authors = uzh_fpv.recordings(config(tmp_path, preprocess="raw_crop_subsample", start_offset=0.0))[0][1]
+    kept = sum(len(c) for c in authors.events())
+    assert kept == 4 * 6 and authors.provenance["left_out_by_preprocess"] == {
+        "events_outside_crop": RAW_H * RAW_W - 8 * 12,
+        "events_on_skipped_pixels": 8 * 12 - 4 * 6,
+    }
+    pooled = uzh_fpv.recordings(config(tmp_path, preprocess="rectify_crop_pool", start_offset=0.0))[0][1]
+    assert sum(len(c) for c in pooled.events()) == RAW_H * RAW_W  # all read; the converter keeps the crop's
+
+
+def test_per_sequence_start_offsets_and_bad_values_are_named(tiny_root):
+    cfg = config(tiny_root, start_offsets={"flight_a": 0.75})
+    assert uzh_fpv.recordings(cfg)[0][1].t_start == pytest.approx(10.75)
+    with pytest.raises(EvdepthInputError, match=r"dataset\.start_offsets\.flight_a"):
+        uzh_fpv.validate(config(tiny_root, start_offsets={"flight_a": -1.0}))
+    with pytest.raises(EvdepthInputError, match=r"dataset\.preprocess.*'pool'"):
+        uzh_fpv.validate(config(tiny_root, preprocess="pool"))
+    with pytest.raises(EvdepthInputError, match=r"dataset\.require_gt"):
+        uzh_fpv.validate(config(tiny_root, require_gt=["training"]))
+
+
+def test_a_missing_flight_names_the_folder_and_the_flights_there(tiny_root):
+    with pytest.raises(EvdepthInputError) as info:
+        uzh_fpv.validate(config(tiny_root, sequences={"train": ["flight_a", "indoor_forward_8_davis"]}))
+    assert f"no sequence 'indoor_forward_8_davis' there (sequences in {tiny_root}: calib, flight_a)" in str(
+        info.value
+    )

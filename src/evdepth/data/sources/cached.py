@@ -30,7 +30,7 @@ from evdepth.data import cache
 from evdepth.data.format import FORMAT_VERSION
 from evdepth.data.processes import worker_context
 from evdepth.data.sources import reader_module
-from evdepth.data.sources.convert import convert_recording
+from evdepth.data.sources.convert import DEFAULT_COUNT_REMAP, DEFAULT_GT_TIMING, convert_recording
 from evdepth.data.sources.recording import Recording
 from evdepth.errors import input_error
 
@@ -76,9 +76,26 @@ def converted_key(cfg: dict, recordings: list[tuple[str, Recording]]) -> str:
     return hashlib.sha256(canonical.encode()).hexdigest()[:12]
 
 
-def _convert(cfg: dict, rec: Recording, path: str) -> dict:
-    """Convert ``rec`` into ``path``; its manifest summary."""
-    report = convert_recording(rec, path, bin_duration=cfg["bin_duration"], bin_cap=cfg["bin_cap"])
+def split_bin_cap(cfg: dict, split: str) -> int | None:
+    """The bin cap of ``split``'s conversions: ``bin_cap`` if ``split`` is one of ``bin_cap_splits`` (absent:
+    every split), else None (uniform bins)."""
+    splits = cfg.get("bin_cap_splits", list(cache.SPLITS))
+    if not isinstance(splits, list | tuple) or not set(splits) <= set(cache.SPLITS):
+        expected = f"a list of splits among {list(cache.SPLITS)}"
+        raise input_error("dataset.bin_cap_splits", "bin_cap_splits", expected, repr(splits))
+    return cfg["bin_cap"] if split in splits else None
+
+
+def _convert(cfg: dict, split: str, rec: Recording, path: str) -> dict:
+    """Convert ``rec`` of ``split`` into ``path``; its manifest summary."""
+    report = convert_recording(
+        rec,
+        path,
+        bin_duration=cfg["bin_duration"],
+        bin_cap=split_bin_cap(cfg, split),
+        gt_timing=cfg.get("gt_timing", DEFAULT_GT_TIMING),
+        count_remap=cfg.get("count_remap", DEFAULT_COUNT_REMAP),
+    )
     return {
         "recording": rec.name,
         "n_bins": report.bins,
@@ -94,8 +111,8 @@ def _convert(cfg: dict, rec: Recording, path: str) -> dict:
 def _convert_one(cfg: dict, position: int, path: str) -> tuple[int, dict]:
     """Worker: convert recording ``position`` of the reader's list (asked for again: recordings hold
     callables, which do not pickle) into ``path``."""
-    _, rec = reader_module(cfg["kind"]).recordings(cfg)[position]
-    return position, _convert(cfg, rec, path)
+    split, rec = reader_module(cfg["kind"]).recordings(cfg)[position]
+    return position, _convert(cfg, split, rec, path)
 
 
 def _convert_task(args: tuple) -> tuple[int, dict]:
@@ -111,6 +128,8 @@ def ensure_converted(
 ) -> cache.CachedDataset:
     """The cached conversion of the validated source config ``cfg``, converting what is missing."""
     recordings = reader_module(cfg["kind"]).recordings(cfg)
+    for split in cache.SPLITS:
+        split_bin_cap(cfg, split)  # a bad bin_cap_splits fails before any conversion
     key = converted_key(cfg, recordings)
     root = Path(cache_root if cache_root is not None else cache.default_cache_root()).expanduser().resolve()
     root = root / f"{cfg['name']}-{key}"
@@ -156,7 +175,7 @@ def ensure_converted(
     try:
         if num_workers <= 1 or len(todo) <= 1:
             for position, path in todo:
-                record((position, _convert(cfg, recordings[position][1], str(path))))
+                record((position, _convert(cfg, *recordings[position], str(path))))
         else:
             pool = worker_context("spawn").Pool(
                 processes=min(num_workers, len(todo)), initializer=_worker_init

@@ -12,9 +12,10 @@ and the open bin, never the recording) and for each chunk:
 4. appends the rest, with their raw pixels, to the file and bins them by time
    (:class:`~evdepth.data.sources.binner.StreamBinner`: uniform bins from ``t_start``, ``bin_cap``).
 
-Then GT depth frames are written at the bin edge nearest each frame's timestamp (sparse ``/gt/depth``,
-``/gt/depth_edges``, ``/gt/depth_times``; frames come in time order, one in memory at a time; a frame
-outside the covered span is counted and skipped; of frames nearest to one edge the nearer is kept), and
+Then GT depth frames are written at their edge (``gt_timing``: the end of the bin whose span holds the
+frame's timestamp, or the nearest edge; sparse ``/gt/depth``, ``/gt/depth_edges``, ``/gt/depth_times``;
+frames come in time order, one in memory at a time; a frame outside the covered span is counted and
+skipped; of frames at one edge the nearer is kept, i.e. the latest of the bin with ``bin_end``), and
 GT poses are interpolated at the bin edges into ``/gt/cam_pose`` and the per-bin relative poses
 ``/gt/rel_pose`` (:mod:`evdepth.data.sources.poses`). The file is written atomically
 (:class:`~evdepth.data.format.SequenceWriter`).
@@ -138,6 +139,14 @@ class _ChunkChecker:
         return EventChunk(t, x, y, p.astype(np.int8, copy=False))
 
 
+#: Where a GT frame is scored (``dataset.gt_timing``): ``bin_end``, the end edge of the bin whose span
+#: [start, end) holds its timestamp (the authors' readers); ``nearest_edge``, the bin edge nearest to it.
+GT_TIMINGS = ("bin_end", "nearest_edge")
+#: Defaults for configs without ``gt_timing`` / ``count_remap`` (this project's earlier behaviour).
+DEFAULT_GT_TIMING = "nearest_edge"
+DEFAULT_COUNT_REMAP = "bilinear"
+
+
 def _nearest_edge(t_edges: np.ndarray, t: float) -> int:
     """Index of the bin edge nearest to ``t`` (the earlier one on a tie)."""
     k = int(np.searchsorted(t_edges, t, side="left"))
@@ -148,11 +157,22 @@ def _nearest_edge(t_edges: np.ndarray, t: float) -> int:
     return k - 1 if t - t_edges[k - 1] <= t_edges[k] - t else k
 
 
-def _write_depth(writer: SequenceWriter, rec: Recording, t_edges: np.ndarray) -> dict:
-    """Stream the recording's depth frames to their nearest edges (one frame in memory at a time).
+def _gt_edge(t_edges: np.ndarray, t: float, timing: str) -> int | None:
+    """The edge GT at time ``t`` is scored at (:data:`GT_TIMINGS`); None when ``t`` is outside the bins."""
+    if timing == "nearest_edge":
+        return _nearest_edge(t_edges, t) if t_edges[0] <= t <= t_edges[-1] else None
+    if not t_edges[0] <= t < t_edges[-1]:
+        return None
+    return int(np.searchsorted(t_edges, t, side="right"))  # bin k = [e_k, e_k+1) holds t: edge k + 1
+
+
+def _write_depth(writer: SequenceWriter, rec: Recording, t_edges: np.ndarray, timing: str) -> dict:
+    """Stream the recording's depth frames to their edges (``timing``: :data:`GT_TIMINGS`; one frame in
+    memory at a time).
 
     Frames must come in time order, so frames competing for one edge are consecutive: the nearer one
-    (the earlier on a tie) is written, the others are counted as superseded.
+    (the earlier on a tie; with ``bin_end`` the latest of the bin) is written, the others are counted as
+    superseded.
     """
     stats = {
         "depth_frames": 0,
@@ -186,10 +206,10 @@ def _write_depth(writer: SequenceWriter, rec: Recording, t_edges: np.ndarray) ->
             raise input_error(
                 rec.name, "depth", f"GT depth frames of shape {shape}", f"frame {k}: {np.shape(frame.depth)}"
             )
-        if not (t_edges[0] <= t <= t_edges[-1]):
+        edge = _gt_edge(t_edges, t, timing)
+        if edge is None:
             stats["depth_frames_outside"] += 1
             continue
-        edge = _nearest_edge(t_edges, t)
         offset = abs(t - float(t_edges[edge]))
         if pending is not None and pending[0] == edge:
             stats["depth_frames_superseded"] += 1
@@ -210,6 +230,8 @@ def convert_recording(
     bin_duration: float,
     bin_cap: int | None,
     compression: str | None = None,
+    gt_timing: str = DEFAULT_GT_TIMING,
+    count_remap: str = DEFAULT_COUNT_REMAP,
 ) -> ConversionReport:
     """Stream ``rec`` into the sequence file ``out_path`` (module docstring), atomically.
 
@@ -219,6 +241,9 @@ def convert_recording(
         bin_duration: bin length [s].
         bin_cap: null or the maximum number of events per bin (:func:`~evdepth.events.binning.bin_events`).
         compression: of the file's arrays (:class:`~evdepth.data.format.SequenceWriter`).
+        gt_timing: the edge each GT depth frame is written at (:data:`GT_TIMINGS`).
+        count_remap: the interpolation of the count frames' remap (``nearest`` / ``bilinear``,
+            :class:`~evdepth.events.frames.RawRemap`), recorded in the file.
 
     Returns:
         The :class:`ConversionReport` (also stored under ``conversion`` in the file's provenance).
@@ -228,7 +253,16 @@ def convert_recording(
     cam = rec.camera
     binner = StreamBinner(bin_duration, bin_cap, rec.t_start, rec.t_end, source=rec.events_source)
     checker = _ChunkChecker(rec)
-    remap = RawRemap(cam.rect_to_raw, cam.raw_height, cam.raw_width, cam.subsample, source=rec.name)
+    if gt_timing not in GT_TIMINGS:
+        raise input_error("dataset.gt_timing", "gt_timing", f"one of {list(GT_TIMINGS)}", repr(gt_timing))
+    remap = RawRemap(
+        cam.rect_to_raw,
+        cam.raw_height,
+        cam.raw_width,
+        cam.subsample,
+        source=f"dataset.count_remap ({rec.name})",
+        interpolation=count_remap,
+    )
     before = after = outside = written = 0
     with SequenceWriter(out_path, cam.height, cam.width, cam.K, raw=remap, compression=compression) as writer:
         for raw_chunk in rec.events():
@@ -260,7 +294,7 @@ def convert_recording(
             )
         bins = binner.finish()
         writer.set_bins(bins.offsets, bins.t_edges)
-        depth_stats = _write_depth(writer, rec, bins.t_edges)
+        depth_stats = _write_depth(writer, rec, bins.t_edges, gt_timing)
         pose_outside = 0
         if rec.poses is not None:
             poses = edge_poses(*rec.poses, bins.t_edges, source=f"{rec.name}: poses")
@@ -289,6 +323,8 @@ def convert_recording(
                 "t_end": rec.t_end,
                 "bin_duration": bin_duration,
                 "bin_cap": bin_cap,
+                "gt_timing": gt_timing,
+                "count_remap": count_remap,
                 "focal_baseline": rec.focal_baseline,
                 "conversion": asdict(report),
                 "evdepth_version": evdepth.__version__,

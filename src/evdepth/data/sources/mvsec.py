@@ -43,7 +43,12 @@ from evdepth.data.sources.recording import (
     RectifiedCamera,
     crop_and_subsample,
 )
-from evdepth.data.sources.sequence_lists import dataset_root, sequence_lists
+from evdepth.data.sources.sequence_lists import (
+    dataset_root,
+    missing_sequence_error,
+    present_sequences,
+    sequence_lists,
+)
 from evdepth.errors import EvdepthInputError, input_error
 from evdepth.geometry.distortion import rectification_maps
 
@@ -55,6 +60,7 @@ POSE_TS_KEY = "davis/left/pose_ts"
 CAMERA = "cam0"
 POSE_CONVENTIONS = ("camera_to_world", "world_to_camera")
 _EVENT_COLUMNS = 4  # x, y, t, p
+DATA_SUFFIX = "_data.hdf5"
 
 
 def scene_of(sequence: str) -> str:
@@ -235,7 +241,7 @@ def _poses(path: Path, convention: str, R_rect: np.ndarray) -> tuple[np.ndarray,
 def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
     """The :class:`Recording` of one MVSEC sequence (module docstring)."""
     camera, R_rect, files = rectified_camera(root, sequence, cfg)
-    data_path = _find(root, sequence, f"{sequence}_data.hdf5", "MVSEC data file")
+    data_path = _find(root, sequence, f"{sequence}{DATA_SUFFIX}", "MVSEC data file")
     with _open_h5(data_path) as f:
         ds = _dataset(f, data_path, EVENTS_KEY, 2, (_EVENT_COLUMNS,))
         if ds.shape[0] == 0:
@@ -301,9 +307,18 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
     )
 
 
+def _present_sequences(root: Path) -> list[str]:
+    """The MVSEC sequences with a data file in ``root`` or one of its scene folders."""
+    found = present_sequences(root, f"*{DATA_SUFFIX}", DATA_SUFFIX)
+    for folder in sorted(p for p in root.iterdir() if p.is_dir()):
+        found += present_sequences(folder, f"*{DATA_SUFFIX}", DATA_SUFFIX)
+    return sorted(set(found))
+
+
 def validate(cfg: dict) -> None:
     """Check a ``dataset=mvsec`` config (errors name the key): ``root`` an existing folder, sizes, ``crop``,
-    ``gt_rows``, ``chunk_events`` >= 1, ``pose_convention``, ``require_gt``, ``sequences``, ``spans``."""
+    ``gt_rows``, ``chunk_events`` >= 1, ``pose_convention``, ``require_gt``, ``sequences`` (each with its
+    ``<seq>_data.hdf5`` in ``root`` or its scene folder), ``spans``."""
     dataset_root(cfg, "the MVSEC sequences")
     for key in ("height", "width", "raw_height", "raw_width", "chunk_events"):
         check_int(f"dataset.{key}", key, cfg.get(key), low=1)
@@ -311,7 +326,13 @@ def validate(cfg: dict) -> None:
     check_int("dataset.gt_rows", "gt_rows", cfg.get("gt_rows"), low=0, allow_none=True)
     check_choice("dataset.pose_convention", "pose_convention", cfg.get("pose_convention"), POSE_CONVENTIONS)
     check_choice("dataset.require_gt", "require_gt", cfg.get("require_gt"), (True, False))
-    sequence_lists(cfg)
+    root = Path(cfg["root"])
+    for split, names in sequence_lists(cfg).items():
+        for name in names:
+            if not any(
+                (folder / f"{name}{DATA_SUFFIX}").is_file() for folder in (root, root / scene_of(name))
+            ):
+                raise missing_sequence_error(split, name, root, _present_sequences(root))
     spans = cfg.get("spans") or {}
     if not isinstance(spans, dict):
         raise input_error("dataset.spans", "spans", "a mapping sequence -> [start, end] seconds", repr(spans))

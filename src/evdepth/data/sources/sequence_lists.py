@@ -41,9 +41,32 @@ def sequence_lists(cfg: dict) -> dict[str, list[str]]:
     return lists
 
 
+def present_sequences(folder: Path, pattern: str = "*", suffix: str = "") -> list[str]:
+    """Sorted names of the entries of ``folder`` matching ``pattern`` (``suffix`` cut off); [] if no folder.
+
+    Folders for ``pattern="*"`` (sequence folders), files otherwise (e.g. ``*_data.hdf5``)."""
+    if not folder.is_dir():
+        return []
+    found = []
+    for entry in folder.glob(pattern):
+        if (entry.is_dir() if pattern == "*" else entry.is_file()) and not entry.name.startswith("."):
+            found.append(entry.name[: len(entry.name) - len(suffix)] if suffix else entry.name)
+    return sorted(found)
+
+
+def missing_sequence_error(split: str, name: str, folder: Path, present: list[str]) -> Exception:
+    """The one-line error for a sequence of ``dataset.sequences.<split>`` that is not in ``folder``:
+    it names the sequence, the folder and the sequences that are there."""
+    there = ", ".join(present) if present else "none"
+    return input_error(
+        f"dataset.sequences.{split}",
+        name,
+        f"a sequence in {folder}",
+        f"no sequence '{name}' there (sequences in {folder}: {there})",
+    )
+
+
 def check_folder(path: Path, split: str, name: str) -> None:
-    """An error naming ``dataset.sequences.<split>`` and the sequence unless ``path`` is a folder."""
+    """The :func:`missing_sequence_error` for ``dataset.sequences.<split>`` unless ``path`` is a folder."""
     if not path.is_dir():
-        raise input_error(
-            f"dataset.sequences.{split}", name, "an existing sequence folder", f"no folder {path}"
-        )
+        raise missing_sequence_error(split, name, path.parent, present_sequences(path.parent))

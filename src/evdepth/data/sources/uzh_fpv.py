@@ -10,10 +10,21 @@ Layout (the ``*_davis_with_gt`` archives and the ``*_calib_davis`` calibration, 
   ``intrinsics: [fu, fv, pu, pv]``, ``resolution: [346, 260]``, ``T_cam_imu`` 4 x 4); a folder holding
   exactly one ``camchain*.yaml`` also works.
 
-The paper's protocol (``conf/dataset/uzh_fpv.yaml``): equidistant rectification to the raw pinhole K
-(R = I), the crop ``[top, left, bottom, right] = [2, 13, 258, 333]`` of the rectified image and 2×
-subsampling to 128 × 160 (:func:`~evdepth.data.sources.recording.crop_and_subsample`), conversion from
-``start_offset`` (30 s) after the first event. Camera-to-world poses are ``T_world_imu · T_cam_imu⁻¹``.
+The paper's protocol (``conf/dataset/uzh_fpv.yaml``), ``dataset.preprocess``:
+
+- ``raw_crop_subsample`` (the authors' ``get_uzh_fpv.py``): the raw events inside ``crop``
+  ``[top, left, bottom, right] = [2, 13, 258, 333]`` on pixels whose offsets from its corner are even
+  (``subsample`` = 2) become the events of a 128 × 160 raw grid (:class:`PixelSelection`; the others are
+  left out and counted in the provenance, ``left_out_by_preprocess``: about 3/4 of the crop's events), with
+  K shifted by the crop and halved; that grid is rectified (equidistant, R = I, to its own K);
+- ``rectify_crop_pool`` (this project's earlier way): the full sensor rectified to the raw pinhole K, the
+  same crop of the rectified image, 2 × 2 pooling (:func:`~evdepth.data.sources.recording.crop_and_subsample`;
+  every event in the crop is kept).
+
+Conversion starts ``start_offset`` (30 s) after the first event, or ``start_offsets[<sequence>]``
+(20 s for ``indoor_forward_12_davis``). ``groundtruth.txt`` is optional (the ``*_davis`` archives have
+none) except for the splits listed in ``require_gt``. Camera-to-world poses are
+``T_world_imu · T_cam_imu⁻¹``.
 ``events.txt`` is read ``chunk_lines`` lines at a time, never whole.
 """
 
@@ -21,24 +32,29 @@ from __future__ import annotations
 
 import io
 from collections.abc import Iterator
+from dataclasses import dataclass, replace
 from itertools import islice
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from evdepth.checks import check_int, check_number
+from evdepth.checks import check_choice, check_int, check_number
 from evdepth.data.sources.kalibr import read_kalibr_camera
 from evdepth.data.sources.recording import CropBox, EventChunk, Recording, RectifiedCamera, crop_and_subsample
-from evdepth.data.sources.sequence_lists import check_folder, dataset_root, sequence_lists
+from evdepth.data.sources.sequence_lists import SPLITS, check_folder, dataset_root, sequence_lists
 from evdepth.errors import input_error
-from evdepth.geometry.distortion import rectification_maps
+from evdepth.geometry.distortion import DistortedCamera, rectification_maps
 
 EVENTS_FILE = "events.txt"
 GROUNDTRUTH_FILE = "groundtruth.txt"
 CAMERA = "cam0"
 #: Bytes read from the end of events.txt to find its last event.
 _TAIL_BYTES = 4096
+#: ``dataset.preprocess``: the authors' raw crop + every second pixel, or rectify, crop and pool.
+RAW_CROP_SUBSAMPLE = "raw_crop_subsample"
+RECTIFY_CROP_POOL = "rectify_crop_pool"
+PREPROCESSES = (RAW_CROP_SUBSAMPLE, RECTIFY_CROP_POOL)
 
 
 def _parse_event_lines(lines: list[str], path: Path, first_line: int) -> np.ndarray:
@@ -216,8 +232,46 @@ def read_cam_imu(path: Path) -> tuple[np.ndarray, float]:
     return T, float(entry.get("timeshift_cam_imu", 0.0))
 
 
-def rectified_camera(calibration: Path, cfg: dict) -> RectifiedCamera:
-    """The cropped, subsampled rectified camera of the camchain's ``cam0`` (module docstring).
+@dataclass(frozen=True)
+class PixelSelection:
+    """The authors' raw preprocessing (``preprocess: raw_crop_subsample``): the raw pixels of ``crop`` whose
+    offsets from its top-left corner are multiples of ``step`` become the pixels of a smaller raw grid
+    (``(x - left) / step``, ``(y - top) / step``); events on other pixels are left out (and counted)."""
+
+    crop: CropBox
+    step: int
+
+    @property
+    def height(self) -> int:
+        return -(-self.crop.height // self.step)
+
+    @property
+    def width(self) -> int:
+        return -(-self.crop.width // self.step)
+
+    def camera(self, raw: DistortedCamera) -> DistortedCamera:
+        """``raw`` seen through the selection: principal point shifted by the crop, intrinsics / ``step``."""
+        s = self.step
+        return replace(
+            raw,
+            fx=raw.fx / s,
+            fy=raw.fy / s,
+            cx=(raw.cx - self.crop.left) / s,
+            cy=(raw.cy - self.crop.top) / s,
+            width=self.width,
+            height=self.height,
+        )
+
+    def keep(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(events inside the crop, events kept) as bool masks over raw pixels ``x``, ``y`` (N,)."""
+        c = self.crop
+        inside = (x >= c.left) & (x < c.right) & (y >= c.top) & (y < c.bottom)
+        return inside, inside & ((x - c.left) % self.step == 0) & ((y - c.top) % self.step == 0)
+
+
+def rectified_camera(calibration: Path, cfg: dict) -> tuple[RectifiedCamera, PixelSelection | None]:
+    """The output camera of the camchain's ``cam0`` under ``dataset.preprocess`` (module docstring), with
+    the raw pixel selection of ``raw_crop_subsample`` (None for ``rectify_crop_pool``).
 
     The raw resolution must be ``dataset.raw_height`` × ``dataset.raw_width``, and the output size
     ``dataset.height`` × ``dataset.width``.
@@ -227,44 +281,91 @@ def rectified_camera(calibration: Path, cfg: dict) -> RectifiedCamera:
     if (raw.height, raw.width) != (cfg["raw_height"], cfg["raw_width"]):
         expected = f"[{cfg['raw_width']}, {cfg['raw_height']}] (dataset.raw_width, dataset.raw_height)"
         raise input_error(str(calibration), f"{CAMERA}.resolution", expected, [raw.width, raw.height])
-    raw_to_rect, rect_to_raw = rectification_maps(raw, np.eye(3), raw.K, raw.height, raw.width)
-    full = RectifiedCamera(
-        K=raw.K,
-        height=raw.height,
-        width=raw.width,
-        raw_height=raw.height,
-        raw_width=raw.width,
-        raw_to_rect=raw_to_rect,
-        rect_to_raw=rect_to_raw,
-    )
     crop = CropBox.from_config(cfg["crop"], raw.height, raw.width, "dataset.crop")
-    camera = crop_and_subsample(full, crop, cfg["subsample"])
+    preprocess = cfg.get("preprocess", RECTIFY_CROP_POOL)
+    selection = None
+    if preprocess == RAW_CROP_SUBSAMPLE:
+        selection = PixelSelection(crop, cfg["subsample"])
+        grid = selection.camera(raw)
+        raw_to_rect, rect_to_raw = rectification_maps(grid, np.eye(3), grid.K, grid.height, grid.width)
+        camera = RectifiedCamera(
+            K=grid.K,
+            height=grid.height,
+            width=grid.width,
+            raw_height=grid.height,
+            raw_width=grid.width,
+            raw_to_rect=raw_to_rect,
+            rect_to_raw=rect_to_raw,
+        )
+    else:
+        raw_to_rect, rect_to_raw = rectification_maps(raw, np.eye(3), raw.K, raw.height, raw.width)
+        full = RectifiedCamera(
+            K=raw.K,
+            height=raw.height,
+            width=raw.width,
+            raw_height=raw.height,
+            raw_width=raw.width,
+            raw_to_rect=raw_to_rect,
+            rect_to_raw=rect_to_raw,
+        )
+        camera = crop_and_subsample(full, crop, cfg["subsample"])
     if (camera.height, camera.width) != (cfg["height"], cfg["width"]):
         expected = f"the output size dataset.height x dataset.width = {cfg['height']} x {cfg['width']}"
         raise input_error("dataset.crop/subsample", "crop", expected, f"{camera.height} x {camera.width}")
-    return camera
+    return camera, selection
 
 
-def sequence_recording(folder: Path, calibration: Path, cfg: dict) -> Recording:
-    """The :class:`Recording` of one UZH-FPV sequence folder, from ``start_offset`` s after its first
-    event to its last event, with camera-to-world GT poses (no depth GT)."""
+def select_events(
+    chunks: Iterator[EventChunk], selection: PixelSelection | None, counts: dict
+) -> Iterator[EventChunk]:
+    """``chunks`` on the selected raw grid (unchanged without a selection); adds to ``counts``
+    (``events_outside_crop``, ``events_on_skipped_pixels``) the events left out."""
+    for chunk in chunks:
+        if selection is None:
+            yield chunk
+            continue
+        inside, kept = selection.keep(chunk.x, chunk.y)
+        counts["events_outside_crop"] += int(chunk.t.shape[0] - np.count_nonzero(inside))
+        counts["events_on_skipped_pixels"] += int(np.count_nonzero(inside) - np.count_nonzero(kept))
+        c, s = selection.crop, selection.step
+        yield EventChunk(
+            t=chunk.t[kept], x=(chunk.x[kept] - c.left) // s, y=(chunk.y[kept] - c.top) // s, p=chunk.p[kept]
+        )
+
+
+def start_offset(cfg: dict, name: str) -> float:
+    """The start offset [s] of sequence ``name``: ``dataset.start_offsets[name]``, else ``start_offset``."""
+    return float((cfg.get("start_offsets") or {}).get(name, cfg["start_offset"]))
+
+
+def sequence_recording(folder: Path, calibration: Path, cfg: dict, split: str = "train") -> Recording:
+    """The :class:`Recording` of one UZH-FPV sequence folder, from its start offset (:func:`start_offset`)
+    after its first event to its last event, with camera-to-world GT poses where ``groundtruth.txt`` is
+    there (it must be for the splits of ``dataset.require_gt``; no depth GT)."""
     folder = Path(folder)
     events_path = folder / EVENTS_FILE
     if not events_path.is_file():
         raise input_error(str(events_path), EVENTS_FILE, "an existing UZH-FPV event file", "no such file")
-    camera = rectified_camera(calibration, cfg)
+    camera, selection = rectified_camera(calibration, cfg)
     T_cam_imu, timeshift = read_cam_imu(calibration)
-    gt_times, T_world_imu = read_groundtruth(folder / GROUNDTRUTH_FILE)
-    cam_to_world = T_world_imu @ np.linalg.inv(T_cam_imu)
+    gt_path = folder / GROUNDTRUTH_FILE
+    poses = None
+    if gt_path.is_file() or split in (cfg.get("require_gt") or []):
+        gt_times, T_world_imu = read_groundtruth(gt_path)
+        poses = (gt_times, T_world_imu @ np.linalg.inv(T_cam_imu))
     t_first, t_last = _first_and_last_time(events_path)
-    t_start = t_first + cfg["start_offset"]
+    offset = start_offset(cfg, folder.name)
+    t_start = t_first + offset
     if t_start >= t_last:
-        expected = f"events beyond start_offset = {cfg['start_offset']} s after the first event ({t_first} s)"
+        expected = f"events beyond the start offset {offset} s after the first event ({t_first} s)"
         raise input_error(str(events_path), "t", expected, f"the last event at {t_last} s")
     chunk_lines = cfg["chunk_lines"]
+    # Filled while the converter reads the events, before it writes the provenance.
+    left_out = {"events_outside_crop": 0, "events_on_skipped_pixels": 0}
 
     def events() -> Iterator[EventChunk]:
-        return iter_events(events_path, chunk_lines, camera.raw_height, camera.raw_width)
+        raw_chunks = iter_events(events_path, chunk_lines, cfg["raw_height"], cfg["raw_width"])
+        return select_events(raw_chunks, selection, left_out)
 
     return Recording(
         name=folder.name,
@@ -273,19 +374,21 @@ def sequence_recording(folder: Path, calibration: Path, cfg: dict) -> Recording:
         # Just past the last event, so that the half-open span holds it.
         t_end=float(np.nextafter(t_last, np.inf)),
         events=events,
-        poses=(gt_times, cam_to_world),
+        poses=poses,
         events_source=str(events_path),
         provenance={
             "source": "uzh_fpv",
             "sequence": folder.name,
             "events": str(events_path),
-            "groundtruth": str(folder / GROUNDTRUTH_FILE),
+            "groundtruth": str(gt_path) if poses is not None else None,
             "calibration": str(calibration),
+            "preprocess": cfg.get("preprocess", RECTIFY_CROP_POOL),
             "crop": list(cfg["crop"]),
             "subsample": cfg["subsample"],
-            "start_offset": cfg["start_offset"],
+            "start_offset": offset,
             "t_first_event": t_first,
             "timeshift_cam_imu": timeshift,
+            "left_out_by_preprocess": left_out,
             "poses": "T_world_imu @ inv(T_cam_imu), ground-truth timestamps as stored",
         },
     )
@@ -293,11 +396,24 @@ def sequence_recording(folder: Path, calibration: Path, cfg: dict) -> Recording:
 
 def validate(cfg: dict) -> None:
     """Check a ``dataset=uzh_fpv`` config: ``root`` an existing folder, every listed sequence folder present,
-    sizes, ``subsample`` and ``chunk_lines`` >= 1, ``start_offset`` >= 0 s."""
+    sizes, ``subsample`` and ``chunk_lines`` >= 1, ``start_offset`` (and ``start_offsets``) >= 0 s,
+    ``preprocess`` and ``require_gt``."""
     root = dataset_root(cfg, "the UZH-FPV sequences")
     for key in ("height", "width", "raw_height", "raw_width", "subsample", "chunk_lines"):
         check_int(f"dataset.{key}", key, cfg.get(key), low=1)
     check_number("dataset.start_offset", "start_offset", cfg.get("start_offset"), low=0)
+    offsets = cfg.get("start_offsets") or {}
+    if not isinstance(offsets, dict):
+        raise input_error(
+            "dataset.start_offsets", "start_offsets", "a mapping sequence -> seconds", repr(offsets)
+        )
+    for name, value in offsets.items():
+        check_number(f"dataset.start_offsets.{name}", name, value, low=0)
+    check_choice("dataset.preprocess", "preprocess", cfg.get("preprocess", RECTIFY_CROP_POOL), PREPROCESSES)
+    require_gt = cfg.get("require_gt") or []
+    if not isinstance(require_gt, list) or not set(require_gt) <= set(SPLITS):
+        expected = f"a list of splits among {list(SPLITS)}"
+        raise input_error("dataset.require_gt", "require_gt", expected, repr(require_gt))
     if not isinstance(cfg.get("calibration"), str):
         raise input_error(
             "dataset.calibration", "calibration", "a path under root", repr(cfg.get("calibration"))
@@ -312,7 +428,7 @@ def recordings(cfg: dict) -> list[tuple[str, Recording]]:
     validate(cfg)
     calibration = calibration_file(Path(cfg["root"]), cfg["calibration"])
     return [
-        (split, sequence_recording(Path(cfg["root"]) / name, calibration, cfg))
+        (split, sequence_recording(Path(cfg["root"]) / name, calibration, cfg, split))
         for split, names in sequence_lists(cfg).items()
         for name in names
     ]
