@@ -44,7 +44,10 @@ disparity:            # Table 2 (DSEC): score depth as stereo disparity (1PE, 2P
 submission:           # DSEC disparity benchmark PNGs (uint16, disparity x 256) at the test timestamps
   dir: null              # write <dir>/<sequence>/<file index:06d>.png (needs disparity.approx_ratio); null: none
   timestamps: null       # folder of DSEC's test_disparity_timestamps/<sequence>.csv
-  tolerance: 0.005       # s, the farthest a timestamp may be from the bin edge whose prediction it takes
+  # Which prediction a timestamp takes: bin_end, the end of the bin whose span holds it (the authors'
+  # dsec.py; the paper does not say); nearest_edge, the nearest bin edge within `tolerance`.
+  timing: bin_end
+  tolerance: 0.005       # s, nearest_edge only: the farthest a timestamp may be from its bin edge
   compression: 3         # PNG zlib level 0-9 (lossless at every level)
 images:
   every: 10           # pictures of windows k/2, k/2 + k, ... of each sequence, k = every (null: none);

@@ -15,6 +15,7 @@ from evdepth.errors import EvdepthInputError
 from evdepth.eval.evaluate import evaluate_sequences
 from evdepth.eval.submission import (
     SubmissionWriter,
+    bin_end_edges,
     encode_disparity,
     nearest_edges,
     plan_sequence,
@@ -62,6 +63,23 @@ def test_timestamp_csv_and_nearest_edges(tmp_path):
         read_timestamps_csv(bad)
     with pytest.raises(EvdepthInputError, match="no such file"):
         plan_sequence("zurich_city_12_a", edges, tmp_path, 0.005)
+
+
+def test_timestamps_take_the_end_of_the_bin_holding_them(tmp_path):
+    """The authors' timing: a timestamp in bin k = [e_k, e_k+1) takes the prediction at edge k + 1."""
+    (tmp_path / "thun_01_a.csv").write_text(
+        "# timestamp_us, file_index\n1000000, 0\n1020500, 20\n1050100, 40\n"
+    )
+    edges = np.arange(0.99, 1.061, 0.01)  # 0.99, 1.00, ..., 1.06 s
+    # 1.0 s starts bin 1 [1.00, 1.01) -> edge 2 (nearest: edge 1); 1.0205 -> bin 3 -> edge 4 (nearest 3);
+    # 1.0501 -> bin 6 -> edge 7 (nearest 6).
+    assert bin_end_edges(edges, np.array([1.0, 1.0205, 1.0501]), "x").tolist() == [2, 4, 7]
+    plan = plan_sequence("thun_01_a", edges, tmp_path, 0.005, timing="bin_end")
+    assert plan.edges == {2: 0, 4: 20, 7: 40}
+    with pytest.raises(EvdepthInputError, match=r"inside the bins.*1\.06\d*\) s, found 1\.06"):
+        bin_end_edges(edges, np.array([1.06]), "x")
+    with pytest.raises(EvdepthInputError, match=r"submission\.timing.*'middle'"):
+        plan_sequence("thun_01_a", edges, tmp_path, 0.005, timing="middle")
 
 
 H, W, N_BINS = 40, 48, 10

@@ -128,7 +128,8 @@ def submission_writer(cfg: DictConfig, files: list[Path]) -> SubmissionWriter | 
             if SEQUENCE_ATTR not in sf.attrs:
                 raise input_error(str(f), f"provenance/{SEQUENCE_ATTR}", "the DSEC sequence name", "missing")
             name = str(sf.attrs[SEQUENCE_ATTR])
-            plans.append(plan_sequence(name, sf.bins.t_edges, sub.timestamps, sub.tolerance))
+            timing = sub.get("timing", "nearest_edge")
+            plans.append(plan_sequence(name, sf.bins.t_edges, sub.timestamps, sub.tolerance, timing))
     return SubmissionWriter(sub.dir, plans, cfg.disparity.approx_ratio, sub.compression)
 
 

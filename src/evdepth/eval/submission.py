@@ -10,8 +10,10 @@ the left event camera — the sequence file's grid.
 A monocular network's depth has no metric scale, so the disparity written is ``ratio / depth`` with the
 *approx.* ratio estimated on the training split (``disp_ratio_estimate`` of ``evdepth-eval split=train``,
 docs/design.md §8). Each timestamp (µs, the clock of the sequence file's times [s] x 1e6, as the DSEC
-reader writes them) takes the prediction at the nearest bin edge; a timestamp farther than
-``tolerance`` from every predicted edge is an error.
+reader writes them) takes, with ``timing="bin_end"`` (the authors' ``dsec.py``), the prediction at the end
+edge of the bin whose span ``[start, end)`` holds it (a timestamp outside the bins is an error), or with
+``timing="nearest_edge"`` the prediction at the nearest bin edge (a timestamp farther than ``tolerance``
+from every predicted edge is an error).
 """
 
 from __future__ import annotations
@@ -148,6 +150,28 @@ def nearest_edges(t_edges: np.ndarray, times: np.ndarray, tolerance: float, sour
     return pick + 1
 
 
+#: ``submission.timing``: which prediction a timestamp takes (module docstring).
+TIMINGS = ("bin_end", "nearest_edge")
+
+
+def bin_end_edges(t_edges: np.ndarray, times: np.ndarray, source: str) -> np.ndarray:
+    """For each time [s], the end edge k + 1 of the bin k whose span ``[t_edges[k], t_edges[k+1])`` holds it.
+
+    Raises:
+        EvdepthInputError: a time outside ``[t_edges[0], t_edges[-1])`` (naming ``source``).
+    """
+    t_edges = np.asarray(t_edges, np.float64)
+    times = np.asarray(times, np.float64)
+    if t_edges.size < 2:
+        raise input_error(source, "bins", "at least one bin", "none")
+    outside = (times < t_edges[0]) | (times >= t_edges[-1])
+    if np.any(outside):
+        i = int(np.argmax(outside))
+        expected = f"a time inside the bins [{t_edges[0]}, {t_edges[-1]}) s"
+        raise input_error(source, "timestamp", expected, f"{times[i]} s")
+    return np.searchsorted(t_edges, times, side="right")
+
+
 @dataclass
 class SequencePlan:
     """What to write for one sequence file: ``sequence`` (folder name) and ``edges`` (edge -> file index)."""
@@ -198,12 +222,22 @@ class SubmissionWriter:
 
 
 def plan_sequence(
-    sequence: str, t_edges: np.ndarray, timestamps_dir: str | os.PathLike, tolerance: float
+    sequence: str,
+    t_edges: np.ndarray,
+    timestamps_dir: str | os.PathLike,
+    tolerance: float,
+    timing: str = "nearest_edge",
 ) -> SequencePlan:
-    """The plan of one sequence file: its ``<timestamps_dir>/<sequence>.csv`` matched to its bin edges."""
+    """The plan of one sequence file: its ``<timestamps_dir>/<sequence>.csv`` matched to its bin edges
+    (``timing``: :data:`TIMINGS`; ``tolerance`` [s] bounds ``nearest_edge`` only)."""
+    if timing not in TIMINGS:
+        raise input_error("submission.timing", "timing", f"one of {list(TIMINGS)}", repr(timing))
     csv_path = Path(timestamps_dir) / f"{sequence}{TIMESTAMPS_SUFFIX}"
     stamps, indices = read_timestamps_csv(csv_path)
-    edges = nearest_edges(t_edges, stamps * MICROSECONDS, tolerance, str(csv_path))
+    if timing == "bin_end":
+        edges = bin_end_edges(t_edges, stamps * MICROSECONDS, str(csv_path))
+    else:
+        edges = nearest_edges(t_edges, stamps * MICROSECONDS, tolerance, str(csv_path))
     if len(set(edges.tolist())) != edges.size:
         raise input_error(
             str(csv_path), "timestamp_us", "timestamps on distinct bin edges", "two on one edge"
