@@ -37,6 +37,10 @@ disparity:            # Table 2 (DSEC): score depth as stereo disparity (1PE, 2P
   scales: [median, best] # per-frame median scale; "best": ONE factor for the whole set, grid-searched (least MAE)
   approx_ratio: null     # "approx." scale (scored whenever set): the disp_ratio_estimate that a run with
                          # split=train prints (median over training frames of the per-frame median scales)
+  # Per-city fixed factors {sequence-name prefix: factor} (a Table 2 row; null: none). The authors' evaluation
+  # config of their DSEC network: disparity.city_scales='{interlaken: 20.2, thun: 33.9, zurich_city: 28.6}'
+  # (factors on 1 / predicted depth, valid for a network of the same output scale).
+  city_scales: null
   best_grid:             # scales searched by "best": geomspace(low, high, steps), absolute factors on
     low: 1.0e-2          # 1 / predicted depth (so they include f x b); a best scale at an end is reported
     high: 1.0e+6

@@ -106,6 +106,12 @@ def disparity_scales(cfg: DictConfig) -> tuple[str, ...]:
     return scales
 
 
+def city_scales(cfg: DictConfig) -> dict[str, float] | None:
+    """``disparity.city_scales`` as {sequence-name prefix: factor} (None: no per-city row)."""
+    scales = cfg.disparity.get("city_scales")
+    return None if scales is None else {str(k): float(v) for k, v in scales.items()}
+
+
 def submission_writer(cfg: DictConfig, files: list[Path]) -> SubmissionWriter | None:
     """The DSEC submission writer of ``submission.*`` for ``files`` (None without ``submission.dir``)."""
     sub = cfg.submission
@@ -200,6 +206,7 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
         disparity_scales=disparity_scales(cfg),
         disparity_ratio=cfg.disparity.approx_ratio,
         best_grid=ScaleGrid(**cfg.disparity.best_grid),
+        city_scales=city_scales(cfg),
         on_depth=writer,
         progress=cfg.progress,
     )
@@ -207,7 +214,7 @@ def run(cfg: DictConfig, run_dir: Path) -> tuple[EvalResult, dict]:
         missing = writer.missing()
         if missing:
             result.notes.append(f"submission: {len(missing)} PNGs not written (e.g. {missing[0]}: max_bins?)")
-    tables = paper_tables(result, cutoffs)
+    tables = paper_tables(result, cutoffs, city_scales(cfg))
     markdown = tables_markdown(tables) if tables else None
     if markdown:
         with atomic_path(run_dir / TABLES_FILE) as tmp:

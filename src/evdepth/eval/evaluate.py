@@ -19,14 +19,20 @@ For every sequence the network runs bin by bin from a zero state (no gradients),
   flow (RSAT 1 by definition); where the file has GT flow, the same figures with the GT flow are reported as
   ``reference`` (what a perfect motion estimate scores). Windows without events are skipped.
 
-Every figure is a mean over frames (depth) or windows (CM, RSAT) of all sequences.
+- **Per-city fixed scales** (Table 2, the authors' evaluation): with ``city_scales`` = {name prefix: factor},
+  every disparity frame of a sequence whose name starts with a prefix (the longest) is also scored with
+  that fixed factor (keys ``disp_city_*``, ``disp_city_scale`` = the mean factor over frames).
+
+Every figure is a mean over frames (depth) or windows (CM, RSAT) of all sequences (pooled); the depth
+figures are also kept per sequence (``per_sequence``: Table 1 has one column group per sequence), named by
+the file's provenance ``recording`` (or ``sequence``), else the file name.
 """
 
 from __future__ import annotations
 
 import copy
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +54,8 @@ from evdepth.eval.metrics import (
     ScaleGrid,
     constant_depth_baseline,
     depth_metrics,
+    disparity_metrics,
+    disparity_pair,
     median_scale,
 )
 from evdepth.events.batch import EventBatch, collate_events
@@ -73,7 +81,9 @@ class EvalResult:
       (all zero), not scored; ``n_disparity_frames``: frames also scored as disparity;
       ``n_windows``: complete windows with events scored for CM / RSAT;
     - ``counts``: per depth-metric key, the number of frames it averages (e.g. frames with events);
-    - ``notes``: warnings about the figures (e.g. a best disparity scale at the end of its grid).
+    - ``notes``: warnings about the figures (e.g. a best disparity scale at the end of its grid);
+    - ``per_sequence`` / ``per_sequence_baseline``: sequence name -> its depth-metric means (model /
+      constant depth), in file order; ``per_sequence_frames``: the frames each averages.
     """
 
     metrics: dict[str, float]
@@ -86,6 +96,9 @@ class EvalResult:
     counts: dict[str, int] = field(default_factory=dict)
     n_disparity_frames: int = 0
     notes: list[str] = field(default_factory=list)
+    per_sequence: dict[str, dict[str, float]] = field(default_factory=dict)
+    per_sequence_baseline: dict[str, dict[str, float]] = field(default_factory=dict)
+    per_sequence_frames: dict[str, int] = field(default_factory=dict)
 
 
 def _window_motion_figures(
@@ -143,6 +156,38 @@ def _focal_baselines(sequences: Sequence[SequenceFile], focal_baseline: float | 
         else check_positive(str(sf.path), f"provenance/{FOCAL_BASELINE_ATTR}", sf.attrs[FOCAL_BASELINE_ATTR])
         for sf in sequences
     ]
+
+
+#: Provenance attributes naming a sequence file's recording, in order of preference.
+SEQUENCE_NAME_ATTRS = ("recording", "sequence")
+
+
+def sequence_names(sequences: Sequence[SequenceFile]) -> list[str]:
+    """One distinct name per file: its provenance ``recording`` / ``sequence``, else the file's stem
+    (a repeated name gets `` #2``, `` #3``, ...)."""
+    names: list[str] = []
+    for sf in sequences:
+        name = next((str(sf.attrs[a]) for a in SEQUENCE_NAME_ATTRS if sf.attrs.get(a)), sf.path.stem)
+        base, n = name, 1
+        while name in names:
+            n += 1
+            name = f"{base} #{n}"
+        names.append(name)
+    return names
+
+
+def city_scale_of(name: str, city_scales: Mapping[str, float]) -> float:
+    """The fixed disparity factor of sequence ``name``: that of the longest prefix in ``city_scales``.
+
+    Raises:
+        EvdepthInputError: no prefix matches ``name``, or a factor is not positive.
+    """
+    matches = [prefix for prefix in city_scales if name.startswith(str(prefix))]
+    if not matches:
+        expected = f"a sequence name starting with one of {sorted(city_scales)}"
+        raise input_error("disparity.city_scales", name, expected, repr(name))
+    prefix = max(matches, key=len)
+    return check_positive("disparity.city_scales", str(prefix), city_scales[prefix])
 
 
 def _best_scale_notes(accumulators: dict[str, DisparityAccumulator]) -> list[str]:
@@ -206,6 +251,7 @@ def evaluate_sequences(
     disparity_scales: Sequence[str] = ("median",),
     disparity_ratio: float | None = None,
     best_grid: ScaleGrid | None = None,
+    city_scales: Mapping[str, float] | None = None,
     on_depth: DepthCallback | None = None,
     progress: bool = True,
 ) -> EvalResult:
@@ -230,6 +276,7 @@ def evaluate_sequences(
             the disparity domain (:class:`~evdepth.eval.metrics.DisparityAccumulator`, keys ``disp_*``) in
             the ``disparity_scales`` ("median", "approx" with ``disparity_ratio``, "best" over
             ``best_grid``).
+        city_scales: {sequence-name prefix: fixed disparity factor} (module docstring); None: no such row.
         on_depth: called with (file index, edge, (H, W) depth) for every predicted depth (edge j + 1 for bin
             j), e.g. to write a benchmark submission.
         progress: show a tqdm bar over bins.
@@ -259,6 +306,13 @@ def evaluate_sequences(
             sf.close()
         raise
     focal_baselines = _focal_baselines(sequences, focal_baseline)
+    names = sequence_names(sequences)
+    city_factors = [
+        None if city_scales is None or fb is None else city_scale_of(name, city_scales)
+        for name, fb in zip(names, focal_baselines, strict=True)
+    ]
+    city_acc = MetricAccumulator()
+    per_sequence = {name: (MetricAccumulator(), MetricAccumulator()) for name in names}
     net = _independent_copy(net).to(device).eval()
     dtype = next(net.parameters(), torch.zeros((), dtype=torch.float32)).dtype
 
@@ -272,6 +326,7 @@ def evaluate_sequences(
         for k, (sf, n) in enumerate(zip(sequences, n_bins, strict=True)):
             K = torch.as_tensor(sf.K, dtype=dtype, device=device)
             fb = focal_baselines[k]
+            seq_acc, seq_base = per_sequence[names[k]]
             # Pictures: the middle window of every group of image_every (past the warm-up of the recurrent
             # state), or the last complete window of a sequence shorter than that.
             image_offset = None if image_every is None else min(image_every // 2, max(n // window - 1, 0))
@@ -293,14 +348,24 @@ def evaluate_sequences(
                         gt_depth = clip.depth[j + 1]
                         if not np.any(gt_depth > 0):  # no GT frame at this edge
                             depth_acc.add({})
+                            seq_acc.add({})
                             continue
                         args = (gt_depth, frames[j], cutoffs, max_depth)
                         scores = depth_metrics(depth_np[j], *args)
+                        baseline_scores = constant_depth_baseline(*args)
                         depth_acc.add(scores)
-                        depth_base.add(constant_depth_baseline(*args))
+                        depth_base.add(baseline_scores)
+                        seq_acc.add(scores)
+                        seq_base.add(baseline_scores)
                         if fb is not None and scores:
                             stereo.add(depth_np[j], gt_depth, fb)
                             stereo_base.add(depth_np[j], gt_depth, fb)
+                            if city_factors[k] is not None:
+                                pred, gt = disparity_pair(depth_np[j], gt_depth, fb)
+                                city = disparity_metrics(
+                                    pred[None], gt[None], scale="approx", ratio=city_factors[k]
+                                )
+                                city_acc.add({f"disp_city_{key}": v for key, v in city.items()})
                 bar.update(stop - start)
                 batch = collate_events([clip.events], min_events=min_events, dtype=dtype).to(device)
                 if stop - start < window or len(batch) == 0:
@@ -328,7 +393,7 @@ def evaluate_sequences(
         for sf in sequences:
             sf.close()
     return EvalResult(
-        metrics={**depth_acc.mean(), **stereo.mean(), **motion_acc.mean()},
+        metrics={**depth_acc.mean(), **stereo.mean(), **city_acc.mean(), **motion_acc.mean()},
         baseline={**depth_base.mean(), **stereo_base.mean(), **motion_base.mean()},
         images=images,
         n_frames=depth_acc.frames,
@@ -338,4 +403,7 @@ def evaluate_sequences(
         counts=depth_acc.counts(),
         n_disparity_frames=stereo.frames,
         notes=_best_scale_notes({"model": stereo, "constant depth": stereo_base}),
+        per_sequence={name: acc.mean() for name, (acc, _) in per_sequence.items() if acc.frames},
+        per_sequence_baseline={name: base.mean() for name, (_, base) in per_sequence.items() if base.frames},
+        per_sequence_frames={name: acc.frames for name, (acc, _) in per_sequence.items() if acc.frames},
     )

@@ -64,6 +64,9 @@ def result_document(result: EvalResult, **info: object) -> dict:
         "n_windows": result.n_windows,
         "n_disparity_frames": result.n_disparity_frames,
         "frames_per_metric": result.counts,
+        "per_sequence": result.per_sequence,
+        "per_sequence_baseline": result.per_sequence_baseline,
+        "per_sequence_frames": result.per_sequence_frames,
         "notes": result.notes,
         "images": sorted(result.images),
     }

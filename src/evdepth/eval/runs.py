@@ -2,13 +2,15 @@
 
 The store is the project's (:func:`evdepth.tracking.resolve_tracking_uri`: ``MLFLOW_TRACKING_URI`` or the
 project-local SQLite store). Metrics are logged as ``eval/<key>`` (the model), ``eval/baseline/<key>``
-(constant depth, zero flow) and ``eval/gt_flow/<key>`` (GT-flow reference); images as PNG artifacts under
-``eval/images/``, the JSON summary under ``eval/`` and the paper's tables as ``eval/tables.md``.
+(constant depth, zero flow), ``eval/gt_flow/<key>`` (GT-flow reference) and, per evaluated sequence,
+``eval/seq/<sequence>/<key>`` and ``eval/seq/<sequence>/baseline/<key>`` (depth); images as PNG artifacts
+under ``eval/images/``, the JSON summary under ``eval/`` and the paper's tables as ``eval/tables.md``.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import time
 from pathlib import Path
 
@@ -90,6 +92,12 @@ def download_run_checkpoint(
     return Path(local)
 
 
+def mlflow_name(name: str) -> str:
+    """``name`` with every character MLflow refuses in a metric key (all but letters, digits, ``_ - . /``
+    and spaces) replaced by ``_``."""
+    return re.sub(r"[^A-Za-z0-9_\-. /]", "_", name)
+
+
 def log_evaluation(
     run_id: str,
     tracking_uri: str,
@@ -106,6 +114,11 @@ def log_evaluation(
     metrics = [Metric(f"eval/{k}", float(v), now, step) for k, v in result.metrics.items()]
     metrics += [Metric(f"eval/baseline/{k}", float(v), now, step) for k, v in result.baseline.items()]
     metrics += [Metric(f"eval/gt_flow/{k}", float(v), now, step) for k, v in result.reference.items()]
+    for name, figures in result.per_sequence.items():
+        prefix = f"eval/seq/{mlflow_name(name)}"
+        metrics += [Metric(f"{prefix}/{k}", float(v), now, step) for k, v in figures.items()]
+        baseline = result.per_sequence_baseline.get(name, {})
+        metrics += [Metric(f"{prefix}/baseline/{k}", float(v), now, step) for k, v in baseline.items()]
     metrics.append(Metric("eval/n_frames", float(result.n_frames), now, step))
     metrics.append(Metric("eval/n_disparity_frames", float(result.n_disparity_frames), now, step))
     for i in range(0, len(metrics), _METRICS_PER_BATCH):

@@ -1,13 +1,19 @@
-"""The paper's result tables from an :class:`~evdepth.eval.evaluate.EvalResult` (docs/design.md §8).
+"""The paper's result tables from an :class:`~evdepth.eval.evaluate.EvalResult` (docs/design.md §8,
+docs/paper-protocol.md), in the paper's layout with its published rows beside.
 
-- **Table 1** (MVSEC, depth): one row per MAE cutoff [m]; columns dense and event-masked MAE [m] of the
-  model, each next to the constant-depth prediction (per-frame median scaling for both).
-- **Table 2** (DSEC, disparity): one row per scale mode (``best``: one factor for the whole set,
-  ``approx.``: the training-split ratio, ``median``: per frame) and method (model, constant depth); columns
-  1PE, 2PE [%], MAE, RMSE [px] and the scale.
+- **Table 1** (MVSEC, depth MAE [m]): one column group per evaluated sequence (``outdoor_day1``,
+  ``outdoor_night1``, ...) and one for all frames pooled, each with the MAE cutoffs (10 / 20 / 30 m) as
+  columns; rows: the model masked by events and dense, the constant-depth prediction the same way
+  (per-frame median scaling for all), then the paper's published rows (its Table 1: the paper's own and
+  its baselines') in the column groups of the sequences it reports.
+- **Table 2** (DSEC, disparity): one row per scale rule (``median``: per frame; ``best``: one factor for
+  the whole set, grid-searched; ``approx.``: the training-split ratio; ``per-city``: the authors' fixed
+  factor of each city) and method (model, constant depth); columns 1PE, 2PE [%], MAE, RMSE [px] and the
+  factor; then the paper's published rows (its Table 2: its two scale rules and the two supervised
+  stereo baselines, scored by the DSEC benchmark on the test set).
 
-Formatting only: the figures are the result's dataset means (:mod:`evdepth.eval.metrics`). A table
-renders as fixed-width text (the terminal) or Markdown (the MLflow artifact), and as a JSON-ready dict
+Formatting only: the figures are the result's means (:mod:`evdepth.eval.metrics`). A table renders as
+fixed-width text (the terminal) or Markdown (the MLflow artifact), and as a JSON-ready dict
 (``eval.json``). A cell without a figure (e.g. no frame had events) shows ``-`` / ``null``.
 """
 
@@ -19,8 +25,13 @@ from dataclasses import dataclass, field
 from evdepth.eval.evaluate import EvalResult
 from evdepth.eval.metrics import PE_THRESHOLDS, cutoff_name
 
-#: Table 2's scale modes in the paper's order, with their row labels.
-SCALE_MODE_LABELS: dict[str, str] = {"best": "best", "approx": "approx.", "median": "median"}
+#: Table 2's scale rules in the paper's order, with their row labels (each names its rule).
+SCALE_MODE_LABELS: dict[str, str] = {
+    "best": "best: one factor for all frames, grid-searched",
+    "approx": "approx.: training-split median ratio",
+    "city": "per-city: the authors' fixed factor per city",
+    "median": "median: per frame",
+}
 #: Table 2's columns: (metric key suffix, header).
 DISPARITY_COLUMNS: tuple[tuple[str, str], ...] = (
     *((f"{cutoff_name(t)}pe", f"{cutoff_name(t)}PE [%]") for t in PE_THRESHOLDS),
@@ -29,6 +40,33 @@ DISPARITY_COLUMNS: tuple[tuple[str, str], ...] = (
 )
 MODEL_LABEL = "model"
 BASELINE_LABEL = "constant depth"
+#: Table 1's pixel sets: (metric key suffix, row label).
+PIXEL_SET_LABELS: tuple[tuple[str, str], ...] = (("events", "masked by events"), ("dense", "dense"))
+#: Table 1's column group of all frames.
+POOLED = "all frames"
+#: The paper's Table 1 (MAE [m] at 10 / 20 / 30 m): row label -> {sequence: (10, 20, 30)}.
+PUBLISHED_TABLE1: dict[str, dict[str, tuple[float, float, float]]] = {
+    "published: Zhu et al. 2023, with frames (reference)": {
+        "outdoor_day1": (1.40, 2.07, 2.65),
+        "outdoor_night1": (2.18, 2.70, 3.64),
+    },
+    "published: Zhu et al. 2023": {"outdoor_day1": (3.90, 3.79, 4.89), "outdoor_night1": (5.55, 4.57, 5.72)},
+    "published: Zhu et al. 2019": {"outdoor_day1": (2.72, 3.84, 4.40), "outdoor_night1": (3.13, 4.02, 4.89)},
+    "published: the paper, masked by events": {
+        "outdoor_day1": (2.25, 3.36, 4.23),
+        "outdoor_night1": (3.25, 3.83, 4.50),
+    },
+    "published: the paper, dense": {"outdoor_day1": (1.96, 2.67, 3.29), "outdoor_night1": (2.92, 3.56, 4.28)},
+}
+#: The cutoffs [m] of the paper's Table 1 columns.
+PUBLISHED_CUTOFFS: tuple[float, float, float] = (10.0, 20.0, 30.0)
+#: The paper's Table 2 (DSEC test set): (scale rule, method, 1PE, 2PE, MAE, RMSE).
+PUBLISHED_TABLE2: tuple[tuple[str, str, float, float, float, float], ...] = (
+    ("published: supervised stereo", "Cho et al. 2025", 8.966, 2.345, 0.501, 1.175),
+    ("published: supervised stereo", "DSEC baseline", 10.92, 2.905, 0.576, 1.381),
+    ("published: best", "the paper", 82.64, 66.57, 4.583, 5.937),
+    ("published: approx.", "the paper", 84.92, 70.47, 4.946, 6.274),
+)
 #: Decimals of every figure in a rendered table.
 DECIMALS = 3
 MISSING = "-"
@@ -81,53 +119,98 @@ class Table:
         return {"title": self.title, "columns": self.columns, "rows": self.rows, "notes": self.notes}
 
 
+def _published_table1(sequence: str, cutoff: float) -> dict[str, float]:
+    """The paper's Table 1 figures (row label -> MAE) of ``sequence`` at ``cutoff`` (none elsewhere)."""
+    if cutoff not in PUBLISHED_CUTOFFS:
+        return {}
+    i = PUBLISHED_CUTOFFS.index(cutoff)
+    return {label: rows[sequence][i] for label, rows in PUBLISHED_TABLE1.items() if sequence in rows}
+
+
 def depth_table(result: EvalResult, cutoffs: Sequence[float]) -> Table | None:
-    """Table 1 (MVSEC layout) of ``result``; None when no frame had GT depth."""
+    """Table 1 (MVSEC layout, module docstring) of ``result``; None when no frame had GT depth."""
     if not any(f"mae_{cutoff_name(c)}_dense" in result.metrics for c in cutoffs):
         return None
-    columns = ["cutoff [m]"]
-    for pixel_set in ("dense", "event-masked"):
-        columns += [f"{pixel_set} MAE [m]", f"{pixel_set}, {BASELINE_LABEL}"]
+    groups = [
+        (name, result.per_sequence[name], result.per_sequence_baseline.get(name, {}))
+        for name in result.per_sequence
+    ]
+    if len(groups) != 1:
+        groups.append((POOLED, result.metrics, result.baseline))
+    columns = ["method", "pixels"]
+    for name, _, _ in groups:
+        columns += [f"{name} {cutoff_name(c)} m" for c in cutoffs]
     rows: list[list[str | float | None]] = []
-    for c in cutoffs:
-        row: list[str | float | None] = [cutoff_name(c)]
-        for pixel_set in ("dense", "events"):
-            key = f"mae_{cutoff_name(c)}_{pixel_set}"
-            row += [result.metrics.get(key), result.baseline.get(key)]
-        rows.append(row)
+    for label, figures_of in ((MODEL_LABEL, 1), (BASELINE_LABEL, 2)):
+        for key, pixels in PIXEL_SET_LABELS:
+            row: list[str | float | None] = [label, pixels]
+            for group in groups:
+                row += [group[figures_of].get(f"mae_{cutoff_name(c)}_{key}") for c in cutoffs]
+            rows.append(row)
+    for label in PUBLISHED_TABLE1:
+        row = [label, "dense" if label.endswith("dense") else "masked by events"]
+        for name, _, _ in groups:
+            row += [_published_table1(name, float(c)).get(label) for c in cutoffs]
+        if any(isinstance(v, float) for v in row[2:]):
+            rows.append(row)
+    frames = ", ".join(f"{name} {n}" for name, n in result.per_sequence_frames.items())
     title = (
-        f"Table 1: depth MAE, per-frame median scaling ({result.n_frames} frames with GT, "
-        f"{result.n_skipped} edges without)"
+        f"Table 1: depth MAE [m], per-frame median scaling ({result.n_frames} frames with GT"
+        + (f": {frames}" if frames else "")
+        + f"; {result.n_skipped} edges without)"
     )
-    return Table(title, columns, rows)
+    notes = ["published rows: the paper's Table 1 (its sequences only; '-' elsewhere)"]
+    return Table(title, columns, rows, notes)
 
 
-def disparity_table(result: EvalResult) -> Table | None:
-    """Table 2 (DSEC layout) of ``result``; None when no frame was scored as disparity."""
+def _scale_rule(mode: str, figures: dict[str, float], city_scales: dict[str, float] | None) -> str:
+    """The row label of scale rule ``mode``, with its factor(s) where they are one number or a list."""
+    label = SCALE_MODE_LABELS[mode]
+    if mode == "approx" and figures.get("disp_approx_scale") is not None:
+        label += f" {figures['disp_approx_scale']:.6g}"
+    if mode == "city" and city_scales:
+        label += " (" + ", ".join(f"{k} {v:g}" for k, v in city_scales.items()) + ")"
+    return label
+
+
+def disparity_table(result: EvalResult, city_scales: dict[str, float] | None = None) -> Table | None:
+    """Table 2 (DSEC layout, module docstring) of ``result``; None when no frame was scored as disparity.
+
+    ``city_scales`` (the factors of the per-city rule) only label its row."""
     modes = [m for m in SCALE_MODE_LABELS if f"disp_{m}_mae" in result.metrics]
     if not modes:
         return None
-    columns = ["scale", "method", *(header for _, header in DISPARITY_COLUMNS), "factor"]
+    columns = ["scale rule", "method", *(header for _, header in DISPARITY_COLUMNS), "factor"]
     rows: list[list[str | float | None]] = []
     for mode in modes:
         for label, figures in ((MODEL_LABEL, result.metrics), (BASELINE_LABEL, result.baseline)):
             if f"disp_{mode}_mae" not in figures:
                 continue
             cells = [figures.get(f"disp_{mode}_{key}") for key, _ in DISPARITY_COLUMNS]
-            rows.append([SCALE_MODE_LABELS[mode], label, *cells, figures.get(f"disp_{mode}_scale")])
+            rule = _scale_rule(mode, result.metrics, city_scales)
+            rows.append([rule, label, *cells, figures.get(f"disp_{mode}_scale")])
+    for rule, method, *figures in PUBLISHED_TABLE2:
+        rows.append([rule, method, *figures, None])
     notes = list(result.notes)
     if "disp_ratio_estimate" in result.metrics:
         notes.append(
             f"approx. ratio estimated on these frames: {result.metrics['disp_ratio_estimate']:.6g} "
             "(on the training split: pass it as disparity.approx_ratio=<value>)"
         )
-    title = f"Table 2: disparity ({result.n_disparity_frames} frames; factor: median = mean per-frame scale)"
+    notes.append("published rows: the paper's Table 2, the DSEC benchmark's test set (not these frames)")
+    title = (
+        f"Table 2: disparity ({result.n_disparity_frames} frames; factor: the rule's scale, mean over frames "
+        "for median and per-city)"
+    )
     return Table(title, columns, rows, notes)
 
 
-def paper_tables(result: EvalResult, cutoffs: Sequence[float]) -> list[Table]:
+def paper_tables(
+    result: EvalResult, cutoffs: Sequence[float], city_scales: dict[str, float] | None = None
+) -> list[Table]:
     """The tables ``result`` has figures for, in the paper's order (Table 1, Table 2)."""
-    return [t for t in (depth_table(result, cutoffs), disparity_table(result)) if t is not None]
+    tables = (depth_table(result, cutoffs), disparity_table(result, city_scales))
+    return [t for t in tables if t is not None]
 
 
 def tables_markdown(tables: Sequence[Table]) -> str:
