@@ -29,6 +29,7 @@ model:
 schedule:
   lr: 1.0e-4              # Adam, constant (paper §4.1 "Setup", supplement "Training")
   geo_weight: 0.05        # λ (supplement, "Training")
+  geo_direction: earlier_to_later   # the paper's D_{0→1} (docs/paper-protocol.md, L_geo rows)
   guard:
     weight: 0.0           # μ: off (the paper's loss)
 trainer:

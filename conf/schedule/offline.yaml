@@ -3,6 +3,9 @@ kind: offline
 lr: 1.0e-4              # Adam learning rate
 grad_clip: 1.0          # gradient-norm clip per learning step (null: none)
 geo_weight: 0.05        # λ of L_CM + λ·L_geo
+# Which depth map of a consecutive pair L_geo projects into the other's view: earlier_to_later (the paper's
+# D_{0→1}, with the inverse of the bin's pose) or later_to_earlier (this project's first choice, the bin's pose).
+geo_direction: later_to_earlier
 window: ${backend.window} # T, bins per loss window (the backend group's, as evdepth-eval's)
 base: ${backend.base}   # half-width of the CM references (bins), the backend group's
 variant: self_supervised # what depth is learned from; diagnostics: supervised_depth (the GT ceiling), gt_pose

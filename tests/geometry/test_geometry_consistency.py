@@ -183,3 +183,36 @@ def test_bad_shapes_are_rejected():
         geometric_consistency(torch.ones(1, 1, H, W), torch.ones(1, 1, H, W + 8), torch.zeros(1, 6), K)
     with pytest.raises(EvdepthInputError, match="depths"):
         window_geometric_consistency(torch.ones(1, 1, 1, H, W), torch.zeros(1, 1, 6), K)
+
+
+def test_inverse_pose_undoes_the_pose():
+    from evdepth.geometry.consistency import inverse_pose
+
+    composed = pose_to_matrix(POSE) @ pose_to_matrix(inverse_pose(POSE))
+    torch.testing.assert_close(composed, torch.eye(4, dtype=F64), atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("direction", ["earlier_to_later", "later_to_earlier"])
+def test_both_directions_vanish_on_a_consistent_pair_and_differ_otherwise(direction):
+    earlier, later = plane_pair(POSE)
+    depths = torch.stack([earlier, later])[None]  # (1, T=2, 1, H, W): edge j, then edge j + 1
+    poses = torch.stack([torch.zeros(6, dtype=F64), POSE])[None]  # pose of bin 1: edge 2 -> edge 1
+    result = window_geometric_consistency(depths, poses, K, direction=direction)
+    assert result.loss < 1e-5 and result.valid.float().mean() > 0.7
+    # The paper's D_{0→1}: the earlier map projected into the later view, D'_1 sampled there, by hand.
+    if direction == "earlier_to_later":
+        from evdepth.geometry.consistency import inverse_pose
+
+        by_hand = geometric_consistency(earlier[None], later[None], inverse_pose(POSE)[None], K)
+        torch.testing.assert_close(result.difference[:, 0], by_hand.difference)
+    scaled = torch.stack([earlier, 1.3 * later])[None]  # inconsistent scale: the directions disagree
+    forward = window_geometric_consistency(scaled, poses, K, direction="earlier_to_later").loss
+    backward = window_geometric_consistency(scaled, poses, K, direction="later_to_earlier").loss
+    assert forward > 1e-2 and backward > 1e-2 and not torch.isclose(forward, backward)
+
+
+def test_an_unknown_direction_is_named():
+    earlier, later = plane_pair(POSE)
+    depths = torch.stack([earlier, later])[None]
+    with pytest.raises(EvdepthInputError, match=r"schedule\.geo_direction.*'sideways'|sideways"):
+        window_geometric_consistency(depths, torch.zeros(1, 2, 6, dtype=F64), K, direction="sideways")

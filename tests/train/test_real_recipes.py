@@ -63,6 +63,7 @@ def test_recipe_loss_is_the_papers(name, tmp_path):
         compose_train([f"experiment={name}", f"data_root={tmp_path}"]), resolve=True
     )
     assert plain["schedule"]["geo_weight"] == 0.05 and plain["schedule"]["guard"]["weight"] == 0.0
+    assert plain["schedule"]["geo_direction"] == "earlier_to_later"  # the paper's D_{0→1}
     assert plain["model"]["min_depth"] == 0.0 and plain["schedule"]["variant"] == "self_supervised"
     assert plain["schedule"]["window"] == 10 and plain["schedule"]["base"] == 5  # 10 bins, all bin edges
     guarded = compose_train(

@@ -11,6 +11,7 @@ from torch import Tensor
 
 from evdepth.errors import input_error
 from evdepth.geometry.flow import rigid_warp
+from evdepth.geometry.rotation import axis_angle_to_matrix
 
 # A sampled depth counts as valid only if the bilinear weights of its valid corners sum to at least
 # this (i.e. all corners with non-zero weight hold valid depth, up to rounding).
@@ -133,20 +134,42 @@ def geometric_consistency(
     return GeometricConsistency(loss=loss, difference=difference, valid=valid)
 
 
+#: Which depth map of a consecutive pair is projected into the other's view (``schedule.geo_direction``):
+#: ``earlier_to_later``, the paper's D_{0→1} (the earlier map projected into the later view, with the
+#: inverse of the bin's pose) compared with the later map interpolated there; ``later_to_earlier``, the
+#: later map projected into the earlier view with the bin's own pose (this project's first choice).
+GEO_DIRECTIONS = ("earlier_to_later", "later_to_earlier")
+
+
+def inverse_pose(pose: Tensor) -> Tensor:
+    """The inverse (..., 6) of poses (ω, t) (..., 6): ``X' = R X + t`` undone is ``(−ω, −R(ω)ᵀ t)``."""
+    rotation_t = axis_angle_to_matrix(-pose[..., :3])
+    return torch.cat([-pose[..., :3], -(rotation_t @ pose[..., 3:, None])[..., 0]], dim=-1)
+
+
 def window_geometric_consistency(
-    depths: Tensor, poses: Tensor, K: Tensor | np.ndarray, *, min_depth: float = 1e-3
+    depths: Tensor,
+    poses: Tensor,
+    K: Tensor | np.ndarray,
+    *,
+    min_depth: float = 1e-3,
+    direction: str = "later_to_earlier",
 ) -> GeometricConsistency:
     """Geometric consistency over the consecutive depth maps of a loss window.
 
     ``depths[:, k]`` is the network's depth for bin k (at edge k + 1) and ``poses[:, k]`` the pose of
     bin k (edge k + 1 -> edge k). The T − 1 pairs k = 1 … T − 1 compare ``depths[:, k]`` (later) with
     ``depths[:, k − 1]`` (earlier, edge k) through ``poses[:, k]``; see :func:`geometric_consistency`.
-    The loss is the mean over the valid pixels of all pairs and windows.
+    ``direction`` (:data:`GEO_DIRECTIONS`) says which of the two is projected into the other's view
+    (``earlier_to_later``: the earlier, with :func:`inverse_pose`, the paper's equation). The loss is the
+    mean over the valid pixels of all pairs and windows.
 
     Args:
         depths: (B, T, 1, H, W), T >= 2.
         poses: (B, T, 6).
         K: (3, 3) or (B, 3, 3) intrinsics (pixels).
+        min_depth: see :func:`geometric_consistency`.
+        direction: one of :data:`GEO_DIRECTIONS`.
 
     Returns:
         :class:`GeometricConsistency` with difference and valid of shape (B, T − 1, 1, H, W).
@@ -159,4 +182,11 @@ def window_geometric_consistency(
         raise input_error(
             "window_geometric_consistency", "poses", f"shape {(*depths.shape[:2], 6)}", tuple(poses.shape)
         )
+    if direction not in GEO_DIRECTIONS:
+        raise input_error(
+            "schedule.geo_direction", "geo_direction", f"one of {list(GEO_DIRECTIONS)}", direction
+        )
+    if direction == "earlier_to_later":
+        backward = inverse_pose(poses[:, 1:])
+        return geometric_consistency(depths[:, :-1], depths[:, 1:], backward, K, min_depth=min_depth)
     return geometric_consistency(depths[:, 1:], depths[:, :-1], poses[:, 1:], K, min_depth=min_depth)

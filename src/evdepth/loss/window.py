@@ -83,6 +83,7 @@ def window_loss(
     guard_weight: float = 0.0,
     guard_rotation: float = DEFAULT_GUARD_ROTATION,
     guard_translation: float = DEFAULT_GUARD_TRANSLATION,
+    geo_direction: str = "later_to_earlier",
 ) -> WindowLoss:
     """``L_CM + geo_weight · L_geo + guard_weight · L_guard`` over B windows of T bins.
 
@@ -96,6 +97,8 @@ def window_loss(
         geo_weight: λ, the weight of the geometric consistency term (0 disables it).
         guard_weight: μ, the weight of the warp-out guard (0: the paper's loss, docs/design.md §4).
         guard_rotation, guard_translation: the guard's bounds, see :func:`motion_bound_penalty`.
+        geo_direction: which depth map of a pair L_geo projects into the other's view
+            (:data:`~evdepth.geometry.consistency.GEO_DIRECTIONS`).
     """
     if (events.B, events.T) != tuple(depths.shape[:2]):
         raise input_error(
@@ -108,7 +111,7 @@ def window_loss(
     iwe, iwt = warp_window(flows, events, backend, base)
     cm = cm_loss(iwe, iwt, backend=backend)
     if geo_weight and depths.shape[1] >= 2:
-        geo = window_geometric_consistency(depths, poses, K.to(depths.dtype)).loss
+        geo = window_geometric_consistency(depths, poses, K.to(depths.dtype), direction=geo_direction).loss
     else:
         geo = depths.new_zeros(())
     if guard_weight:

@@ -18,12 +18,14 @@ def learning_config(schedule_cfg: DictConfig, **overrides: object) -> LearningCo
     """:class:`LearningConfig` from a ``schedule`` config (``overrides`` replace its keys).
 
     The warp-out guard comes from the ``guard`` sub-config (``weight``, ``max_rotation``,
-    ``max_translation``; absent: off, the paper's loss); ``variant`` and ``fused_adam`` default to
-    ``self_supervised`` and true where a config lacks them (e.g. the ``online`` section of ``fly``).
+    ``max_translation``; absent: off, the paper's loss); ``variant``, ``fused_adam`` and ``geo_direction``
+    default to ``self_supervised``, true and ``later_to_earlier`` where a config lacks them (e.g. the
+    ``online`` section of ``fly``).
     """
     values = {k: schedule_cfg.get(k) for k in ("lr", "grad_clip", "geo_weight", "window", "base")}
     values["variant"] = schedule_cfg.get("variant", "self_supervised")
     values["fused_adam"] = schedule_cfg.get("fused_adam", True)
+    values["geo_direction"] = schedule_cfg.get("geo_direction", "later_to_earlier")
     guard = schedule_cfg.get("guard") or {}
     values["guard_weight"] = guard.get("weight", 0.0)
     for key in ("rotation", "translation"):

@@ -29,6 +29,7 @@ from evdepth.backends import CMBackend
 from evdepth.checks import check_choice, check_int, check_number, check_positive
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
+from evdepth.geometry.consistency import GEO_DIRECTIONS
 from evdepth.loss.supervised import scale_invariant_depth_loss
 from evdepth.loss.window import (
     DEFAULT_GUARD_ROTATION,
@@ -52,6 +53,8 @@ class LearningConfig:
         guard_weight: μ of the warp-out guard (``schedule.guard.weight``; 0: the paper's loss).
         guard_rotation, guard_translation: the guard's bounds per bin (``schedule.guard.max_rotation`` [rad],
             ``schedule.guard.max_translation`` [share of the depth], :func:`motion_bound_penalty`).
+        geo_direction: which depth map of a consecutive pair L_geo projects into the other's view
+            (``schedule.geo_direction``, :data:`~evdepth.geometry.consistency.GEO_DIRECTIONS`).
         variant: what the network learns from (``schedule.variant``, offline only for the two diagnostics):
             ``"self_supervised"`` (the CM loss, the default), ``"supervised_depth"`` (the supervised ceiling:
             the scale-invariant log error to GT depth, :func:`scale_invariant_depth_loss`; the CM terms are
@@ -72,6 +75,7 @@ class LearningConfig:
     guard_weight: float = 0.0
     guard_rotation: float = DEFAULT_GUARD_ROTATION
     guard_translation: float = DEFAULT_GUARD_TRANSLATION
+    geo_direction: str = "later_to_earlier"
     variant: str = "self_supervised"
     fused_adam: bool = True
     sources: InitVar[Mapping[str, str] | None] = None
@@ -89,6 +93,7 @@ class LearningConfig:
         for name in ("window", "base"):
             check_int(key(name), name, getattr(self, name), low=1)
         check_choice(key("variant"), "variant", self.variant, VARIANTS)
+        check_choice(key("geo_direction"), "geo_direction", self.geo_direction, GEO_DIRECTIONS)
         if not isinstance(self.fused_adam, bool):
             raise input_error(key("fused_adam"), "fused_adam", "true or false", repr(self.fused_adam))
 
@@ -203,6 +208,7 @@ class RecurrentSchedule(L.LightningModule):
             guard_weight=self.learning.guard_weight,
             guard_rotation=self.learning.guard_rotation,
             guard_translation=self.learning.guard_translation,
+            geo_direction=self.learning.geo_direction,
         )
         if variant == "supervised_depth":
             terms.total = scale_invariant_depth_loss(depths, gt_depths.to(depths.dtype))
