@@ -4,7 +4,7 @@
 # bins capped at 100k events in training (conf/dataset/dsec.yaml), with time reversal as well as polarity
 # and left-right flips.
 #   evdepth-data dataset=dsec dataset.root=<folder>             # convert once into the cache (optional)
-#   evdepth-train experiment=dsec data_root=<folder>            # convert if needed, then train
+#   evdepth-train experiment=dsec data_root=<folder>            # convert if needed, train, evaluate (thun_00_a)
 # Table 2 then comes from evdepth-eval (the test split has no public GT):
 #   evdepth-eval ckpt=<run>/checkpoints/last.ckpt dataset=dsec dataset.root=<folder> split=train
 #     -> prints disp_ratio_estimate, the "approx." ratio; scored with disparity.approx_ratio=<value> on
@@ -40,6 +40,7 @@ schedule:
 trainer:
   max_epochs: 50          # the paper's 50 epochs
 evaluate:
-  enabled: false          # Table 2 and the submission: evdepth-eval (above)
+  split: val              # thun_00_a (disparity GT): depth and per-frame median disparity figures in eval.json
+  image_every: 100        # and MLflow; Table 2 (best, approx., per-city) and the submission: evdepth-eval (above)
 logger:
   run_name: dsec

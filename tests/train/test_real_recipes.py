@@ -92,6 +92,8 @@ def test_recipe_splits_are_the_papers(tmp_path):
     }
     assert len(train) == 19 and "zurich_city_01_a" not in train and "thun_00_a" not in train
     assert dsec["sequences"]["val"] == ["thun_00_a"] and dsec["bin_cap_splits"] == ["train"]
+    evaluate = compose_train(["experiment=dsec", f"data_root={tmp_path}"]).evaluate
+    assert evaluate.enabled and evaluate.split == "val"  # thun_00_a, the paper's validation sequence
     uzh = splits("uzh_fpv")
     assert uzh["sequences"]["train"] == [
         *(f"indoor_forward_{k}_davis_with_gt" for k in (3, 5, 6, 7, 9)),

@@ -244,6 +244,8 @@ def evaluate_stage(
         "metrics": result.metrics,
         "baseline": result.baseline,
         "reference": result.reference,
+        "per_sequence": result.per_sequence,
+        "per_sequence_baseline": result.per_sequence_baseline,
     }
     path = run_dir / "eval.json"
     with atomic_path(path) as tmp:
