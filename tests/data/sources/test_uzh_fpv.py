@@ -295,3 +295,17 @@ def test_a_missing_flight_names_the_folder_and_the_flights_there(tiny_root):
     assert f"no sequence 'indoor_forward_8_davis' there (sequences in {tiny_root}: calib, flight_a)" in str(
         info.value
     )
+
+
+def test_the_authors_preprocessing_converts_with_its_left_out_events_in_the_provenance(tiny_root, tmp_path):
+    from evdepth.data.cache import ensure_dataset
+    from evdepth.data.format import SequenceFile
+
+    cfg = config(tiny_root, preprocess="raw_crop_subsample", start_offset=0.0, bin_duration=0.5)
+    cfg |= {"count_remap": "nearest", "gt_timing": "bin_end"}
+    cached = ensure_dataset(cfg, cache_root=tmp_path / "c", num_workers=0, progress=False)
+    with SequenceFile(cached.files["train"][0]) as sf:
+        left_out = sf.attrs["left_out_by_preprocess"]
+        assert left_out == {"events_outside_crop": 2, "events_on_skipped_pixels": 2}
+        np.testing.assert_array_equal(sf.read_sequence().events.t, [10.5, 10.9])
+        assert sf.raw_remap.interpolation == "nearest" and (sf.height, sf.width) == (4, 6)
