@@ -44,6 +44,10 @@ disparity:            # Table 2 (DSEC): score depth as stereo disparity (1PE, 2P
   scales: [median, best] # per-frame median scale; "best": ONE factor for the whole set, grid-searched (least MAE)
   approx_ratio: null     # "approx." scale (scored whenever set): the disp_ratio_estimate that a run with
                          # split=train prints (median over training frames of the per-frame median scales)
+  # Per-city fixed factors {sequence-name prefix: factor} (a Table 2 row; null: none). The authors' evaluation
+  # config of their DSEC network: disparity.city_scales='{interlaken: 20.2, thun: 33.9, zurich_city: 28.6}'
+  # (factors on 1 / predicted depth, valid for a network of the same output scale).
+  city_scales: null
   best_grid:             # scales searched by "best": geomspace(low, high, steps), absolute factors on
     low: 1.0e-2          # 1 / predicted depth (so they include f x b); a best scale at an end is reported
     high: 1.0e+6
@@ -51,7 +55,10 @@ disparity:            # Table 2 (DSEC): score depth as stereo disparity (1PE, 2P
 submission:           # DSEC disparity benchmark PNGs (uint16, disparity x 256) at the test timestamps
   dir: null              # write <dir>/<sequence>/<file index:06d>.png (needs disparity.approx_ratio); null: none
   timestamps: null       # folder of DSEC's test_disparity_timestamps/<sequence>.csv
-  tolerance: 0.005       # s, the farthest a timestamp may be from the bin edge whose prediction it takes
+  # Which prediction a timestamp takes: bin_end, the end of the bin whose span holds it (the authors'
+  # dsec.py; the paper does not say); nearest_edge, the nearest bin edge within `tolerance`.
+  timing: bin_end
+  tolerance: 0.005       # s, nearest_edge only: the farthest a timestamp may be from its bin edge
   compression: 3         # PNG zlib level 0-9 (lossless at every level)
 images:
   every: 10           # pictures of windows k/2, k/2 + k, ... of each sequence, k = every (null: none);
