@@ -44,7 +44,9 @@ class CurvePoint:
     """One evaluation of a checkpoint: ``step`` = learning steps taken when it was taken.
 
     ``mae`` / ``baseline_mae`` [m]: the dense MAE up to ``CURVE_MAE_CUTOFF`` of the network and of the
-    constant-depth prediction (NaN in points saved before they were recorded).
+    constant-depth prediction (NaN in points saved before they were recorded). The depth figures
+    (``abs_rel``, ``baseline_abs_rel``, ``mae``, ``baseline_mae``) are NaN where the held-out files have no
+    GT depth (e.g. UZH-FPV, poses only); ``rsat`` and ``cm_loss`` need none.
     """
 
     step: int
@@ -163,10 +165,11 @@ class HeldOutCurve(L.Callback):
         )
         point = CurvePoint(
             step=step,
-            abs_rel=result.metrics["abs_rel"],
+            # Held-out files without GT depth (UZH-FPV: poses only) give motion figures only: NaN depth.
+            abs_rel=result.metrics.get("abs_rel", float("nan")),
             rsat=result.metrics["rsat"],
             cm_loss=result.metrics["cm_loss"],
-            baseline_abs_rel=result.baseline["abs_rel"],
+            baseline_abs_rel=result.baseline.get("abs_rel", float("nan")),
             checkpoint="" if ckpt is None else str(ckpt),
             mae=result.metrics.get(_CURVE_MAE_KEY, float("nan")),
             baseline_mae=result.baseline.get(_CURVE_MAE_KEY, float("nan")),

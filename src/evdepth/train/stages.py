@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -353,17 +354,16 @@ def _save_curve(points: list[CurvePoint], run_dir: Path, name: str, run: Trainin
 
 
 def _log_curve_point(run: TrainingRun, point: CurvePoint) -> None:
-    """Log a held-out curve point at its step (learning steps)."""
-    run.log_metrics(
-        {
-            "heldout/abs_rel": point.abs_rel,
-            "heldout/abs_rel_ratio": point.abs_rel_ratio,
-            "heldout/mae": point.mae,
-            "heldout/rsat": point.rsat,
-            "heldout/cm_loss": point.cm_loss,
-        },
-        step=point.step,
-    )
+    """Log a held-out curve point at its step (learning steps); a figure the point lacks (NaN: no GT depth)
+    is not logged."""
+    figures = {
+        "heldout/abs_rel": point.abs_rel,
+        "heldout/abs_rel_ratio": point.abs_rel_ratio,
+        "heldout/mae": point.mae,
+        "heldout/rsat": point.rsat,
+        "heldout/cm_loss": point.cm_loss,
+    }
+    run.log_metrics({k: v for k, v in figures.items() if math.isfinite(v)}, step=point.step)
 
 
 def online_stage(

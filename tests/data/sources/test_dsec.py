@@ -4,14 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
-import h5py
-import hdf5plugin
 import numpy as np
 import pytest
 import yaml
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
+from source_helpers import dsec_calibration_doc, dsec_ms_to_idx, write_dsec_events_h5, write_dsec_sequence
 
 from evdepth.data.sources import dsec
 from evdepth.errors import EvdepthInputError
@@ -38,26 +36,6 @@ K_RECT = (20.0, 20.0, 3.0, 2.0)
 BASELINE_INVERSE = 2.0  # Q[3,2] = 1 / b [1/m]: f*b = 20 / 2 = 10 px*m
 
 
-def ms_to_idx(t_us: np.ndarray) -> np.ndarray:
-    """DSEC's definition: the index of the first event with t >= ms * 1000, for ms = 0 .. last."""
-    return np.searchsorted(t_us, np.arange(int(t_us[-1]) // 1000 + 1) * 1000, side="left").astype(np.uint64)
-
-
-def write_events_h5(
-    path: Path, events: np.ndarray, t_offset: int = T_OFFSET, drop: str | None = None
-) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    blosc = hdf5plugin.Blosc(cname="lz4", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFLE)
-    with h5py.File(path, "w") as f:
-        columns = {"t": np.uint32, "x": np.uint16, "y": np.uint16, "p": np.uint8}
-        for i, (name, dtype) in enumerate(zip("txyp", columns.values(), strict=True)):
-            if drop != f"events/{name}":
-                f.create_dataset(f"events/{name}", data=events[:, i].astype(dtype), chunks=True, **blosc)
-        if drop != "ms_to_idx":
-            f.create_dataset("ms_to_idx", data=ms_to_idx(events[:, 0]), chunks=True, **blosc)
-        f.create_dataset("t_offset", data=np.int64(t_offset))
-
-
 def rectify_map(height: int = RAW_H, width: int = RAW_W) -> np.ndarray:
     """A known raw -> rectified map: x' = 0.5 x + 0.25 y, y' = y - 0.5 (float32 (H, W, 2))."""
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
@@ -65,54 +43,24 @@ def rectify_map(height: int = RAW_H, width: int = RAW_W) -> np.ndarray:
 
 
 def calibration_doc(raw=(RAW_W, RAW_H), rect=(RAW_W, RAW_H), model="radtan") -> dict:
-    camera = {"camera_type": "event", "camera_location": "left", "is_rectified": False}
-    return {
-        "intrinsics": {
-            "cam0": {
-                **camera,
-                "camera_model": "pinhole",
-                "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
-                "distortion_model": model,
-                "resolution": list(raw),
-                "camera_matrix": list(K_RAW),
-            },
-            "camRect0": {
-                **camera,
-                "is_rectified": True,
-                "camera_model": "pinhole",
-                "camera_matrix": list(K_RECT),
-                "resolution": list(rect),
-            },
-        },
-        "extrinsics": {"R_rect0": np.eye(3).tolist()},
-        "disparity_to_depth": {
-            "cams_03": [
-                [1.0, 0.0, 0.0, -K_RECT[2]],
-                [0.0, 1.0, 0.0, -K_RECT[3]],
-                [0.0, 0.0, 0.0, K_RECT[0]],
-                [0.0, 0.0, BASELINE_INVERSE, -0.0],
-            ]
-        },
-    }
+    return dsec_calibration_doc(K_RAW, K_RECT, BASELINE_INVERSE, raw, rect, model)
+
+
+def write_events_h5(path: Path, events: np.ndarray, drop: str | None = None) -> None:
+    write_dsec_events_h5(path, events, T_OFFSET, drop)
 
 
 def write_sequence(
     folder: Path, *, disparity: bool = True, events: np.ndarray = EVENTS, calib: dict | None = None
 ) -> Path:
-    write_events_h5(folder / "events" / "left" / "events.h5", events)
-    with h5py.File(folder / "events" / "left" / "rectify_map.h5", "w") as f:
-        f.create_dataset("rectify_map", data=rectify_map())
-    (folder / "calibration").mkdir(parents=True)
-    (folder / "calibration" / "cam_to_cam.yaml").write_text(yaml.safe_dump(calib or calibration_doc()))
+    frames = None
     if disparity:
-        (folder / "disparity" / "event").mkdir(parents=True)
-        for i, value in enumerate((512, 1024)):  # disparity 2 px and 4 px
+        frames = []
+        for i, value in enumerate((512, 1024)):  # disparity 2 px and 4 px at 1 ms and 2 ms
             image = np.zeros((RAW_H, RAW_W), np.uint16)
             image[1:3, 2:5] = value
-            cv2.imwrite(str(folder / "disparity" / "event" / f"{2 * i:06d}.png"), image)
-        stamps = [T_OFFSET + 1000, T_OFFSET + 2000]
-        (folder / "disparity" / "timestamps.txt").write_text("".join(f"{t}\n" for t in stamps))
-    return folder
+            frames.append((T_OFFSET + 1000 * (i + 1), image))
+    return write_dsec_sequence(folder, events, T_OFFSET, rectify_map(), calib or calibration_doc(), frames)
 
 
 def config(root: Path, **overrides) -> dict:
@@ -156,7 +104,7 @@ def test_events_come_back_exactly_in_bounded_chunks(tiny_root):
 
 
 def test_chunks_end_at_millisecond_boundaries_and_cover_every_event():
-    index = ms_to_idx(EVENTS[:, 0])
+    index = dsec_ms_to_idx(EVENTS[:, 0])
     np.testing.assert_array_equal(index, [0, 2, 5, 6])  # first events at or after 0, 1, 2, 3 ms
     assert dsec.chunk_bounds(index, 7, 3) == [(0, 2), (2, 5), (5, 7)]
     # A millisecond with more events than the chunk size is cut by count.

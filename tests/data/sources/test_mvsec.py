@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 
 import h5py
@@ -119,6 +120,18 @@ def test_span_is_seconds_after_the_first_event(tmp_path) -> None:
     # Events at 100.12 (in) and 100.15 (outside the image) and 100.21 (in) lie in the span; the
     # reader starts streaming at the span (binary search), so few events are read before it.
     assert (report.events_written, report.events_outside) == (2, 1)
+
+
+def test_a_span_ending_after_the_recording_ends_at_its_last_event(tmp_path, caplog) -> None:
+    # outdoor_day2's recipe span is [45, 650] s: a shorter recording must not get bins up to 650 s.
+    _write(tmp_path)
+    cfg = mvsec_config(tmp_path, spans={"outdoor_day1": [0.1, 650.0]})
+    with caplog.at_level(logging.WARNING, logger="evdepth.data.sources.mvsec"):
+        [(_, rec)] = mvsec.recordings(cfg)
+    assert "dataset.spans.outdoor_day1 ends 650.000 s after the first event" in caplog.text
+    assert rec.t_start == pytest.approx(100.1) and 100.31 < rec.t_end < 100.31 + 1e-9
+    report = convert_recording(rec, tmp_path / "seq.h5", bin_duration=0.1, bin_cap=None)
+    assert report.bins == 3 and report.events_written == 3  # 100.1 .. 100.31, not 6,499 bins
 
 
 def test_converts_into_the_cache_once(tmp_path) -> None:

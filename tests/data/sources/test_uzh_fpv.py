@@ -10,6 +10,7 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
+from source_helpers import write_uzh_camchain, write_uzh_sequence
 
 from evdepth.data.sources import uzh_fpv
 from evdepth.errors import EvdepthInputError
@@ -34,29 +35,11 @@ GROUNDTRUTH = [(0, 10.0, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 1.0), (1, 10.5, 1.5, 2.0,
 def write_camchain(
     path: Path, model: str = "pinhole", distortion: str = "equidistant", resolution=(RAW_W, RAW_H)
 ):
-    cam0 = {
-        "T_cam_imu": T_CAM_IMU,
-        "cam_overlaps": [],
-        "camera_model": model,
-        "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
-        "distortion_model": distortion,
-        "intrinsics": [FU, FV, PU, PV],
-        "resolution": list(resolution),
-        "rostopic": "/dvs/image_raw",
-        "timeshift_cam_imu": 0.002,
-    }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump({"cam0": cam0}))
+    write_uzh_camchain(path, (FU, FV, PU, PV), resolution, T_CAM_IMU, model, distortion)
 
 
 def write_sequence(folder: Path, events=EVENTS) -> None:
-    folder.mkdir(parents=True)
-    lines = ["# timestamp x y polarity\n"] + [f"{t:.6f} {x} {y} {p}\n" for t, x, y, p in events]
-    (folder / "events.txt").write_text("".join(lines))
-    gt = ["# id timestamp tx ty tz qx qy qz qw\n"] + [
-        " ".join(f"{v}" for v in row) + "\n" for row in GROUNDTRUTH
-    ]
-    (folder / "groundtruth.txt").write_text("".join(gt))
+    write_uzh_sequence(folder, np.array(events), np.array(GROUNDTRUTH))
 
 
 def config(root: Path, **overrides) -> dict:

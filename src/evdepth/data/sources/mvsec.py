@@ -20,12 +20,14 @@ the same way, NaN becomes 0 and the rows at and below ``dataset.gt_rows`` (outpu
 zeroed; without a ``<seq>_gt.hdf5`` a sequence has no GT if ``dataset.require_gt`` is false (else an
 error). GT poses are the left camera's, camera-to-world (``dataset.pose_convention``), turned into the
 rectified camera's frame (``T_world_rect = T_world_cam · R_rectᵀ``). ``dataset.spans`` gives a sequence's
-span to convert in seconds after its first event (default: all of it). Events are read
+span to convert in seconds after its first event (default: all of it); a span ending after the last event
+ends there, with a warning (no empty bins past the recording). Events are read
 ``dataset.chunk_events`` rows at a time, never the whole file.
 """
 
 from __future__ import annotations
 
+import logging
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -46,6 +48,8 @@ from evdepth.data.sources.recording import (
 from evdepth.data.sources.sequence_lists import dataset_root, sequence_lists
 from evdepth.errors import EvdepthInputError, input_error
 from evdepth.geometry.distortion import rectification_maps
+
+log = logging.getLogger(__name__)
 
 EVENTS_KEY = "davis/left/events"
 DEPTH_KEY = "davis/left/depth_image_rect"
@@ -243,10 +247,21 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
         t_first = float(_read(ds, data_path, EVENTS_KEY, 0)[2])
         t_last = float(_read(ds, data_path, EVENTS_KEY, ds.shape[0] - 1)[2])
         span = (cfg.get("spans") or {}).get(sequence)
+        after_last = float(np.nextafter(t_last, np.inf))  # the half-open span then holds the last event
         if span is None:
-            t_start, t_end = t_first, float(np.nextafter(t_last, np.inf))
+            t_start, t_end = t_first, after_last
         else:
             t_start, t_end = t_first + float(span[0]), t_first + float(span[1])
+            if t_end > after_last:
+                log.warning(
+                    "%s: dataset.spans.%s ends %.3f s after the first event, after the last event (%.3f s): "
+                    "the span ends at the last event",
+                    data_path,
+                    sequence,
+                    float(span[1]),
+                    t_last - t_first,
+                )
+                t_end = after_last
         start, stop = _first_index_at(ds, data_path, t_start), _first_index_at(ds, data_path, t_end)
     if stop <= start:
         raise input_error(

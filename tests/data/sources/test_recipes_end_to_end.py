@@ -1,0 +1,398 @@
+"""The real-data user path end to end, one test per reader, as the README gives it: a small recording in the
+dataset's published layout at the real sensor size (AEDAT4: the real DVXplorer file) -> ``evdepth-data`` ->
+``evdepth-train experiment=<recipe>`` with a step budget -> ``evdepth-eval`` on the trained checkpoint ->
+the printed tables and ``eval.json`` / ``tables.md``: finite values, the right sequences and frame counts.
+
+The apps run in this process through their Hydra ``main`` (command-line overrides in ``sys.argv``), so the
+configs are composed, validated and reported exactly as on the command line. The recipe values that may
+change (bin length, spans, start offset, sequence lists) are read from the composed config, never assumed.
+What keeps the tests cheap: one learning step of a 2-bin window (``backend.window=2``) on a batch of one
+slice, the batched backend (no compiler), no MLflow (``logger=none``), evaluation of the first bins only.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_module
+from omegaconf import DictConfig, OmegaConf
+from source_helpers import (
+    DAVIS346_H,
+    DAVIS346_K,
+    DAVIS346_W,
+    DSEC_BASELINE,
+    DSEC_H,
+    DSEC_K,
+    DSEC_W,
+    StripeScene,
+    davis346_camchain_fields,
+    dsec_calibration_doc,
+    fisheye_maps,
+    raw_pixels,
+    shared_data_file,
+    write_dsec_sequence,
+    write_mvsec,
+    write_uzh_camchain,
+    write_uzh_sequence,
+)
+
+from evdepth.apps import data as data_app
+from evdepth.apps import eval as eval_app
+from evdepth.apps import train as train_app
+
+#: The loss window and CM base of these runs (bins): a 2-bin window keeps one learning step cheap.
+WINDOW, BASE = 2, 1
+#: Bins evaluated per sequence by evdepth-eval.
+EVAL_BINS = 10
+#: Seconds of scene recorded per sequence (at 10 or 20 ms bins: 30 or 15 bins).
+DURATION = 0.3
+#: Each recording's clock starts here [s] (the files hold absolute times, as the real ones do).
+T0 = 1000.0
+
+CHEAP_TRAIN = [
+    "logger=none",
+    "backend=batched",
+    f"backend.window={WINDOW}",
+    f"backend.base={BASE}",
+    f"data.slice_len={WINDOW}",
+    "data.batch_size=1",
+    "data.num_workers=0",
+    "data.generate_workers=0",
+    "trainer.max_steps=1",
+    "trainer.limit_val_batches=1",
+    "trainer.enable_progress_bar=false",
+    "trainer.enable_model_summary=false",
+    "trainer.log_every_n_steps=1",
+    "callbacks=minimal",
+    f"evaluate.max_bins={EVAL_BINS}",
+    "evaluate.max_image_windows=1",
+    "threads=2",
+]
+CHEAP_EVAL = [
+    "backend=batched",
+    f"backend.window={WINDOW}",
+    f"backend.base={BASE}",
+    f"max_bins={EVAL_BINS}",
+    "device=cpu",
+    "progress=false",
+    "num_workers=0",
+    "images.max_windows=1",
+    "images.scale=1",
+    "threads=2",
+]
+
+
+def compose_recipe(name: str, overrides: list[str]) -> DictConfig:
+    """The resolved train config of ``experiment=<name>`` (to read the recipe's values)."""
+    with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
+        cfg = compose(config_name="train", overrides=[f"experiment={name}", *overrides])
+    return OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+
+
+def run_app(main: Callable[[], None], command: str, args: list[str], monkeypatch, capsys) -> str:
+    """Run an app's Hydra ``main`` as ``<command> <args>`` would; returns what it printed."""
+    monkeypatch.setattr(sys, "argv", [command, *args])
+    capsys.readouterr()
+    try:
+        main()
+    except SystemExit as stop:
+        captured = capsys.readouterr()
+        pytest.fail(f"{command} exited with {stop.code}: {captured.err[-2000:]}")
+    captured = capsys.readouterr()
+    sys.stdout.write(captured.out)  # shown with the test's output on a failure
+    return captured.out
+
+
+def convert_train_evaluate(
+    tmp_path: Path,
+    monkeypatch,
+    capsys,
+    train_args: list[str],
+    dataset: list[str],
+    eval_args: list[str] | None = None,
+) -> tuple[str, dict, str]:
+    """``evdepth-data <dataset>`` (the dataset group and its overrides), ``evdepth-train <train_args>
+    <dataset>`` (the recipe first, e.g. ``experiment=mvsec``), then ``evdepth-eval`` of its last checkpoint
+    on the same dataset (plus ``eval_args``). Returns evdepth-eval's printed text, eval.json and tables.md."""
+    cache = f"cache_root={tmp_path / 'cache'}"
+    out = run_app(
+        data_app.main,
+        "evdepth-data",
+        [*dataset, cache, "num_workers=0", "progress=false", f"hydra.run.dir={tmp_path / 'data'}"],
+        monkeypatch,
+        capsys,
+    )
+    assert "generated" in out and "preview" in out
+    train_dir = tmp_path / "train"
+    # A recipe selects its dataset group and takes the folder as data_root (in train_args), as in the README.
+    recipe = any(a.startswith("experiment=") for a in train_args)
+    recipe_dataset = [o for o in dataset if not (recipe and o.startswith(("dataset=", "dataset.root=")))]
+    out = run_app(
+        train_app.main,
+        "evdepth-train",
+        [*train_args, *recipe_dataset, cache, *CHEAP_TRAIN, f"hydra.run.dir={train_dir}"],
+        monkeypatch,
+        capsys,
+    )
+    ckpt = train_dir / "checkpoints" / "last.ckpt"
+    assert f"checkpoint: {ckpt}" in out and ckpt.is_file()
+    eval_dir = tmp_path / "eval"
+    printed = run_app(
+        eval_app.main,
+        "evdepth-eval",
+        [f"ckpt={ckpt}", *dataset, cache, *CHEAP_EVAL, *(eval_args or []), f"hydra.run.dir={eval_dir}"],
+        monkeypatch,
+        capsys,
+    )
+    document = json.loads((eval_dir / "eval.json").read_text())
+    tables = eval_dir / "tables.md"
+    return printed, document, tables.read_text() if tables.is_file() else ""
+
+
+def assert_finite_figures(document: dict) -> None:
+    """Every figure of eval.json (metrics, baseline, GT-flow reference, table cells) is finite."""
+    for group in ("metrics", "baseline", "reference_gt_flow"):
+        for key, value in document[group].items():
+            assert math.isfinite(value), f"{group}/{key} = {value}"
+    assert {"cm_loss", "rsat"} <= set(document["metrics"])
+    for table in document["tables"]:
+        for row in table["rows"]:
+            figures = [v for v in row if not isinstance(v, str)]
+            assert figures and all(v is not None and math.isfinite(v) for v in figures), (table["title"], row)
+
+
+def sequence_names(document: dict) -> list[str]:
+    """The recording each evaluated sequence file was converted from (its provenance)."""
+    names = []
+    for path in document["sequences"]:
+        with h5py.File(path, "r") as f:
+            names.append(json.loads(f.attrs["provenance"])["recording"])
+    return names
+
+
+def frames_with_gt(frame_times: np.ndarray, t_start: float, bin_duration: float, n_bins: int) -> int:
+    """Frames scored among the first ``n_bins`` bins: those whose nearest bin edge is 1 .. n_bins."""
+    edges = np.round((np.asarray(frame_times) - t_start) / bin_duration).astype(int)
+    return int(np.count_nonzero((edges >= 1) & (edges <= n_bins)))
+
+
+# --- MVSEC
+
+
+def test_mvsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
+    root = tmp_path / "mvsec"
+    cfg = compose_recipe("mvsec", [f"data_root={root}"]).dataset
+    assert (cfg.raw_height, cfg.raw_width) == (DAVIS346_H, DAVIS346_W)
+    raw_to_rect, rect_to_raw = fisheye_maps(DAVIS346_K, DAVIS346_H, DAVIS346_W)
+    scene = StripeScene(DAVIS346_H, DAVIS346_W, fx=float(DAVIS346_K[0, 0]))
+    depth_period, pose_period = 0.05, 0.01  # MVSEC's depth maps at 20 Hz, poses at 100 Hz
+    depth_times = {}
+    for seed, sequence in enumerate([*cfg.sequences.train, *cfg.sequences.test]):
+        # The scene starts where the recipe's span does (outdoor_day2: 45 s after the first event), after
+        # one lone first event.
+        lead = float(cfg.spans[sequence][0]) if sequence in cfg.spans else 0.0
+        start = T0 + lead
+        t, x, y, p = scene.events(start, DURATION, seed)
+        xr, yr, inside = raw_pixels(rect_to_raw, x, y)
+        events = np.column_stack([xr, yr, t, p])[inside]
+        if lead:
+            events = np.vstack([[DAVIS346_W // 2, DAVIS346_H // 2, T0, 1], events])
+        times = start + depth_period * np.arange(1, int(DURATION / depth_period))
+        depth = np.repeat(scene.depth()[None], len(times), axis=0)
+        depth[:, :20] = np.nan  # no lidar return above the horizon
+        pose_ts = start + pose_period * np.arange(int(DURATION / pose_period) + 1)
+        write_mvsec(
+            root,
+            sequence,
+            events,
+            depth,
+            times,
+            scene.camera_to_world(pose_ts, start),
+            pose_ts,
+            camchain_fields=davis346_camchain_fields(),
+            maps=(raw_to_rect[..., 0], raw_to_rect[..., 1]),
+        )
+        if sequence in cfg.sequences.test:
+            depth_times[sequence] = (start, times)
+
+    printed, document, tables = convert_train_evaluate(
+        tmp_path,
+        monkeypatch,
+        capsys,
+        ["experiment=mvsec", f"data_root={root}"],
+        ["dataset=mvsec", f"dataset.root={root}"],
+    )
+    assert sequence_names(document) == list(cfg.sequences.test)
+    expected = sum(
+        frames_with_gt(times, start, cfg.bin_duration, EVAL_BINS) for start, times in depth_times.values()
+    )
+    assert expected > 0 and document["n_frames"] == expected
+    [table] = document["tables"]
+    assert table["title"].startswith(f"Table 1: depth MAE, per-frame median scaling ({expected} frames")
+    assert [row[0] for row in table["rows"]] == ["10", "20", "30"]
+    assert_finite_figures(document)
+    assert table["title"] in printed and "### Table 1" in tables
+
+
+# --- DSEC
+
+
+def test_dsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
+    root = tmp_path / "dsec"
+    full = compose_recipe("dsec", [f"data_root={root}"]).dataset
+    assert (full.height, full.width) == (DSEC_H, DSEC_W)
+    # Three of the recipe's sequences: one to train on, one moved to validation (where Table 2 is scored,
+    # as the README says), one of the benchmark's test sequences (events only).
+    train, val, test = full.sequences.train[0], full.sequences.train[1], full.sequences.test[0]
+    sequences = f"dataset.sequences={{train: [{train}], val: [{val}], test: [{test}]}}"
+    K = (DSEC_K[0, 0], DSEC_K[1, 1], DSEC_K[0, 2], DSEC_K[1, 2])
+    calibration = dsec_calibration_doc(K, K, 1 / DSEC_BASELINE, (DSEC_W, DSEC_H), (DSEC_W, DSEC_H))
+    # Zero distortion, R = I, the same K: the rectify map is the identity.
+    xs, ys = np.meshgrid(np.arange(DSEC_W, dtype=np.float32), np.arange(DSEC_H, dtype=np.float32))
+    rectify_map = np.stack([xs, ys], axis=-1)
+    scene = StripeScene(DSEC_H, DSEC_W, fx=float(DSEC_K[0, 0]))
+    disparity = np.round(DSEC_K[0, 0] * DSEC_BASELINE / scene.depth() * 256).astype(np.uint16)
+    t_offset = int(T0 * 1e6)
+    frame_period_us = 100_000  # DSEC's disparity maps at 10 Hz
+    frame_times = {}
+    for seed, (split, name) in enumerate((("train", train), ("train", val), ("test", test))):
+        t, x, y, p = scene.events(0.0, DURATION, seed)
+        t_us = np.round(t * 1e6).astype(np.int64)
+        events = np.column_stack([t_us, x.astype(np.int64), y.astype(np.int64), (p > 0).astype(np.int64)])
+        frames = None
+        if split == "train":
+            stamps = t_offset + frame_period_us * np.arange(1, int(DURATION * 1e6) // frame_period_us)
+            frames = [(int(s), disparity) for s in stamps]
+            frame_times[name] = (int(t_us[0]) + t_offset, stamps)
+        write_dsec_sequence(root / split / name, events, t_offset, rectify_map, calibration, frames)
+
+    dataset = ["dataset=dsec", f"dataset.root={root}", sequences]
+    # Table 2's two steps: the "approx." ratio from the training split, then the scores on validation.
+    printed, document, _ = convert_train_evaluate(
+        tmp_path / "ratio",
+        monkeypatch,
+        capsys,
+        ["experiment=dsec", f"data_root={root}"],
+        dataset,
+        ["split=train"],
+    )
+    ratio = document["metrics"]["disp_ratio_estimate"]
+    assert math.isfinite(ratio) and ratio > 0 and "approx. ratio estimated" in printed
+    eval_dir = tmp_path / "val_eval"
+    ckpt = tmp_path / "ratio" / "train" / "checkpoints" / "last.ckpt"
+    printed = run_app(
+        eval_app.main,
+        "evdepth-eval",
+        [
+            f"ckpt={ckpt}",
+            *dataset,
+            f"cache_root={tmp_path / 'ratio' / 'cache'}",
+            *CHEAP_EVAL,
+            "split=val",
+            f"disparity.approx_ratio={ratio}",
+            f"hydra.run.dir={eval_dir}",
+        ],
+        monkeypatch,
+        capsys,
+    )
+    document = json.loads((eval_dir / "eval.json").read_text())
+    assert sequence_names(document) == [val]
+    start_us, stamps = frame_times[val]
+    expected = frames_with_gt(stamps / 1e6, start_us / 1e6, full.bin_duration, EVAL_BINS)
+    assert expected > 0 and document["n_frames"] == document["n_disparity_frames"] == expected
+    depth_table, disparity_table = document["tables"]
+    assert disparity_table["title"].startswith(f"Table 2: disparity ({expected} frames")
+    # Every scale mode for the model; the constant depth has no training-split ratio of its own.
+    rows = [tuple(row[:2]) for row in disparity_table["rows"]]
+    assert rows == [
+        ("best", "model"),
+        ("best", "constant depth"),
+        ("approx.", "model"),
+        ("median", "model"),
+        ("median", "constant depth"),
+    ]
+    assert_finite_figures(document)
+    assert disparity_table["title"] in printed and depth_table["title"] in printed
+    assert "### Table 2" in (eval_dir / "tables.md").read_text()
+
+
+# --- UZH-FPV
+
+
+def test_uzh_fpv_recipe_end_to_end(tmp_path, monkeypatch, capsys):
+    root = tmp_path / "uzh_fpv"
+    full = compose_recipe("uzh_fpv", [f"data_root={root}"]).dataset
+    assert (full.raw_height, full.raw_width) == (DAVIS346_H, DAVIS346_W)
+    # One training flight and the recipe's held-out flight(s) (pose GT only: no depth tables).
+    train, val = full.sequences.train[0], list(full.sequences.val)
+    sequences = f"dataset.sequences={{train: [{train}], val: [{', '.join(val)}], test: []}}"
+    fu, fv, pu, pv = DAVIS346_K[0, 0], DAVIS346_K[1, 1], DAVIS346_K[0, 2], DAVIS346_K[1, 2]
+    T_cam_imu = np.eye(4)
+    T_cam_imu[:3, 3] = [0.0, 0.02, -0.01]
+    write_uzh_camchain(
+        root / full.calibration / "camchain-imucam-indoor_forward_calib_davis.yaml",
+        (fu, fv, pu, pv),
+        (DAVIS346_W, DAVIS346_H),
+        T_cam_imu,
+    )
+    _, rect_to_raw = fisheye_maps(DAVIS346_K, DAVIS346_H, DAVIS346_W)
+    scene = StripeScene(DAVIS346_H, DAVIS346_W, fx=float(fu))
+    for seed, name in enumerate([train, *val]):
+        # One lone first event, then the scene from the recipe's start offset (the take-off left out).
+        start = T0 + float(full.start_offset)
+        t, x, y, p = scene.events(start, DURATION, seed)
+        xr, yr, inside = raw_pixels(rect_to_raw, x, y)
+        events = np.column_stack([t, xr, yr, (p > 0).astype(int)])[inside]
+        events = np.vstack([[T0, DAVIS346_W // 2, DAVIS346_H // 2, 1], events])
+        gt_t = start + 0.05 * np.arange(-2, int(DURATION / 0.05) + 3)  # the Leica at 20 Hz
+        position = scene.camera_to_world(gt_t, start)[:, :3, 3]
+        quaternion = np.tile([0.0, 0.0, 0.0, 1.0], (len(gt_t), 1))
+        write_uzh_sequence(
+            root / name, events, np.column_stack([np.arange(len(gt_t)), gt_t, position, quaternion])
+        )
+
+    printed, document, tables = convert_train_evaluate(
+        tmp_path,
+        monkeypatch,
+        capsys,
+        ["experiment=uzh_fpv", f"data_root={root}"],
+        ["dataset=uzh_fpv", f"dataset.root={root}", sequences],
+        ["split=val"],
+    )
+    assert sequence_names(document) == val
+    assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
+    assert document["n_windows"] == len(val) * (EVAL_BINS // WINDOW)
+    assert_finite_figures(document)
+    # The GT flow from the Leica poses (no depth GT: the reference needs depth, so only the model's and the
+    # zero-flow figures).
+    assert "rsat" in printed and "cm_loss" in printed
+
+
+# --- AEDAT4
+
+
+def test_aedat4_recording_end_to_end(tmp_path, monkeypatch, capsys):
+    recording = shared_data_file("dvxplorer_sample.aedat4")
+    # The DVXplorer Lite's 320 x 240 sensor, subsampled 2x to the paper's drone input of 160 x 120 (the
+    # dataset config's size, which subsample=4 reaches from the DVXplorer's 640 x 480).
+    dataset = ["dataset=aedat4", f"dataset.path={recording}", "dataset.subsample=2"]
+    with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
+        cfg = compose(config_name="train", overrides=dataset).dataset
+    assert (cfg.height, cfg.width) == (120, 160)
+    # No recipe ships for one's own camera: the README's line, the default offline schedule; the recording is
+    # the only split (dataset.split), so training evaluates on it.
+    printed, document, tables = convert_train_evaluate(
+        tmp_path, monkeypatch, capsys, ["evaluate.split=train"], dataset, ["split=train"]
+    )
+    assert sequence_names(document) == ["dvxplorer_sample"]
+    assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
+    assert document["n_windows"] == EVAL_BINS // WINDOW
+    assert_finite_figures(document)
+    assert "rsat" in printed
