@@ -169,11 +169,14 @@ def test_a_new_run_refuses_a_folder_another_run_wrote(finished, cache_root):
         ("threads=0", "threads"),
         ("trainer.max_steps=abc", "trainer.max_steps"),
         ("resume_allow=schedule.lr", "resume_allow"),
+        # A held-out split without sequences: refused before training, not after it (issue 30).
+        ("dataset.splits.test=0", r"evaluate\.split: field 'split'.*'test', which it declares none for"),
+        ("evaluate.curve.every=2 dataset.splits.val=0", r"evaluate\.curve\.split: field 'split'.*'val'"),
     ],
 )
 def test_bad_settings_are_refused_before_any_run_starts(tiny, store, tmp_path, override, key):
     with pytest.raises(EvdepthInputError, match=key):
-        train(tiny(override), tmp_path / "run")
+        train(tiny(*override.split()), tmp_path / "run")
     assert MlflowClient(store).search_experiments(filter_string="name = 'evdepth'") == []
     assert not (tmp_path / "run" / "checkpoints").exists()
 

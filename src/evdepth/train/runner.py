@@ -32,6 +32,7 @@ from omegaconf import DictConfig
 
 from evdepth.checks import check_int
 from evdepth.components import build_net
+from evdepth.data.cache import split_is_empty
 from evdepth.errors import input_error
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.run_lifecycle import default_run_name, finishing, reopen_run, start_run
@@ -77,8 +78,9 @@ def validate_job(cfg: DictConfig, run_dir: Path) -> str:
     Checked: the schedule kind; ``seed`` (0 .. 2**32 - 1, numpy's range), ``threads`` (null or >= 1),
     ``trainer.max_steps`` / ``max_epochs`` (integers >= -1); every learning setting (finite lr, clip and
     weights; the pretrain stage's under ``schedule.pretrain``); the model's arguments (finite scales) by
-    building it once; ``resume_allow`` (config keys); and, for a new run, that ``run_dir`` holds no other
-    run's files (:func:`refuse_used_run_dir`). Warns when ``schedule.lr`` is 0 (nothing would learn).
+    building it once; ``resume_allow`` (config keys); an offline job's held-out splits
+    (:func:`check_evaluation_splits`); and, for a new run, that ``run_dir`` holds no other run's files
+    (:func:`refuse_used_run_dir`). Warns when ``schedule.lr`` is 0 (nothing would learn).
     """
     kind = cfg.schedule.get("kind")
     if kind not in SCHEDULES:
@@ -100,9 +102,31 @@ def validate_job(cfg: DictConfig, run_dir: Path) -> str:
             "schedule.lr = 0: every learning step is zero, the network will not learn", stacklevel=2
         )
     build_net(cfg.model)
+    if kind == "offline":
+        check_evaluation_splits(cfg)
     if cfg.resume is None:
         refuse_used_run_dir(run_dir)
     return kind
+
+
+def check_evaluation_splits(cfg: DictConfig) -> None:
+    """A clear error before an offline job trains, not after, when a split it evaluates on holds no sequence
+    (from the dataset config alone, :func:`~evdepth.data.cache.split_is_empty`): ``evaluate.split`` (after
+    training, when ``evaluate.enabled``) and ``evaluate.curve.split`` (during it, when ``curve.every`` is
+    set). E.g. one AEDAT4 recording is a single split (``dataset.split``)."""
+    ev = cfg.evaluate
+    curve = ev.get("curve") or {}
+    used = [("evaluate.split", ev.split)] if ev.enabled else []
+    if curve.get("every") is not None:
+        used.append(("evaluate.curve.split", curve.get("split")))
+    for key, split in used:
+        if split_is_empty(cfg.dataset, split):
+            raise input_error(
+                key,
+                "split",
+                f"a split of dataset {cfg.dataset.name} with sequences (or evaluate.enabled=false)",
+                f"{split!r}, which it declares none for",
+            )
 
 
 def refuse_used_run_dir(run_dir: Path) -> None:

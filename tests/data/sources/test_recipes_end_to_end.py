@@ -49,8 +49,8 @@ from evdepth.apps import train as train_app
 
 #: The loss window and CM base of these runs (bins): a 2-bin window keeps one learning step cheap.
 WINDOW, BASE = 2, 1
-#: Bins evaluated per sequence by evdepth-eval.
-EVAL_BINS = 10
+#: Bins evaluated per sequence by evdepth-eval (3 windows).
+EVAL_BINS = 6
 #: Seconds of scene recorded per sequence (at 10 or 20 ms bins: 30 or 15 bins).
 DURATION = 0.3
 #: Each recording's clock starts here [s] (the files hold absolute times, as the real ones do).
@@ -71,8 +71,12 @@ CHEAP_TRAIN = [
     "trainer.enable_model_summary=false",
     "trainer.log_every_n_steps=1",
     "callbacks=minimal",
-    f"evaluate.max_bins={EVAL_BINS}",
+    # The recipes' evaluations during training (after it; UZH-FPV's held-out curve at its start and end):
+    # one window of one sequence each (evdepth-eval gives the tables).
+    f"evaluate.max_bins={WINDOW}",
+    "evaluate.sequences=1",
     "evaluate.max_image_windows=1",
+    f"evaluate.curve.max_bins={WINDOW}",
     "threads=2",
 ]
 CHEAP_EVAL = [
@@ -125,7 +129,14 @@ def convert_train_evaluate(
     out = run_app(
         data_app.main,
         "evdepth-data",
-        [*dataset, cache, "num_workers=0", "progress=false", f"hydra.run.dir={tmp_path / 'data'}"],
+        [
+            *dataset,
+            cache,
+            "num_workers=0",
+            "progress=false",
+            "preview.scale=1",
+            f"hydra.run.dir={tmp_path / 'data'}",
+        ],
         monkeypatch,
         capsys,
     )
@@ -164,8 +175,10 @@ def assert_finite_figures(document: dict) -> None:
     assert {"cm_loss", "rsat"} <= set(document["metrics"])
     for table in document["tables"]:
         for row in table["rows"]:
-            figures = [v for v in row if not isinstance(v, str)]
-            assert figures and all(v is not None and math.isfinite(v) for v in figures), (table["title"], row)
+            for column, value in zip(table["columns"], row, strict=True):
+                if isinstance(value, str) or (column == "factor" and "constant depth" in row):
+                    continue  # labels; the constant depth has no scale factor of its own
+                assert value is not None and math.isfinite(value), (table["title"], column, row)
 
 
 def sequence_names(document: dict) -> list[str]:
@@ -192,7 +205,8 @@ def test_mvsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     assert (cfg.raw_height, cfg.raw_width) == (DAVIS346_H, DAVIS346_W)
     raw_to_rect, rect_to_raw = fisheye_maps(DAVIS346_K, DAVIS346_H, DAVIS346_W)
     scene = StripeScene(DAVIS346_H, DAVIS346_W, fx=float(DAVIS346_K[0, 0]))
-    depth_period, pose_period = 0.05, 0.01  # MVSEC's depth maps at 20 Hz, poses at 100 Hz
+    # MVSEC's depth maps at 20 Hz (from 24 ms in: no time midway between two bin edges), poses at 100 Hz.
+    depth_first, depth_period, pose_period = 0.024, 0.05, 0.01
     depth_times = {}
     for seed, sequence in enumerate([*cfg.sequences.train, *cfg.sequences.test]):
         # The scene starts where the recipe's span does (outdoor_day2: 45 s after the first event), after
@@ -204,7 +218,7 @@ def test_mvsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
         events = np.column_stack([xr, yr, t, p])[inside]
         if lead:
             events = np.vstack([[DAVIS346_W // 2, DAVIS346_H // 2, T0, 1], events])
-        times = start + depth_period * np.arange(1, int(DURATION / depth_period))
+        times = start + depth_first + depth_period * np.arange(int(DURATION / depth_period))
         depth = np.repeat(scene.depth()[None], len(times), axis=0)
         depth[:, :20] = np.nan  # no lidar return above the horizon
         pose_ts = start + pose_period * np.arange(int(DURATION / pose_period) + 1)
@@ -260,7 +274,7 @@ def test_dsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     scene = StripeScene(DSEC_H, DSEC_W, fx=float(DSEC_K[0, 0]))
     disparity = np.round(DSEC_K[0, 0] * DSEC_BASELINE / scene.depth() * 256).astype(np.uint16)
     t_offset = int(T0 * 1e6)
-    frame_period_us = 100_000  # DSEC's disparity maps at 10 Hz
+    frame_first_us, frame_period_us = 33_000, 100_000  # DSEC's disparity maps at 10 Hz
     frame_times = {}
     for seed, (split, name) in enumerate((("train", train), ("train", val), ("test", test))):
         t, x, y, p = scene.events(0.0, DURATION, seed)
@@ -268,7 +282,7 @@ def test_dsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
         events = np.column_stack([t_us, x.astype(np.int64), y.astype(np.int64), (p > 0).astype(np.int64)])
         frames = None
         if split == "train":
-            stamps = t_offset + frame_period_us * np.arange(1, int(DURATION * 1e6) // frame_period_us)
+            stamps = t_offset + frame_first_us + frame_period_us * np.arange(3)
             frames = [(int(s), disparity) for s in stamps]
             frame_times[name] = (int(t_us[0]) + t_offset, stamps)
         write_dsec_sequence(root / split / name, events, t_offset, rectify_map, calibration, frames)
