@@ -181,6 +181,14 @@ def assert_finite_figures(document: dict) -> None:
                 assert value is not None and math.isfinite(value), (table["title"], column, row)
 
 
+def assert_printed_like_the_json(printed: str, document: dict) -> None:
+    """The metric table evdepth-eval printed holds eval.json's figures (model and baseline columns)."""
+    rows = {line.split()[0]: line.split()[2:] for line in printed.splitlines() if len(line.split()) >= 3}
+    for key in ("cm_loss", "rsat"):
+        model, baseline = document["metrics"][key], document["baseline"][key]
+        assert rows[key][:2] == [f"{model:.4f}", f"{baseline:.4f}"], (key, rows.get(key))
+
+
 def sequence_names(document: dict) -> list[str]:
     """The recording each evaluated sequence file was converted from (its provenance)."""
     names = []
@@ -252,6 +260,7 @@ def test_mvsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     assert table["title"].startswith(f"Table 1: depth MAE, per-frame median scaling ({expected} frames")
     assert [row[0] for row in table["rows"]] == ["10", "20", "30"]
     assert_finite_figures(document)
+    assert_printed_like_the_json(printed, document)
     assert table["title"] in printed and "### Table 1" in tables
 
 
@@ -333,6 +342,7 @@ def test_dsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
         ("median", "constant depth"),
     ]
     assert_finite_figures(document)
+    assert_printed_like_the_json(printed, document)
     assert disparity_table["title"] in printed and depth_table["title"] in printed
     assert "### Table 2" in (eval_dir / "tables.md").read_text()
 
@@ -384,9 +394,10 @@ def test_uzh_fpv_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
     assert document["n_windows"] == len(val) * (EVAL_BINS // WINDOW)
     assert_finite_figures(document)
-    # The GT flow from the Leica poses (no depth GT: the reference needs depth, so only the model's and the
-    # zero-flow figures).
-    assert "rsat" in printed and "cm_loss" in printed
+    assert_printed_like_the_json(printed, document)
+    # The recipe's held-out learning curve ran on the flight without GT depth: at the start and the end.
+    curve = (tmp_path / "train" / "heldout_curve.csv").read_text().splitlines()
+    assert [line.split(",")[1] for line in curve[1:]] == ["0", "1"]
 
 
 # --- AEDAT4
@@ -409,4 +420,4 @@ def test_aedat4_recording_end_to_end(tmp_path, monkeypatch, capsys):
     assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
     assert document["n_windows"] == EVAL_BINS // WINDOW
     assert_finite_figures(document)
-    assert "rsat" in printed
+    assert_printed_like_the_json(printed, document)
