@@ -34,16 +34,56 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
+def temp_file_writer(path: Path) -> int | None:
+    """The process id in the name of a temporary file of :func:`atomic_path`
+    (``.<name>.<pid>.<hex>.tmp``); None for any other name."""
+    parts = path.name.rsplit(".", 3)  # ".<name>", "<pid>", "<hex>", "tmp"
+    if len(parts) == 4 and parts[0].startswith(".") and parts[1].isdigit() and parts[3] == "tmp":
+        return int(parts[1])
+    return None
+
+
+def process_exists(pid: int) -> bool:
+    """Whether a process with id ``pid`` runs on this machine (one of another user counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def remove_temp_files(folder: str | os.PathLike, pids: set[int]) -> list[Path]:
     """Remove the temporary files that :func:`atomic_path` users with process ids ``pids`` left under
     ``folder`` (recursively), e.g. after those processes were killed; returns the paths removed."""
     removed = []
     for path in Path(folder).rglob(".*.tmp"):
-        parts = path.name.rsplit(".", 3)  # ".<name>", "<pid>", "<hex>", "tmp"
-        if len(parts) == 4 and parts[1].isdigit() and int(parts[1]) in pids:
+        if temp_file_writer(path) in pids:
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()
                 removed.append(path)
+    return removed
+
+
+def remove_dead_writers_temp_files(folder: str | os.PathLike) -> list[tuple[Path, int]]:
+    """Remove the temporary files of :func:`atomic_path` under ``folder`` (recursively) whose writing process
+    no longer exists (killed with SIGKILL, or the machine went down): they would never be removed otherwise.
+    Files of running processes (another job writing the same cache) are kept. Returns (path, size in bytes)
+    of each file removed.
+
+    The writer is recognised by the process id in the file name, on this machine: a cache folder shared by
+    several machines must not be written from two of them at once (a writer elsewhere looks dead here).
+    """
+    removed = []
+    for path in Path(folder).rglob(".*.tmp"):
+        pid = temp_file_writer(path)
+        if pid is None or pid == os.getpid() or process_exists(pid):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            size = path.stat().st_size
+            path.unlink()
+            removed.append((path, size))
     return removed
 
 

@@ -1,6 +1,11 @@
-"""Tiny hand-made sequences for the data tests (no simulator needed)."""
+"""Tiny hand-made sequences for the data tests (no simulator needed), and a writer killed mid-write."""
 
 from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -56,3 +61,26 @@ def tiny_sequence(
 def make_sequence():
     """The :func:`tiny_sequence` factory."""
     return tiny_sequence
+
+
+#: A writer that dies by SIGKILL halfway through an atomic write (what ``kill -9`` of a conversion does).
+_KILLED_WRITER = """
+import os, signal, sys
+from evdepth.atomic import atomic_path
+with atomic_path(sys.argv[1]) as tmp:
+    tmp.write_bytes(b"half a sequence")
+    os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+@pytest.fixture
+def killed_writer():
+    """``killed_writer(path) -> Path``: the temporary file a process killed while writing ``path`` left."""
+
+    def run(path: Path) -> Path:
+        proc = subprocess.run([sys.executable, "-c", _KILLED_WRITER, str(path)], timeout=60)
+        assert proc.returncode == -signal.SIGKILL
+        [left] = path.parent.glob(f".{path.name}.*.tmp")
+        return left
+
+    return run

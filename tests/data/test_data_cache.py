@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import logging
+import os
 
 import numpy as np
 import pytest
@@ -130,6 +132,19 @@ def test_generate_then_reuse(tmp_path):
         config(splits={"train": 2}), tmp_path, num_workers=0, generator=never, progress=False
     )
     assert fewer.files["train"] == cached.files["train"][:2] and fewer.files["val"] == []
+
+
+def test_the_next_run_removes_the_temp_files_of_killed_writers_and_says_so(tmp_path, killed_writer, caplog):
+    cached = ensure_dataset(config(), tmp_path, num_workers=0, generator=toy_generator, progress=False)
+    orphan = killed_writer(cached.root / "train" / "seq_0003.h5")
+    # The temporary file of a writer still running (another job on the same cache) is left alone.
+    live = cached.root / "train" / f".seq_0004.h5.{os.getppid()}.0123456789ab.tmp"
+    live.write_bytes(b"being written")
+    with caplog.at_level(logging.WARNING, logger="evdepth.data.cache"):
+        again = ensure_dataset(config(), tmp_path, num_workers=0, generator=toy_generator, progress=False)
+    assert again.generated == 0 and not orphan.exists() and live.exists()
+    assert f"{cached.root}: removed 1 temporary file(s) of killed writers (0.0 MB)" in caplog.text
+    assert orphan.name in caplog.text
 
 
 def test_resume_and_grow_generate_only_what_is_missing(tmp_path):

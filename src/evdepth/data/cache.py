@@ -23,7 +23,9 @@ its size, then the index check of :class:`~evdepth.data.format.SequenceFile` —
 and probed for writing, so an unusable ``cache_root`` is one clear error before any worker starts.
 When generation stops on an error or Ctrl-C, the worker processes are killed and the temporary files
 of the sequences they were writing removed; temporary files of a process killed otherwise
-(``.seq_XXXX.h5.<pid>.<id>.tmp``) are never read and never mistaken for sequences.
+(``.seq_XXXX.h5.<pid>.<id>.tmp``, e.g. by SIGKILL) are never read and never mistaken for sequences, and the
+next run on the dataset removes those whose process no longer exists, with a warning naming the folder
+(:func:`remove_dead_writers`).
 
 Generators: ``GENERATORS[kind](cfg, seed) -> Sequence`` (picklable module-level functions; they run
 in worker processes). ``ensure_dataset(..., generator=...)`` injects another one (tests, converters).
@@ -38,6 +40,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import json
+import logging
 import multiprocessing
 import os
 import re
@@ -53,13 +56,15 @@ import numpy as np
 from tqdm import tqdm
 
 import evdepth
-from evdepth.atomic import atomic_path, remove_temp_files
+from evdepth.atomic import atomic_path, remove_dead_writers_temp_files, remove_temp_files
 from evdepth.checks import check_int, check_positive
 from evdepth.data.format import FORMAT_VERSION, SequenceFile, write_sequence
 from evdepth.data.processes import worker_context
 from evdepth.data.sources import SOURCES, reader_module
 from evdepth.errors import EvdepthInputError, input_error
 from evdepth.events.sequence import Sequence
+
+log = logging.getLogger(__name__)
 
 SPLITS = ("train", "val", "test")
 # Each split's component of a sequence's SeedSequence spawn key (stable: changing it changes data).
@@ -273,6 +278,24 @@ def existing_entry(path: Path, listed: Mapping | None) -> dict | None:
         return None
 
 
+def remove_dead_writers(root: Path) -> int:
+    """Remove the temporary files that writers killed earlier (SIGKILL, a crash) left in the dataset folder
+    ``root`` (:func:`~evdepth.atomic.remove_dead_writers_temp_files`), with a warning naming the folder, how
+    many and how large; returns how many. Files of writers still running are kept."""
+    if not root.is_dir():
+        return 0
+    removed = remove_dead_writers_temp_files(root)
+    if removed:
+        log.warning(
+            "%s: removed %d temporary file(s) of killed writers (%.1f MB), e.g. %s",
+            root,
+            len(removed),
+            sum(size for _, size in removed) / 1e6,
+            removed[0][0].relative_to(root),
+        )
+    return len(removed)
+
+
 def check_writable(root: Path) -> None:
     """A clear error naming ``cache_root`` if the dataset folder ``root`` cannot be created and written."""
     try:
@@ -334,6 +357,7 @@ def ensure_dataset(
     key = dataset_key(cfg)
     root = Path(cache_root if cache_root is not None else default_cache_root()).expanduser().resolve()
     root = root / f"{cfg['name']}-{key}"
+    remove_dead_writers(root)
     splits = cfg["splits"]
     manifest_path = root / MANIFEST
     manifest = read_manifest(manifest_path)

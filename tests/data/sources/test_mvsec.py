@@ -134,7 +134,7 @@ def test_a_span_ending_after_the_recording_ends_at_its_last_event(tmp_path, capl
     assert report.bins == 3 and report.events_written == 3  # 100.1 .. 100.31, not 6,499 bins
 
 
-def test_converts_into_the_cache_once(tmp_path) -> None:
+def test_converts_into_the_cache_once(tmp_path, killed_writer) -> None:
     paths = _write(tmp_path / "mvsec")
     cfg = mvsec_config(tmp_path / "mvsec")
     first = ensure_dataset(cfg, cache_root=tmp_path / "cache", num_workers=0, progress=False)
@@ -143,6 +143,10 @@ def test_converts_into_the_cache_once(tmp_path) -> None:
         assert sf.n_events == 4
     again = ensure_dataset(cfg, cache_root=tmp_path / "cache", num_workers=0, progress=False)
     assert again.generated == 0 and again.key == first.key
+    # A conversion killed with SIGKILL leaves its temporary file; the next run removes it.
+    orphan = killed_writer(first.files["test"][0])
+    ensure_dataset(cfg, cache_root=tmp_path / "cache", num_workers=0, progress=False)
+    assert not orphan.exists()
     # A changed input file (new modification time) is a new dataset.
     st = os.stat(paths["data"])
     os.utime(paths["data"], ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))

@@ -114,6 +114,7 @@ def ensure_converted(
     key = converted_key(cfg, recordings)
     root = Path(cache_root if cache_root is not None else cache.default_cache_root()).expanduser().resolve()
     root = root / f"{cfg['name']}-{key}"
+    cache.remove_dead_writers(root)
     places: list[tuple[str, int]] = []  # (split, index within the split) of each recording
     counts = dict.fromkeys(cache.SPLITS, 0)
     for split, _ in recordings:
