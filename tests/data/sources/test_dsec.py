@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -170,6 +171,22 @@ def test_missing_files_and_keys_are_named(tiny_root):
     (tiny_root / "train" / "seq_a" / "calibration" / "cam_to_cam.yaml").write_text(yaml.safe_dump(doc))
     with pytest.raises(EvdepthInputError, match=r"cam_to_cam\.yaml: field 'disparity_to_depth\.cams_03'"):
         dsec.read_calibration(tiny_root / "train" / "seq_a" / "calibration" / "cam_to_cam.yaml")
+
+
+def test_a_disparity_png_that_is_not_a_regular_file_is_named_before_anything_is_read(tiny_root):
+    png = tiny_root / "train" / "seq_a" / "disparity" / "event" / "000002.png"
+    png.unlink()
+    os.mkfifo(png)  # cv2.imread of a FIFO waits for a writer for ever
+    with pytest.raises(
+        EvdepthInputError, match=r"000002\.png: field 'disparity': expected a PNG file, found a FIFO"
+    ):
+        dsec.recordings(config(tiny_root))
+    with pytest.raises(EvdepthInputError, match=r"000002\.png.*found a FIFO"):
+        dsec.read_disparity(png, RAW_H, RAW_W)
+    png.unlink()
+    png.mkdir()
+    with pytest.raises(EvdepthInputError, match=r"000002\.png.*found a folder"):
+        dsec.recordings(config(tiny_root))
 
 
 def test_unknown_camera_model_and_other_resolutions_are_errors(tmp_path):

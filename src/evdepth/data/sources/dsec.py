@@ -21,6 +21,7 @@ with ``R_rect0`` and the ``camRect0`` matrix (:mod:`evdepth.geometry.distortion`
 
 from __future__ import annotations
 
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -332,14 +333,34 @@ def read_disparity_timestamps(path: Path) -> np.ndarray:
     return stamps
 
 
+def _file_kind(path: Path) -> str:
+    """What ``path`` is, in words (for an error about a path that is not a regular file)."""
+    try:
+        mode = path.stat().st_mode
+    except OSError as error:
+        return f"unreadable ({error.strerror})"
+    kinds = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISDIR, "a folder"), (stat.S_ISSOCK, "a socket"))
+    kinds += ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+    return next((name for test, name in kinds if test(mode)), "not a regular file")
+
+
+def require_regular_file(path: Path, field: str, expected: str) -> Path:
+    """``path`` if it is a regular file (or a link to one); else a clear error naming it and what it is.
+    Opening a FIFO would block for ever (``cv2.imread`` waits for a writer), a device would read for ever."""
+    if not path.is_file():
+        raise input_error(str(path), field, expected, _file_kind(path))
+    return path
+
+
 def disparity_frames(sequence: Path) -> list[tuple[int, Path]]:
     """(timestamp [µs], PNG path) of every disparity map of a sequence folder, in time order; [] when
     the sequence has no ``disparity/event`` folder (test sequences). The sorted PNG names pair with the
-    lines of ``disparity/timestamps.txt``; different counts are an error."""
+    lines of ``disparity/timestamps.txt``; different counts are an error, and so is a PNG name that is not a
+    regular file (a FIFO would block the reader for ever)."""
     folder = Path(sequence) / DISPARITY_FOLDER
     if not folder.is_dir():
         return []
-    pngs = sorted(folder.glob("*.png"))
+    pngs = [require_regular_file(png, "disparity", "a PNG file") for png in sorted(folder.glob("*.png"))]
     stamps_path = Path(sequence) / DISPARITY_TIMESTAMPS_FILE
     stamps = read_disparity_timestamps(stamps_path)
     if len(stamps) != len(pngs):
@@ -350,7 +371,7 @@ def disparity_frames(sequence: Path) -> list[tuple[int, Path]]:
 
 def read_disparity(path: Path, height: int, width: int) -> np.ndarray:
     """Disparity [px] float32 (height, width) of a DSEC uint16 PNG (value / 256), 0 = invalid."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    image = cv2.imread(str(require_regular_file(Path(path), "disparity", "a PNG file")), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise input_error(str(path), "disparity", "a readable PNG", "unreadable or missing")
     if image.dtype != np.uint16 or image.shape != (height, width):
