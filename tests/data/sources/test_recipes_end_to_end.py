@@ -47,6 +47,8 @@ from evdepth.apps import data as data_app
 from evdepth.apps import eval as eval_app
 from evdepth.apps import train as train_app
 
+pytestmark = pytest.mark.slow  # 10-20 s each on 2 cores: three apps, a real-size recording
+
 #: The loss window and CM base of these runs (bins): a 2-bin window keeps one learning step cheap.
 WINDOW, BASE = 2, 1
 #: Bins evaluated per sequence by evdepth-eval (3 windows).
