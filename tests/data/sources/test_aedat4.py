@@ -12,11 +12,11 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
+from source_helpers import shared_data_file
 
 from evdepth.data.sources import aedat4
 from evdepth.errors import EvdepthInputError
 
-REAL_AEDAT4 = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "dvxplorer_sample.aedat4"
 # The real file, as the aedat decoder reports it (shared/data/README.md: 320 x 240, ~112k events, µs).
 REAL_EVENTS = 111954
 REAL_T_FIRST_US, REAL_T_LAST_US = 1605537493718345, 1605537494308262
@@ -26,9 +26,7 @@ PACKET_DTYPE = np.dtype([("t", "<u8"), ("x", "<u2"), ("y", "<u2"), ("on", "?")])
 
 
 def real_file() -> Path:
-    if not REAL_AEDAT4.is_file():
-        pytest.skip(f"the real DVXplorer recording is absent ({REAL_AEDAT4}); see shared/data/README.md")
-    return REAL_AEDAT4
+    return shared_data_file("dvxplorer_sample.aedat4")
 
 
 def config(path: Path | str, **overrides) -> dict:

@@ -10,12 +10,16 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
-from source_helpers import dsec_calibration_doc, dsec_ms_to_idx, write_dsec_events_h5, write_dsec_sequence
+from source_helpers import (
+    dsec_calibration_doc,
+    dsec_ms_to_idx,
+    shared_data_file,
+    write_dsec_events_h5,
+    write_dsec_sequence,
+)
 
 from evdepth.data.sources import dsec
 from evdepth.errors import EvdepthInputError
-
-REAL_CAM_TO_CAM = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "dsec_cam_to_cam.yaml"
 
 RAW_H, RAW_W = 6, 8
 T_OFFSET = 5_000_000  # µs
@@ -139,9 +143,7 @@ def test_depth_is_focal_baseline_over_disparity_at_the_disparity_timestamps(tiny
 
 
 def test_the_real_cam_to_cam_yaml_reads_end_to_end():
-    if not REAL_CAM_TO_CAM.is_file():
-        pytest.skip(f"the real DSEC calibration is absent ({REAL_CAM_TO_CAM}); see shared/data/README.md")
-    calib = dsec.read_calibration(REAL_CAM_TO_CAM)
+    calib = dsec.read_calibration(shared_data_file("dsec_cam_to_cam.yaml"))
     fx = 583.3081203392971
     np.testing.assert_allclose(
         calib.K_rect, [[fx, 0, 336.83414459228516], [0, fx, 220.91131019592285], [0, 0, 1]]
