@@ -2,21 +2,24 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
-import cv2
-import h5py
-import hdf5plugin
 import numpy as np
 import pytest
 import yaml
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
+from source_helpers import (
+    dsec_calibration_doc,
+    dsec_ms_to_idx,
+    shared_data_file,
+    write_dsec_events_h5,
+    write_dsec_sequence,
+)
 
 from evdepth.data.sources import dsec
 from evdepth.errors import EvdepthInputError
-
-REAL_CAM_TO_CAM = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "dsec_cam_to_cam.yaml"
 
 RAW_H, RAW_W = 6, 8
 T_OFFSET = 5_000_000  # µs
@@ -38,26 +41,6 @@ K_RECT = (20.0, 20.0, 3.0, 2.0)
 BASELINE_INVERSE = 2.0  # Q[3,2] = 1 / b [1/m]: f*b = 20 / 2 = 10 px*m
 
 
-def ms_to_idx(t_us: np.ndarray) -> np.ndarray:
-    """DSEC's definition: the index of the first event with t >= ms * 1000, for ms = 0 .. last."""
-    return np.searchsorted(t_us, np.arange(int(t_us[-1]) // 1000 + 1) * 1000, side="left").astype(np.uint64)
-
-
-def write_events_h5(
-    path: Path, events: np.ndarray, t_offset: int = T_OFFSET, drop: str | None = None
-) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    blosc = hdf5plugin.Blosc(cname="lz4", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFLE)
-    with h5py.File(path, "w") as f:
-        columns = {"t": np.uint32, "x": np.uint16, "y": np.uint16, "p": np.uint8}
-        for i, (name, dtype) in enumerate(zip("txyp", columns.values(), strict=True)):
-            if drop != f"events/{name}":
-                f.create_dataset(f"events/{name}", data=events[:, i].astype(dtype), chunks=True, **blosc)
-        if drop != "ms_to_idx":
-            f.create_dataset("ms_to_idx", data=ms_to_idx(events[:, 0]), chunks=True, **blosc)
-        f.create_dataset("t_offset", data=np.int64(t_offset))
-
-
 def rectify_map(height: int = RAW_H, width: int = RAW_W) -> np.ndarray:
     """A known raw -> rectified map: x' = 0.5 x + 0.25 y, y' = y - 0.5 (float32 (H, W, 2))."""
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
@@ -65,54 +48,24 @@ def rectify_map(height: int = RAW_H, width: int = RAW_W) -> np.ndarray:
 
 
 def calibration_doc(raw=(RAW_W, RAW_H), rect=(RAW_W, RAW_H), model="radtan") -> dict:
-    camera = {"camera_type": "event", "camera_location": "left", "is_rectified": False}
-    return {
-        "intrinsics": {
-            "cam0": {
-                **camera,
-                "camera_model": "pinhole",
-                "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
-                "distortion_model": model,
-                "resolution": list(raw),
-                "camera_matrix": list(K_RAW),
-            },
-            "camRect0": {
-                **camera,
-                "is_rectified": True,
-                "camera_model": "pinhole",
-                "camera_matrix": list(K_RECT),
-                "resolution": list(rect),
-            },
-        },
-        "extrinsics": {"R_rect0": np.eye(3).tolist()},
-        "disparity_to_depth": {
-            "cams_03": [
-                [1.0, 0.0, 0.0, -K_RECT[2]],
-                [0.0, 1.0, 0.0, -K_RECT[3]],
-                [0.0, 0.0, 0.0, K_RECT[0]],
-                [0.0, 0.0, BASELINE_INVERSE, -0.0],
-            ]
-        },
-    }
+    return dsec_calibration_doc(K_RAW, K_RECT, BASELINE_INVERSE, raw, rect, model)
+
+
+def write_events_h5(path: Path, events: np.ndarray, drop: str | None = None) -> None:
+    write_dsec_events_h5(path, events, T_OFFSET, drop)
 
 
 def write_sequence(
     folder: Path, *, disparity: bool = True, events: np.ndarray = EVENTS, calib: dict | None = None
 ) -> Path:
-    write_events_h5(folder / "events" / "left" / "events.h5", events)
-    with h5py.File(folder / "events" / "left" / "rectify_map.h5", "w") as f:
-        f.create_dataset("rectify_map", data=rectify_map())
-    (folder / "calibration").mkdir(parents=True)
-    (folder / "calibration" / "cam_to_cam.yaml").write_text(yaml.safe_dump(calib or calibration_doc()))
+    frames = None
     if disparity:
-        (folder / "disparity" / "event").mkdir(parents=True)
-        for i, value in enumerate((512, 1024)):  # disparity 2 px and 4 px
+        frames = []
+        for i, value in enumerate((512, 1024)):  # disparity 2 px and 4 px at 1 ms and 2 ms
             image = np.zeros((RAW_H, RAW_W), np.uint16)
             image[1:3, 2:5] = value
-            cv2.imwrite(str(folder / "disparity" / "event" / f"{2 * i:06d}.png"), image)
-        stamps = [T_OFFSET + 1000, T_OFFSET + 2000]
-        (folder / "disparity" / "timestamps.txt").write_text("".join(f"{t}\n" for t in stamps))
-    return folder
+            frames.append((T_OFFSET + 1000 * (i + 1), image))
+    return write_dsec_sequence(folder, events, T_OFFSET, rectify_map(), calib or calibration_doc(), frames)
 
 
 def config(root: Path, **overrides) -> dict:
@@ -156,7 +109,7 @@ def test_events_come_back_exactly_in_bounded_chunks(tiny_root):
 
 
 def test_chunks_end_at_millisecond_boundaries_and_cover_every_event():
-    index = ms_to_idx(EVENTS[:, 0])
+    index = dsec_ms_to_idx(EVENTS[:, 0])
     np.testing.assert_array_equal(index, [0, 2, 5, 6])  # first events at or after 0, 1, 2, 3 ms
     assert dsec.chunk_bounds(index, 7, 3) == [(0, 2), (2, 5), (5, 7)]
     # A millisecond with more events than the chunk size is cut by count.
@@ -190,9 +143,7 @@ def test_depth_is_focal_baseline_over_disparity_at_the_disparity_timestamps(tiny
 
 
 def test_the_real_cam_to_cam_yaml_reads_end_to_end():
-    if not REAL_CAM_TO_CAM.is_file():
-        pytest.skip(f"the real DSEC calibration is absent ({REAL_CAM_TO_CAM}); see shared/data/README.md")
-    calib = dsec.read_calibration(REAL_CAM_TO_CAM)
+    calib = dsec.read_calibration(shared_data_file("dsec_cam_to_cam.yaml"))
     fx = 583.3081203392971
     np.testing.assert_allclose(
         calib.K_rect, [[fx, 0, 336.83414459228516], [0, fx, 220.91131019592285], [0, 0, 1]]
@@ -222,6 +173,22 @@ def test_missing_files_and_keys_are_named(tiny_root):
     (tiny_root / "train" / "seq_a" / "calibration" / "cam_to_cam.yaml").write_text(yaml.safe_dump(doc))
     with pytest.raises(EvdepthInputError, match=r"cam_to_cam\.yaml: field 'disparity_to_depth\.cams_03'"):
         dsec.read_calibration(tiny_root / "train" / "seq_a" / "calibration" / "cam_to_cam.yaml")
+
+
+def test_a_disparity_png_that_is_not_a_regular_file_is_named_before_anything_is_read(tiny_root):
+    png = tiny_root / "train" / "seq_a" / "disparity" / "event" / "000002.png"
+    png.unlink()
+    os.mkfifo(png)  # cv2.imread of a FIFO waits for a writer for ever
+    with pytest.raises(
+        EvdepthInputError, match=r"000002\.png: field 'disparity': expected a PNG file, found a FIFO"
+    ):
+        dsec.recordings(config(tiny_root))
+    with pytest.raises(EvdepthInputError, match=r"000002\.png.*found a FIFO"):
+        dsec.read_disparity(png, RAW_H, RAW_W)
+    png.unlink()
+    png.mkdir()
+    with pytest.raises(EvdepthInputError, match=r"000002\.png.*found a folder"):
+        dsec.recordings(config(tiny_root))
 
 
 def test_unknown_camera_model_and_other_resolutions_are_errors(tmp_path):
