@@ -46,6 +46,7 @@ from source_helpers import (
 from evdepth.apps import data as data_app
 from evdepth.apps import eval as eval_app
 from evdepth.apps import train as train_app
+from evdepth.data.format import SequenceFile
 
 pytestmark = pytest.mark.slow  # 10-20 s each on 2 cores: three apps, a real-size recording
 
@@ -177,6 +178,8 @@ def assert_finite_figures(document: dict) -> None:
     assert {"cm_loss", "rsat"} <= set(document["metrics"])
     for table in document["tables"]:
         for row in table["rows"]:
+            if str(row[0]).startswith("published"):
+                continue  # the paper's own figures, printed beside ours (blank where it reports none)
             for column, value in zip(table["columns"], row, strict=True):
                 if isinstance(value, str) or (column == "factor" and "constant depth" in row):
                     continue  # labels; the constant depth has no scale factor of its own
@@ -200,9 +203,15 @@ def sequence_names(document: dict) -> list[str]:
     return names
 
 
-def frames_with_gt(frame_times: np.ndarray, t_start: float, bin_duration: float, n_bins: int) -> int:
-    """Frames scored among the first ``n_bins`` bins: those whose nearest bin edge is 1 .. n_bins."""
-    edges = np.round((np.asarray(frame_times) - t_start) / bin_duration).astype(int)
+def frames_with_gt(
+    frame_times: np.ndarray, t_start: float, bin_duration: float, n_bins: int, timing: str
+) -> int:
+    """Frames scored among the first ``n_bins`` bins: the distinct edges 1 .. n_bins the GT frames land on
+    (``timing``, the dataset's ``gt_timing``: ``bin_end``, the end of the bin whose span holds the frame's
+    time; ``nearest_edge``, the nearest edge)."""
+    offsets = (np.asarray(frame_times) - t_start) / bin_duration
+    edges = np.floor(offsets).astype(int) + 1 if timing == "bin_end" else np.round(offsets).astype(int)
+    edges = np.unique(edges)
     return int(np.count_nonzero((edges >= 1) & (edges <= n_bins)))
 
 
@@ -255,12 +264,22 @@ def test_mvsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     )
     assert sequence_names(document) == list(cfg.sequences.test)
     expected = sum(
-        frames_with_gt(times, start, cfg.bin_duration, EVAL_BINS) for start, times in depth_times.values()
+        frames_with_gt(times, start, cfg.bin_duration, EVAL_BINS, cfg.gt_timing)
+        for start, times in depth_times.values()
     )
     assert expected > 0 and document["n_frames"] == expected
     [table] = document["tables"]
-    assert table["title"].startswith(f"Table 1: depth MAE, per-frame median scaling ({expected} frames")
-    assert [row[0] for row in table["rows"]] == ["10", "20", "30"]
+    assert table["title"].startswith(f"Table 1: depth MAE [m], per-frame median scaling ({expected} frames")
+    # One column group per test sequence and one of all frames (the paper's layout), at 10 / 20 / 30 m.
+    groups = [*cfg.sequences.test, "all frames"]
+    assert table["columns"] == ["method", "pixels", *(f"{g} {c} m" for g in groups for c in (10, 20, 30))]
+    ours = [tuple(row[:2]) for row in table["rows"] if not row[0].startswith("published")]
+    assert ours == [
+        ("model", "masked by events"),
+        ("model", "dense"),
+        ("constant depth", "masked by events"),
+        ("constant depth", "dense"),
+    ]
     assert_finite_figures(document)
     assert_printed_like_the_json(printed, document)
     assert table["title"] in printed and "### Table 1" in tables
@@ -330,12 +349,17 @@ def test_dsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     document = json.loads((eval_dir / "eval.json").read_text())
     assert sequence_names(document) == [val]
     start_us, stamps = frame_times[val]
-    expected = frames_with_gt(stamps / 1e6, start_us / 1e6, full.bin_duration, EVAL_BINS)
+    expected = frames_with_gt(stamps / 1e6, start_us / 1e6, full.bin_duration, EVAL_BINS, full.gt_timing)
     assert expected > 0 and document["n_frames"] == document["n_disparity_frames"] == expected
     depth_table, disparity_table = document["tables"]
     assert disparity_table["title"].startswith(f"Table 2: disparity ({expected} frames")
     # Every scale mode for the model; the constant depth has no training-split ratio of its own.
-    rows = [tuple(row[:2]) for row in disparity_table["rows"]]
+    # The rule's key (each row's label names its rule after a colon); the paper's published rows apart.
+    rows = [
+        (row[0].split(":")[0], row[1])
+        for row in disparity_table["rows"]
+        if not str(row[0]).startswith("published")
+    ]
     assert rows == [
         ("best", "model"),
         ("best", "constant depth"),
@@ -412,13 +436,15 @@ def test_aedat4_recording_end_to_end(tmp_path, monkeypatch, capsys):
     dataset = ["dataset=aedat4", f"dataset.path={recording}", "dataset.subsample=2"]
     with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
         cfg = compose(config_name="train", overrides=dataset).dataset
-    assert (cfg.height, cfg.width) == (120, 160)
+    assert (cfg.height, cfg.width) == (None, None)  # the size comes from the sensor: 160 x 120 here
     # No recipe ships for one's own camera: the README's line, the default offline schedule; the recording is
     # the only split (dataset.split), so training evaluates on it.
     printed, document, tables = convert_train_evaluate(
         tmp_path, monkeypatch, capsys, ["evaluate.split=train"], dataset, ["split=train"]
     )
     assert sequence_names(document) == ["dvxplorer_sample"]
+    with SequenceFile(document["sequences"][0], check="index") as sf:
+        assert (sf.height, sf.width) == (120, 160)  # the 320 x 240 sensor subsampled 2x
     assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
     assert document["n_windows"] == EVAL_BINS // WINDOW
     assert_finite_figures(document)
