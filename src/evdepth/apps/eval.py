@@ -109,7 +109,9 @@ def held_out_files(cfg: DictConfig, protocol: HeldOutProtocol) -> tuple[list[Pat
             raise input_error("split", "split", f"one of {sorted(cached.files)}", repr(split))
         files = cached.files[split]
         if not files:
-            raise input_error(f"dataset.splits.{split}", split, "at least one held-out sequence", 0)
+            # Real datasets list their sequences by name (dataset.sequences), the synthetic ones count them.
+            lists = "sequences" if "sequences" in protocol.dataset else "splits"
+            raise input_error(f"dataset.{lists}.{split}", split, "at least one held-out sequence", 0)
         source = f"{cached.root} ({split})"
     if protocol.sequences is not None:
         files = files[: int(protocol.sequences)]

@@ -303,3 +303,72 @@ def test_disparity_gt_is_scored_at_the_end_of_the_bin_holding_it(tiny_root, tmp_
     nearest = ensure_dataset({**cfg, "gt_timing": "nearest_edge"}, cache_root=tmp_path / "c2", num_workers=0)
     with SequenceFile(nearest.files["train"][0]) as sf:
         np.testing.assert_array_equal(sf.depth_edges, [0, 1])
+
+
+def _events_file_with(path: Path, name: str, data: np.ndarray) -> None:
+    """Replace dataset ``name`` of the events file ``path``."""
+    import h5py
+
+    with h5py.File(path, "r+") as f:
+        del f[name]
+        f.create_dataset(name, data=data)
+
+
+def _float_events(column: int) -> np.ndarray:
+    values = EVENTS[:, column].astype(np.float64) + 0.5
+    values[0] = np.nan if column == 0 else values[0]
+    return values
+
+
+# One row per bad events file (issue 30): the dataset replaced, its new content, the words of the error naming
+# the file. A float t or x was truncated silently, a NaN time reported as -9223372036854775808.
+BAD_EVENT_FILES = {
+    "float t with a NaN": ("events/t", lambda: _float_events(0), r"events/t'.*integers.*dtype float64"),
+    "float x": ("events/x", lambda: _float_events(1), r"events/x'.*integers.*dtype float64"),
+    "empty t_offset": ("t_offset", lambda: np.zeros(0, np.int64), r"t_offset'.*non-empty integers.*0 values"),
+    "float t_offset": ("t_offset", lambda: np.float64(1.5), r"t_offset'.*non-empty integers.*float64"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_EVENT_FILES, ids=list(BAD_EVENT_FILES))
+def test_bad_event_files_are_named(tiny_root, case):
+    name, data, words = BAD_EVENT_FILES[case]
+    _events_file_with(tiny_root / "train" / "seq_a" / "events" / "left" / "events.h5", name, data())
+    with pytest.raises(EvdepthInputError, match=rf"events\.h5: field '{words}"):
+        dsec.recordings(config(tiny_root))
+
+
+BAD_CALIBRATIONS = {
+    "fractional resolution": (lambda: calibration_doc(rect=(RAW_W + 0.5, RAW_H)), r"camRect0\.resolution"),
+    "negative resolution": (lambda: calibration_doc(raw=(-RAW_W, -RAW_H)), r"cam0\.resolution.*>= 1"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_CALIBRATIONS, ids=list(BAD_CALIBRATIONS))
+def test_bad_calibration_values_are_named(tmp_path, case):
+    doc, words = BAD_CALIBRATIONS[case]
+    folder = write_sequence(tmp_path / "train" / "seq_a", calib=doc())
+    with pytest.raises(EvdepthInputError, match=rf"cam_to_cam\.yaml: field 'intrinsics\.{words}"):
+        dsec.read_calibration(folder / "calibration" / "cam_to_cam.yaml")
+
+
+def test_a_focal_baseline_without_float32_depths_names_the_q_matrix():
+    from evdepth.data.sources.dsec import focal_baseline_from_q
+
+    Q = np.zeros((4, 4))
+    Q[2, 3], Q[3, 2] = 1e36, 1e-10  # f·b = 1e46: depth overflows float32 (it named the cache's gt/depth)
+    with pytest.raises(EvdepthInputError, match=r"cam_to_cam\.yaml: field 'Q'.*finite positive depths"):
+        focal_baseline_from_q(Q, 1e36, Path("cam_to_cam.yaml"), "Q")
+
+
+def test_evaluating_an_empty_split_names_the_sequences_key(tiny_root, tmp_path):
+    """``evdepth-eval dataset=dsec split=val`` with no validation sequence names ``dataset.sequences.val``,
+    the key a user sets (it named ``dataset.splits.val``, the synthetic datasets' key)."""
+    from evdepth.apps.eval import held_out_files
+    from evdepth.eval.protocol import HeldOutProtocol
+
+    cfg = OmegaConf.create({"data_path": None, "cache_root": str(tmp_path / "cache"), "num_workers": 0})
+    cfg.progress = False
+    protocol = HeldOutProtocol(config(tiny_root), "val", None, None, window=2, base=1)
+    with pytest.raises(EvdepthInputError, match=r"dataset\.sequences\.val: field 'val'.*at least one"):
+        held_out_files(cfg, protocol)

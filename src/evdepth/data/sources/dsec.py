@@ -98,14 +98,15 @@ def _pinhole(camera: dict, source: Path, name: str) -> tuple[np.ndarray, int, in
         source,
         f"intrinsics.{name}.camera_matrix",
     )
-    width, height = _matrix(
-        _require(camera, "resolution", source, f"intrinsics.{name}.resolution"),
-        (2,),
-        source,
-        f"intrinsics.{name}.resolution",
-    )
+    field = f"intrinsics.{name}.resolution"
+    resolution = _matrix(_require(camera, "resolution", source, field), (2,), source, field)
+    if np.any(resolution < 1) or np.any(resolution != np.round(resolution)):
+        raise input_error(
+            str(source), field, "[width, height]: whole numbers of pixels >= 1", resolution.tolist()
+        )
+    width, height = (int(v) for v in resolution)
     K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    return K, int(height), int(width)
+    return K, height, width
 
 
 def read_calibration(path: Path) -> DsecCalibration:
@@ -164,7 +165,14 @@ def focal_baseline_from_q(Q: np.ndarray, fx_rect: float, source: Path, field: st
     if inverse_baseline == 0.0 or not np.isclose(abs(f), fx_rect, rtol=1e-6):
         expected = f"Q[2,3] = the rectified focal length {fx_rect} and Q[3,2] = 1/baseline != 0"
         raise input_error(str(source), field, expected, f"Q[2,3] = {f}, Q[3,2] = {inverse_baseline}")
-    return abs(f / inverse_baseline)
+    focal_baseline = abs(f / inverse_baseline)
+    # Depth f·b / d over DSEC's disparities (1/256 .. 256 px) must be a positive float32, as the GT is stored.
+    float32 = np.finfo(np.float32)
+    deepest, nearest = focal_baseline * DISPARITY_SCALE, focal_baseline / DISPARITY_SCALE
+    if not (deepest <= float32.max and nearest >= float32.tiny):
+        expected = "f·b = |Q[2,3] / Q[3,2]| giving finite positive depths over DSEC's disparities [px·m]"
+        raise input_error(str(source), field, expected, f"f·b = {focal_baseline!r}")
+    return focal_baseline
 
 
 def read_rectify_map(path: Path, raw_height: int, raw_width: int) -> np.ndarray:
@@ -212,9 +220,17 @@ def _event_datasets(f: h5py.File, path: Path) -> dict[str, h5py.Dataset]:
     for name, dataset in datasets.items():
         if dataset.shape != (n,):
             raise input_error(str(path), f"events/{name}", f"shape ({n},) like events/t", dataset.shape)
+    for name, dataset in datasets.items():  # a float t or x would be truncated (a NaN t read as -2^63)
+        if dataset.dtype.kind not in "iu":
+            expected = "integers (µs timestamps, pixel coordinates, polarity 0/1), as DSEC stores them"
+            raise input_error(str(path), f"events/{name}", expected, f"dtype {dataset.dtype}")
     for key in ("ms_to_idx", "t_offset"):
         if key not in f:
             raise input_error(str(path), key, "a dataset of the DSEC events layout", "missing")
+        if f[key].dtype.kind not in "iu" or f[key].size == 0:
+            raise input_error(
+                str(path), key, "non-empty integers", f"dtype {f[key].dtype}, {f[key].size} values"
+            )
     return datasets
 
 
