@@ -54,3 +54,39 @@ def test_a_fifo_as_calibration_is_refused_without_blocking(tmp_path, reader):
     os.mkfifo(path)
     with pytest.raises(EvdepthInputError, match=r"calib\.yaml.*not a regular file"):
         READERS[reader](path)
+
+
+DV_XML = """<?xml version="1.0"?>
+<opencv_storage>
+<DVXplorer_DXA00093>
+  <camera_matrix type_id="opencv-matrix"><rows>3</rows><cols>3</cols><dt>d</dt>
+    <data>200. 0. 160. 0. 200. 120. 0. 0. 1.</data></camera_matrix>
+  <distortion_coefficients type_id="opencv-matrix"><rows>1</rows><cols>5</cols><dt>d</dt>
+    <data>0. 0. 0. 0. 0.</data></distortion_coefficients>
+  <image_width>320</image_width>
+  <image_height>240</image_height>
+</DVXplorer_DXA00093>
+</opencv_storage>
+"""
+# DV calibration XMLs (OpenCV FileStorage) a user may get wrong: SystemError or cv2.error tracebacks before.
+BAD_DV_XML = {
+    "truncated": (DV_XML[:200], r"well-formed OpenCV FileStorage XML"),
+    "malformed": (DV_XML.replace("</data></camera_matrix>", "</camera_matrix>"), r"well-formed OpenCV"),
+    "NaN in the camera matrix": (DV_XML.replace("200. 0. 160.", "nan 0. 160."), r"numbers in the DV"),
+    "a word as width": (DV_XML.replace("<image_width>320", "<image_width>abc"), r"image_width.*whole number"),
+    "empty": ("", r"well-formed OpenCV FileStorage XML"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_DV_XML, ids=list(BAD_DV_XML))
+def test_a_bad_dv_calibration_is_one_line_naming_it(tmp_path, case):
+    from evdepth.data.sources.sensor import read_dv_calibration
+
+    text, words = BAD_DV_XML[case]
+    path = tmp_path / "calib.xml"
+    path.write_text(text)
+    with pytest.raises(EvdepthInputError, match=rf"calib\.xml: field '.*{words}") as err:
+        read_dv_calibration(path, None)
+    assert "\n" not in str(err.value)
+    path.write_text(DV_XML)
+    assert (read_dv_calibration(path, None).width, read_dv_calibration(path, None).height) == (320, 240)

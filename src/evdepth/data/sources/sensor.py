@@ -39,6 +39,7 @@ import yaml
 
 from evdepth.checks import check_choice, check_int, check_number, check_positive
 from evdepth.data.sources.recording import CropBox, RectifiedCamera, crop_and_subsample
+from evdepth.data.sources.text_files import read_text
 from evdepth.errors import input_error
 from evdepth.geometry.distortion import DistortedCamera, rectification_maps
 
@@ -102,40 +103,57 @@ def read_yaml_calibration(path: Path) -> CameraModel:
 def read_dv_calibration(path: Path, camera: str | None) -> CameraModel:
     """The camera of a DV calibration XML (OpenCV FileStorage; module docstring)."""
     source = str(path)
-    storage = cv2.FileStorage(source, cv2.FILE_STORAGE_READ)
+    read_text(path, "DV calibration XML")  # a regular UTF-8 text file (a FIFO would block OpenCV)
+    try:
+        storage = cv2.FileStorage(source, cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError) as e:  # OpenCV raises SystemError for a truncated or malformed XML
+        found = f"unparsable ({str(e.__cause__ or e).strip().splitlines()[0]})"
+        raise input_error(
+            source, "file", "a well-formed OpenCV FileStorage XML (DV calibration)", found
+        ) from None
     if not storage.isOpened():
         raise input_error(source, "file", "a readable OpenCV FileStorage XML", "unreadable")
     try:
-        root = storage.root()
-        cameras = [
-            k
-            for k in root.keys()
-            if root.getNode(k).isMap() and not root.getNode(k).getNode("camera_matrix").empty()
-        ]
-        if not root.getNode("camera_matrix").empty():
-            node, name = root, "(root)"
-        elif camera is not None:
-            if camera not in cameras:
-                raise input_error(source, camera, f"one of the calibrated cameras {cameras}", "missing")
-            node, name = root.getNode(camera), camera
-        elif len(cameras) == 1:
-            node, name = root.getNode(cameras[0]), cameras[0]
-        else:
-            expected = "one camera node with camera_matrix (or dataset.calibration_camera naming one)"
-            raise input_error(source, "camera", expected, cameras)
-        prefix = "" if node is root else f"{name}."
-        for key in ("camera_matrix", "distortion_coefficients", "image_width", "image_height"):
-            if node.getNode(key).empty():
-                raise input_error(source, prefix + key, "a field of the DV calibration", "missing")
-        K = np.asarray(node.getNode("camera_matrix").mat(), dtype=np.float64)
-        coeffs = tuple(float(c) for c in np.asarray(node.getNode("distortion_coefficients").mat()).ravel())
-        fisheye = (
-            not node.getNode("use_fisheye_model").empty()
-            and int(node.getNode("use_fisheye_model").real()) == 1
-        )
-        width, height = int(node.getNode("image_width").real()), int(node.getNode("image_height").real())
+        return _dv_camera(storage, source, camera)
+    except cv2.error as e:
+        found = str(e).strip().splitlines()[-1]
+        raise input_error(source, "file", "numbers in the DV calibration's matrices", found) from None
     finally:
         storage.release()
+
+
+def _dv_camera(storage: cv2.FileStorage, source: str, camera: str | None) -> CameraModel:
+    """The camera node of an open DV calibration (:func:`read_dv_calibration`)."""
+    root = storage.root()
+    cameras = [
+        k
+        for k in root.keys()
+        if root.getNode(k).isMap() and not root.getNode(k).getNode("camera_matrix").empty()
+    ]
+    if not root.getNode("camera_matrix").empty():
+        node, name = root, "(root)"
+    elif camera is not None:
+        if camera not in cameras:
+            raise input_error(source, camera, f"one of the calibrated cameras {cameras}", "missing")
+        node, name = root.getNode(camera), camera
+    elif len(cameras) == 1:
+        node, name = root.getNode(cameras[0]), cameras[0]
+    else:
+        expected = "one camera node with camera_matrix (or dataset.calibration_camera naming one)"
+        raise input_error(source, "camera", expected, cameras)
+    prefix = "" if node is root else f"{name}."
+    for key in ("camera_matrix", "distortion_coefficients", "image_width", "image_height"):
+        if node.getNode(key).empty():
+            raise input_error(source, prefix + key, "a field of the DV calibration", "missing")
+    K = np.asarray(node.getNode("camera_matrix").mat(), dtype=np.float64)
+    coeffs = tuple(float(c) for c in np.asarray(node.getNode("distortion_coefficients").mat()).ravel())
+    fisheye = (
+        not node.getNode("use_fisheye_model").empty() and int(node.getNode("use_fisheye_model").real()) == 1
+    )
+    for key in ("image_width", "image_height"):
+        if not node.getNode(key).isInt() or int(node.getNode(key).real()) < 1:
+            raise input_error(source, prefix + key, "a whole number of pixels >= 1", "another value")
+    width, height = int(node.getNode("image_width").real()), int(node.getNode("image_height").real())
     model = "equidistant" if fisheye else "radtan"
     return CameraModel(
         _check_K(K, source, prefix + "camera_matrix"),
