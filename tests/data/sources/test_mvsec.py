@@ -302,3 +302,20 @@ def test_an_events_dataset_larger_than_what_was_written_is_named(tmp_path) -> No
         EvdepthInputError, match=r"outdoor_day1_data\.hdf5.*10000000000 rows.*before the first"
     ):
         mvsec.recordings(mvsec_config(tmp_path))
+
+
+@pytest.mark.parametrize(
+    "dtype", [h5py.string_dtype(), np.dtype([("x", "f8"), ("y", "f8"), ("t", "f8"), ("p", "f8")])]
+)
+def test_events_of_strings_or_records_are_named(tmp_path, dtype) -> None:
+    paths = _write(tmp_path)
+    with h5py.File(paths["data"], "r+") as f:
+        del f["davis/left/events"]
+        if dtype.kind == "V":
+            f.create_dataset("davis/left/events", shape=(7, 4), dtype=dtype)
+        else:
+            f.create_dataset("davis/left/events", data=np.full((7, 4), "1.0", dtype=object), dtype=dtype)
+    with pytest.raises(
+        EvdepthInputError, match=r"outdoor_day1_data\.hdf5: field 'davis/left/events'.*numbers"
+    ):
+        mvsec.recordings(mvsec_config(tmp_path))

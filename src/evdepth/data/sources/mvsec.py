@@ -101,6 +101,8 @@ def _dataset(f: h5py.File, path: Path, key: str, ndim: int, tail: tuple[int, ...
     if ds.ndim != ndim or tuple(ds.shape[ndim - len(tail) :]) != tail:
         expected = f"a {ndim}-D array" + (f" of shape (..., {', '.join(map(str, tail))})" if tail else "")
         raise input_error(str(path), key, expected, f"shape {ds.shape}")
+    if ds.dtype.kind not in "iuf":  # strings, compound records, ... would fail deep inside numpy
+        raise input_error(str(path), key, "an array of numbers", f"dtype {ds.dtype}")
     return ds
 
 
