@@ -35,11 +35,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from evdepth.checks import check_choice, check_int, check_number, check_positive
 from evdepth.data.sources.recording import CropBox, RectifiedCamera, crop_and_subsample
-from evdepth.data.sources.text_files import read_text
+from evdepth.data.sources.text_files import read_text, read_yaml
 from evdepth.errors import input_error
 from evdepth.geometry.distortion import DistortedCamera, rectification_maps
 
@@ -78,10 +77,7 @@ def _check_K(K: np.ndarray, source: str, field: str) -> np.ndarray:
 def read_yaml_calibration(path: Path) -> CameraModel:
     """The camera of a calibration YAML (module docstring; errors name the file and key)."""
     source = str(path)
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except yaml.YAMLError as error:
-        raise input_error(source, "file", "valid YAML", str(error).splitlines()[0]) from None
+    doc = read_yaml(path, "calibration YAML")
     for key in ("K", "distortion_model", "resolution"):
         if not isinstance(doc, dict) or key not in doc:
             raise input_error(
