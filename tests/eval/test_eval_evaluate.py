@@ -146,22 +146,23 @@ def test_bad_arguments(eval_files, eval_case, tmp_path):
         evaluate_sequences(OracleNet(eval_case), [], "batched", progress=False)
 
 
-@pytest.mark.parametrize("value", [None, "absent"])
-def test_monocular_file_is_scored_without_disparity(tmp_path, eval_case, value):
-    """A converter writes ``focal_baseline: null`` for a monocular recording (MVSEC's left camera, UZH-FPV,
-    AEDAT4): depth is scored and no disparity figure is, exactly as for a file without the attribute."""
+def _with_focal_baseline(path, value: object) -> None:
+    """Rewrite the provenance ``focal_baseline`` of the sequence file ``path`` ("absent": remove it)."""
     import h5py
 
     from evdepth.data.format import SequenceFile
 
-    path = eval_case.write(tmp_path / "mono.h5", 3)
     with SequenceFile(path) as sf:
         attrs = dict(sf.attrs)
-    if value is None:
-        attrs["focal_baseline"] = None
+    attrs.pop("focal_baseline", None)
+    if value != "absent":
+        attrs["focal_baseline"] = value
     with h5py.File(path, "r+") as f:
         f.attrs["provenance"] = json.dumps(attrs, sort_keys=True)
-    r = evaluate_sequences(
+
+
+def _evaluate_oracle(eval_case, path):
+    return evaluate_sequences(
         OracleNet(eval_case),
         [path],
         "batched",
@@ -172,6 +173,15 @@ def test_monocular_file_is_scored_without_disparity(tmp_path, eval_case, value):
         disparity_scales=("median",),
         progress=False,
     )
+
+
+@pytest.mark.parametrize("value", [None, "absent"])
+def test_monocular_file_is_scored_without_disparity(tmp_path, eval_case, value):
+    """A converter writes ``focal_baseline: null`` for a monocular recording (MVSEC's left camera, UZH-FPV,
+    AEDAT4): depth is scored and no disparity figure is, exactly as for a file without the attribute."""
+    path = eval_case.write(tmp_path / "mono.h5", 3)
+    _with_focal_baseline(path, value)
+    r = _evaluate_oracle(eval_case, path)
     assert r.n_frames == 5 and r.n_disparity_frames == 0
     assert r.metrics["mae_10_events"] == pytest.approx(0.0, abs=1e-6)
     assert not any(k.startswith("disp_") for k in r.metrics)
@@ -179,24 +189,9 @@ def test_monocular_file_is_scored_without_disparity(tmp_path, eval_case, value):
 
 @pytest.mark.parametrize("value", [0.0, -3.0, "12"])
 def test_bad_provenance_focal_baseline_names_the_file(tmp_path, eval_case, value):
-    import h5py
-
-    from evdepth.data.format import SequenceFile
     from evdepth.errors import EvdepthInputError
 
     path = eval_case.write(tmp_path / "bad.h5", 4)
-    with SequenceFile(path) as sf:
-        attrs = {**sf.attrs, "focal_baseline": value}
-    with h5py.File(path, "r+") as f:
-        f.attrs["provenance"] = json.dumps(attrs, sort_keys=True)
+    _with_focal_baseline(path, value)
     with pytest.raises(EvdepthInputError, match=r"bad\.h5.*provenance/focal_baseline"):
-        evaluate_sequences(
-            OracleNet(eval_case),
-            [path],
-            "batched",
-            window=5,
-            base=2,
-            max_bins=5,
-            image_every=None,
-            progress=False,
-        )
+        _evaluate_oracle(eval_case, path)

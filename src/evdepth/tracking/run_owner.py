@@ -16,6 +16,8 @@ from pathlib import Path
 
 from mlflow.tracking import MlflowClient
 
+from evdepth.atomic import process_exists
+
 HOST_TAG = "evdepth.host"
 PID_TAG = "evdepth.pid"
 STARTED_TAG = "evdepth.pid_started"
@@ -51,13 +53,7 @@ def owner_alive(tags: Mapping[str, str]) -> bool | None:
         return not tags.get(STARTED_TAG) or started == tags[STARTED_TAG]
     if Path("/proc/self/stat").exists():
         return False  # /proc works here and has no such process
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    return process_exists(pid)
 
 
 def close_abandoned_runs(client: MlflowClient, experiment_id: str) -> list[str]:
