@@ -422,3 +422,23 @@ def write_uzh_sequence(folder: Path, events: np.ndarray, groundtruth: np.ndarray
         for row in np.asarray(groundtruth):
             f.write(" ".join(f"{v}" for v in [int(row[0]), *row[1:]]) + "\n")
     return folder
+
+
+def convert_with_evdepth_data(tmp_path: Path, *dataset: str) -> tuple[object, list[Path]]:
+    """``evdepth-data <dataset overrides>`` (its ``run``) into ``tmp_path/cache``, previewing 2 bins of one
+    sequence into ``tmp_path/run``; returns the cached dataset and the preview PNGs."""
+    from hydra import compose, initialize_config_module
+
+    from evdepth.apps.data import run
+
+    overrides = [
+        *dataset,
+        f"cache_root={tmp_path / 'cache'}",
+        "num_workers=0",
+        "progress=false",
+        "preview.bins=2",
+        "preview.sequences=1",
+    ]
+    with initialize_config_module("evdepth.conf", version_base="1.3"):
+        cfg = compose("data", overrides=overrides)
+    return run(cfg, tmp_path / "run")

@@ -12,7 +12,7 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
-from source_helpers import shared_data_file
+from source_helpers import convert_with_evdepth_data, shared_data_file
 
 from evdepth.data.sources import aedat4, sensor
 from evdepth.errors import EvdepthInputError
@@ -295,25 +295,13 @@ def test_a_sensor_that_does_not_fit_is_cropped_or_refused_with_the_override_that
 def test_evdepth_data_converts_the_real_recording_with_the_default_config(tmp_path):
     """The command of issue 28 that stopped on the size: ``evdepth-data dataset=aedat4 dataset.path=<the
     DVXplorer sample>`` converts, at the size the sensor gives (80 x 56), and reuses the cache after."""
-    from evdepth.apps.data import run
     from evdepth.data.format import SequenceFile
 
-    overrides = [
-        "dataset=aedat4",
-        f"dataset.path={real_file()}",
-        f"cache_root={tmp_path / 'cache'}",
-        "num_workers=0",
-        "progress=false",
-        "preview.bins=2",
-        "preview.sequences=1",
-    ]
-    with initialize_config_module("evdepth.conf", version_base="1.3"):
-        cfg = compose("data", overrides=overrides)
-    cached, written = run(cfg, tmp_path / "run")
+    cached, written = convert_with_evdepth_data(tmp_path, "dataset=aedat4", f"dataset.path={real_file()}")
     [seq] = cached.files["train"]
     with SequenceFile(seq, check="index") as sf:
         assert (sf.height, sf.width, sf.n_bins) == (56, 80, 59)
         assert sf.attrs["output_size"] == [56, 80] and sf.attrs["fitted_crop"] is True
     assert any(p.name == "train_seq0000.png" for p in written)
-    again, _ = run(cfg, tmp_path / "run2")
+    again, _ = convert_with_evdepth_data(tmp_path, "dataset=aedat4", f"dataset.path={real_file()}")
     assert again.generated == 0 and again.key == cached.key

@@ -12,6 +12,7 @@ import yaml
 from evt_words import EVT3_WRAP, decode_evt2, decode_evt3, encode_evt2, encode_evt3, header, random_events
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
+from source_helpers import convert_with_evdepth_data
 
 from evdepth.data.sources import prophesee
 from evdepth.errors import EvdepthInputError
@@ -128,24 +129,12 @@ def test_bad_files_are_named_with_the_offset_or_event(tmp_path):
 
 
 def test_evdepth_data_converts_a_raw_file_end_to_end_and_writes_nothing_for_a_bad_one(tmp_path):
-    from evdepth.apps.data import run
     from evdepth.data.format import SequenceFile
 
     events = random_events(np.random.default_rng(3), 4000, WIDTH, HEIGHT, span=100_000)
     path = tmp_path / "recording.raw"
     write_raw(path, "2.0", events)
-    overrides = [
-        "dataset=prophesee",
-        f"dataset.path={path}",
-        f"cache_root={tmp_path / 'cache'}",
-        "num_workers=0",
-        "progress=false",
-        "preview.bins=2",
-        "preview.sequences=1",
-    ]
-    with initialize_config_module("evdepth.conf", version_base="1.3"):
-        cfg = compose("data", overrides=overrides)
-    cached, written = run(cfg, tmp_path / "run")
+    cached, written = convert_with_evdepth_data(tmp_path, "dataset=prophesee", f"dataset.path={path}")
     [seq] = cached.files["train"]
     with SequenceFile(seq, check="index") as sf:
         assert (sf.height, sf.width, sf.n_bins) == (120, 160, 10)
@@ -153,10 +142,6 @@ def test_evdepth_data_converts_a_raw_file_end_to_end_and_writes_nothing_for_a_ba
     assert any(p.name == "train_seq0000.png" for p in written)
     truncated = tmp_path / "truncated.raw"
     truncated.write_bytes(path.read_bytes()[:-3])
-    with initialize_config_module("evdepth.conf", version_base="1.3"):
-        bad = compose(
-            "data", overrides=[*overrides, f"dataset.path={truncated}", f"cache_root={tmp_path / 'c2'}"]
-        )
     with pytest.raises(EvdepthInputError, match=r"truncated\.raw: field 'data'"):
-        run(bad, tmp_path / "run2")
-    assert not list((tmp_path / "c2").rglob("*.h5*"))
+        convert_with_evdepth_data(tmp_path / "bad", "dataset=prophesee", f"dataset.path={truncated}")
+    assert not list((tmp_path / "bad" / "cache").rglob("*.h5*"))

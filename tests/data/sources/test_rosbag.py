@@ -12,6 +12,7 @@ import pytest
 from evt_words import decode_evt3, encode_evt3, random_events
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
+from source_helpers import convert_with_evdepth_data
 
 from evdepth.data.sources import rosbag
 from evdepth.errors import EvdepthInputError
@@ -318,25 +319,14 @@ def test_the_presets_name_the_published_topics():
 
 
 def test_evdepth_data_converts_an_mvsec_layout_bag_end_to_end(tmp_path):
-    from evdepth.apps.data import run
     from evdepth.data.format import SequenceFile
 
     events = random_events(np.random.default_rng(9), 3000, WIDTH, HEIGHT, span=40_000)
     path, gt_path = tmp_path / "outdoor_day2_data.bag", tmp_path / "outdoor_day2_gt.bag"
     mvsec_like_bag(path, events, gt_path=gt_path)
-    overrides = [
-        "dataset=rosbag_mvsec",
-        f"dataset.path={path}",
-        f"dataset.gt_path={gt_path}",
-        f"cache_root={tmp_path / 'cache'}",
-        "num_workers=0",
-        "progress=false",
-        "preview.bins=2",
-        "preview.sequences=1",
-    ]
-    with initialize_config_module("evdepth.conf", version_base="1.3"):
-        cfg = compose("data", overrides=overrides)
-    cached, written = run(cfg, tmp_path / "run")
+    cached, written = convert_with_evdepth_data(
+        tmp_path, "dataset=rosbag_mvsec", f"dataset.path={path}", f"dataset.gt_path={gt_path}"
+    )
     [seq] = cached.files["train"]
     with SequenceFile(seq, check="index") as sf:
         assert (sf.height, sf.width) == (256, 344) and sf.n_bins == 4
