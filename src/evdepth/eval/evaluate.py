@@ -1,6 +1,7 @@
 """Evaluate the recurrent depth/pose network on held-out sequence files (docs/design.md §8).
 
-For every sequence the network runs bin by bin from a zero state (no gradients), exactly as it would online:
+For every sequence the network runs bin by bin from a zero state (no gradients), exactly as it would online
+(:func:`~evdepth.eval.windows.network_windows`, the loop inference shares):
 
 - **Depth** (Table 1): at every bin j whose end edge j + 1 has GT depth,
   :func:`~evdepth.eval.metrics.depth_metrics` of the predicted depth vs ``gt/depth[j + 1]``, with the pixels
@@ -37,7 +38,6 @@ from tqdm import tqdm
 
 from evdepth.backends import CMBackend
 from evdepth.checks import check_int, check_positive
-from evdepth.data.clips import read_clip
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
 from evdepth.eval.images import WindowPictures
@@ -50,9 +50,10 @@ from evdepth.eval.metrics import (
     depth_metrics,
     median_scale,
 )
-from evdepth.events.batch import EventBatch, collate_events
+from evdepth.eval.windows import network_windows
+from evdepth.events.batch import EventBatch
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
-from evdepth.loss.window import warp_window, window_cm, window_flows, window_rsat
+from evdepth.loss.window import warp_window, window_cm, window_rsat
 
 #: Provenance attribute of a sequence file (docs/design.md §9) holding focal length [px] x baseline [m].
 FOCAL_BASELINE_ATTR = "focal_baseline"
@@ -270,20 +271,23 @@ def evaluate_sequences(
     bar = tqdm(total=sum(n_bins), desc="evaluating", unit="bin", disable=not progress)
     try:
         for k, (sf, n) in enumerate(zip(sequences, n_bins, strict=True)):
-            K = torch.as_tensor(sf.K, dtype=dtype, device=device)
             fb = focal_baselines[k]
             # Pictures: the middle window of every group of image_every (past the warm-up of the recurrent
             # state), or the last complete window of a sequence shorter than that.
             image_offset = None if image_every is None else min(image_every // 2, max(n // window - 1, 0))
-            net.reset()
-            for w, start in enumerate(range(0, n, window)):
-                stop = min(start + window, n)
-                clip = read_clip(sf, start, stop, gt_fields=("depth", "flow"), min_events=min_events)
+            windows = network_windows(
+                net,
+                sf,
+                window,
+                n_bins=n,
+                gt_fields=("depth", "flow"),
+                min_events=min_events,
+                device=device,
+                dtype=dtype,
+            )
+            for win in windows:
+                w, start, stop, clip, depth = win.index, win.start, win.stop, win.clip, win.depth
                 frames = clip.frames
-                frames_t = torch.from_numpy(frames).to(device=device, dtype=dtype)
-                outputs = [net(frames_t[j : j + 1]) for j in range(stop - start)]
-                depth = torch.cat([d for d, _ in outputs])  # (T, 1, H, W), depth at edges start+1 .. stop
-                pose = torch.cat([p for _, p in outputs])  # (T, 6)
                 depth_np = depth[:, 0].cpu().numpy().astype(np.float64)
                 if on_depth is not None:
                     for j in range(stop - start):
@@ -302,10 +306,10 @@ def evaluate_sequences(
                             stereo.add(depth_np[j], gt_depth, fb)
                             stereo_base.add(depth_np[j], gt_depth, fb)
                 bar.update(stop - start)
-                batch = collate_events([clip.events], min_events=min_events, dtype=dtype).to(device)
+                batch = win.events
                 if stop - start < window or len(batch) == 0:
                     continue
-                flows = window_flows(depth[None], pose[None], K[None])  # (1, T, 2, H, W)
+                flows = win.flows()  # (1, T, 2, H, W)
                 motion_acc.add(_window_motion_figures(backend, batch, flows, base))
                 zero = torch.zeros_like(flows)
                 motion_base.add({"cm_loss": float(window_cm(zero, batch, backend, base)), "rsat": 1.0})
@@ -322,7 +326,6 @@ def evaluate_sequences(
                     )
                     for kind, img in pictures.items():
                         images[f"seq{k:03d}_w{w:04d}_{kind}"] = img
-            net.reset()
     finally:
         bar.close()
         for sf in sequences:

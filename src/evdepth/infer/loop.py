@@ -1,0 +1,241 @@
+"""Run a trained network over a sequence file and write what it sees: a video frame per bin, PNGs, live.
+
+The network runs exactly as in evaluation (:func:`~evdepth.eval.windows.network_windows`: windows of
+``window`` bins from bin 0, bin by bin from a zero state, no gradients; no GT is needed or read). Per
+window, the events are warped once through the predicted flows to every edge of the window (base = T,
+:meth:`~evdepth.eval.windows.NetworkWindow.iwe`); bin j of the window then gets the frame of
+:mod:`evdepth.infer.panels` with its count frame, the IWE at its end edge j + 1 and the depth predicted
+there. Every frame goes into the MP4; every ``png_every``-th (bins N - 1, 2N - 1, ...) also into a PNG;
+with a :class:`~evdepth.infer.live.RerunStream`, to the viewer too.
+
+The inverse-depth colours have one full scale per sequence: ``1 / near_depth`` when given, else the
+inverse of the ``near_percentile``-th percentile of the first window's last depth map, fixed from then on.
+
+Timing: wall-clock seconds of the whole loop (reading, network, IWE, drawing, encoding, PNGs, live),
+split into ``network`` (reading a window and running the network over it), ``iwe`` and ``output`` (the
+rest); ``bins_per_s`` over the whole, ``real_time_factor`` = bins/s x bin duration (>= 1: real time).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from evdepth.checks import check_int, check_number, check_positive
+from evdepth.data.format import SequenceFile
+from evdepth.errors import input_error
+from evdepth.eval.windows import network_windows
+from evdepth.infer.live import RerunStream
+from evdepth.infer.panels import FrameCanvas, FramePanels, panel_images
+from evdepth.infer.video import DEFAULT_CODEC, Mp4Writer
+from evdepth.viz import save_png
+
+VIDEO_DIR = "videos"
+PNG_DIR = "frames"
+#: Provenance attributes naming a converted recording (in this order of preference); else the file's stem.
+NAME_ATTRS = ("recording", "sequence")
+
+
+@dataclass(frozen=True)
+class InferenceSettings:
+    """What :func:`infer_sequence` runs and writes (conf/infer.yaml).
+
+    - ``window``: bins per window (T, as in training: the IWE's window);
+    - ``min_events``: the empty-bin threshold (docs/design.md §2);
+    - ``max_bins``: the first bins of the sequence only (None: all);
+    - ``png_every``: N, a PNG of bins N - 1, 2N - 1, ... (None: none);
+    - ``scale``: panel enlargement; ``near_depth``: depth at full brightness (None: from the data, at the
+      ``near_percentile``); ``fps``: video frame rate (None: real time, 1 / bin duration); ``codec``.
+    """
+
+    window: int
+    min_events: int
+    max_bins: int | None = None
+    png_every: int | None = None
+    scale: int = 1
+    near_depth: float | None = None
+    near_percentile: float = 1.0
+    fps: float | None = None
+    codec: str = DEFAULT_CODEC
+
+    def __post_init__(self) -> None:
+        src = "infer"
+        check_int(src, "window", self.window, low=1)
+        check_int(src, "min_events_per_bin", self.min_events, low=0)
+        check_int(src, "max_bins", self.max_bins, low=1, allow_none=True)
+        check_int(src, "png_every", self.png_every, low=1, allow_none=True)
+        check_int(src, "render.scale", self.scale, low=1)
+        check_positive(src, "render.near_depth", self.near_depth, allow_none=True)
+        check_number(src, "render.near_percentile", self.near_percentile, low=0, high=100)
+        check_positive(src, "video.fps", self.fps, allow_none=True)
+
+
+@dataclass
+class SequenceInference:
+    """What :func:`infer_sequence` did for one sequence (module docstring for the timing)."""
+
+    name: str
+    source: str
+    n_bins: int
+    bin_duration: float
+    fps: float
+    frame_size: tuple[int, int]
+    inv_depth_max: float
+    video: Path
+    pngs: list[Path]
+    seconds: float
+    phase_seconds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def bins_per_s(self) -> float:
+        return self.n_bins / self.seconds if self.seconds > 0 else float("inf")
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.bins_per_s * self.bin_duration
+
+    def as_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "source": self.source,
+            "n_bins": self.n_bins,
+            "bin_duration": self.bin_duration,
+            "fps": self.fps,
+            "frame_size": list(self.frame_size),
+            "inv_depth_max": self.inv_depth_max,
+            "video": str(self.video),
+            "pngs": [str(p) for p in self.pngs],
+            "seconds": self.seconds,
+            "phase_seconds": dict(self.phase_seconds),
+            "bins_per_s": self.bins_per_s,
+            "real_time_factor": self.real_time_factor,
+        }
+
+
+def sequence_name(sequence: SequenceFile) -> str:
+    """The recording's name (provenance ``recording`` / ``sequence`` of the converters), else the stem."""
+    for key in NAME_ATTRS:
+        value = sequence.attrs.get(key)
+        if isinstance(value, str) and value.strip():
+            return value.strip()
+    return sequence.path.stem
+
+
+def _bin_duration(sf: SequenceFile, n: int) -> float:
+    """The median bin duration [s] of the first ``n`` bins (> 0, else a clear error)."""
+    durations = np.diff(sf.t_edges[: n + 1])
+    duration = float(np.median(durations))
+    if not duration > 0:
+        raise input_error(str(sf.path), "bins/t_edges", "bins of positive duration", f"median {duration} s")
+    return duration
+
+
+def _inverse_depth_scale(depth: np.ndarray, settings: InferenceSettings) -> float:
+    if settings.near_depth is not None:
+        return 1.0 / settings.near_depth
+    valid = depth[np.isfinite(depth) & (depth > 0)]
+    if not valid.size:
+        return 1.0
+    return 1.0 / float(np.percentile(valid, settings.near_percentile))
+
+
+@torch.no_grad()
+def infer_sequence(
+    net: nn.Module,
+    sequence: SequenceFile,
+    backend: object,
+    out_dir: str | Path,
+    settings: InferenceSettings,
+    *,
+    device: torch.device,
+    name: str | None = None,
+    live: RerunStream | None = None,
+    progress: bool = True,
+) -> SequenceInference:
+    """Run ``net`` (on ``device``, eval mode) over ``sequence`` and write its video and PNGs under
+    ``out_dir`` (``videos/<name>.mp4``, ``frames/<name>/bin_XXXXXX.png``; module docstring).
+
+    Args:
+        net: the recurrent network (``net(frame)`` -> depth, pose; ``reset``).
+        sequence: an open sequence file (any recording the readers convert; GT is not used).
+        backend: the CM backend that warps the events (its ``warp_splat``).
+        out_dir: the folder to write into.
+        settings: see :class:`InferenceSettings`.
+        device: where the network and the CM op run.
+        name: the sequence's name in the captions and file names (default: :func:`sequence_name`).
+        live: a Rerun stream to log every frame to as well.
+        progress: a tqdm bar over bins.
+    """
+    name = sequence_name(sequence) if name is None else name
+    n = sequence.n_bins if settings.max_bins is None else min(settings.max_bins, sequence.n_bins)
+    if n < 1:
+        raise input_error(str(sequence.path), "bins", "at least one bin", 0)
+    dtype = next(net.parameters(), torch.zeros((), dtype=torch.float32)).dtype
+    bin_duration = _bin_duration(sequence, n)
+    fps = settings.fps if settings.fps is not None else 1.0 / bin_duration
+    out_dir = Path(out_dir)
+    video_path = out_dir / VIDEO_DIR / f"{name}.mp4"
+    pngs: list[Path] = []
+    phases = {"network": 0.0, "iwe": 0.0, "output": 0.0}
+    canvas: FrameCanvas | None = None
+    bar = tqdm(total=n, desc=name, unit="bin", disable=not progress)
+    start_time = time.perf_counter()
+    try:
+        with Mp4Writer(video_path, fps, settings.codec) as video:
+            windows = network_windows(
+                net,
+                sequence,
+                settings.window,
+                n_bins=n,
+                min_events=settings.min_events,
+                device=device,
+                dtype=dtype,
+            )
+            tick = time.perf_counter()
+            for win in windows:
+                tock = time.perf_counter()
+                phases["network"] += tock - tick
+                iwe = win.iwe(backend, win.flows()).cpu().numpy()  # (2, T + 1, H, W)
+                depth = win.depth[:, 0].cpu().numpy()
+                tick = time.perf_counter()
+                phases["iwe"] += tick - tock
+                if canvas is None:
+                    inv_depth_max = _inverse_depth_scale(depth[-1], settings)
+                    canvas = FrameCanvas(sequence.height, sequence.width, settings.scale, inv_depth_max)
+                for j in range(win.n_bins):
+                    b = win.start + j
+                    t = float(win.clip.t_edges[j + 1])
+                    arrays = FramePanels(win.clip.frames[j], iwe[:, j + 1], depth[j])
+                    images = panel_images(arrays, canvas.inv_depth_max)
+                    frame = canvas.frame(images, f"{name}   t = {t:.3f} s   bin {b}")
+                    video.write(frame)
+                    if settings.png_every is not None and (b + 1) % settings.png_every == 0:
+                        pngs.append(save_png(out_dir / PNG_DIR / name / f"bin_{b:06d}.png", frame))
+                    if live is not None:
+                        live.log(name, b, t, {**images, "frame": frame})
+                bar.update(win.n_bins)
+                tock = time.perf_counter()
+                phases["output"] += tock - tick
+                tick = tock
+    finally:
+        bar.close()
+    seconds = time.perf_counter() - start_time
+    return SequenceInference(
+        name=name,
+        source=str(sequence.path),
+        n_bins=n,
+        bin_duration=bin_duration,
+        fps=fps,
+        frame_size=canvas.size,
+        inv_depth_max=canvas.inv_depth_max,
+        video=video_path,
+        pngs=pngs,
+        seconds=seconds,
+        phase_seconds=phases,
+    )
