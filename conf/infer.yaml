@@ -31,7 +31,8 @@ max_bins: null        # and only the first N bins of each
 min_events_per_bin: ${oc.select:dataset.min_events_per_bin,10}   # empty-bin threshold (docs/design.md §2)
 
 device: auto          # auto (cuda if available), cpu, cuda, cuda:1, ...
-threads: null         # torch CPU threads (intra-op); null keeps torch's default
+threads: 1            # torch CPU threads (intra-op) of the network; the drawing and encoding run in a second
+                      # thread beside it (on 2 cores: one each); null keeps torch's default
 window: ${backend.window}   # T, bins per window: the network runs as in evaluation, the IWE warps a window
 
 png_every: 50         # N: a PNG of the frame of bins N-1, 2N-1, ... (null: no PNGs)

@@ -7,8 +7,11 @@ cache, 128 x 160 at 20 ms bins by default), per torch thread count, with the app
 (its speed does not depend on the weights) unless ``--ckpt`` names one.
 
 Rows (CSV): threads, height, width, bin_ms, bins, seconds, bins_per_s, real_time_factor (bins/s x bin
-duration; >= 1 is real time), the split into network / iwe / output seconds, the backend, the CPU model and
-ISA, the 1-minute load average of the machine during the run (above the core count: contended timings).
+duration; >= 1 is real time), the split into network / iwe / output seconds, the CPU seconds of the process,
+the main thread (the network with one torch thread) and the output thread, ``bins_per_s_two_free_cores``
+(bins over the busier thread's CPU seconds with one torch thread, over half the process's otherwise: the
+rate on two cores nobody else uses, which a shared machine's wall time cannot show), the backend, the CPU
+model and ISA, the 1-minute load average of the machine during the run (above the core count: contended).
 
     python jobs/bench_infer.py --out outputs/bench_infer.csv
     python jobs/bench_infer.py --threads 1 2 --bins 500 --dataset conf/dataset/synthetic_street.yaml
@@ -54,6 +57,10 @@ class Row:
     network_s: float
     iwe_s: float
     output_s: float
+    process_cpu_s: float
+    main_thread_cpu_s: float
+    output_thread_cpu_s: float
+    bins_per_s_two_free_cores: float
     backend: str
     load_avg_1min: float
     cpu: str
@@ -117,6 +124,12 @@ def main(argv: list[str] | None = None) -> None:
             result = infer_sequence(
                 net, sf, backend, out_dir, settings, device=torch.device("cpu"), progress=False
             )
+            used = result.cpu_seconds
+            # Each thread on a core of its own (torch with one thread): the busier thread sets the pace.
+            critical = (
+                max(used["main_thread"], used["output_thread"]) if threads == 1 else used["process"] / 2
+            )
+            free_cores_rate = result.n_bins / critical
             rows.append(
                 Row(
                     threads=threads,
@@ -130,6 +143,10 @@ def main(argv: list[str] | None = None) -> None:
                     network_s=result.phase_seconds["network"],
                     iwe_s=result.phase_seconds["iwe"],
                     output_s=result.phase_seconds["output"],
+                    process_cpu_s=used["process"],
+                    main_thread_cpu_s=used["main_thread"],
+                    output_thread_cpu_s=used["output_thread"],
+                    bins_per_s_two_free_cores=free_cores_rate,
                     backend=args.backend,
                     load_avg_1min=os.getloadavg()[0],
                     cpu=cpu_model(),
@@ -140,7 +157,9 @@ def main(argv: list[str] | None = None) -> None:
                 f"{threads} threads, {height}x{width}, {result.bin_duration * 1e3:g} ms bins: "
                 f"{result.bins_per_s:.1f} bins/s ({result.real_time_factor:.2f}x real time); "
                 f"network {result.phase_seconds['network']:.2f} s, IWE {result.phase_seconds['iwe']:.2f} s, "
-                f"output {result.phase_seconds['output']:.2f} s of {result.seconds:.2f} s",
+                f"output {result.phase_seconds['output']:.2f} s of {result.seconds:.2f} s; CPU s: "
+                f"main thread {used['main_thread']:.2f}, output thread {used['output_thread']:.2f}, "
+                f"process {used['process']:.2f} -> {free_cores_rate:.1f} bins/s on two free cores",
                 file=sys.stderr,
             )
     print(write_table(rows, args.out))

@@ -142,7 +142,13 @@ def test_live_streams_to_a_rerun_recording(tmp_path, recordings, infer_ckpt):
     rrd = tmp_path / "live.rrd"
     overrides = [f"ckpt={infer_ckpt}", f"data_path={recordings / 'recording.h5'}", "+live=true"]
     run(_cfg([*overrides, f"rerun.save={rrd}", *FAST]), tmp_path)
-    assert rrd.is_file() and rrd.stat().st_size > 40 * 48 * 3 * N_BINS  # every panel of every bin
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(rrd).stream():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    panels = ("events", "iwe", "inverse_depth", "frame")
+    assert {f"/recording/{p}": N_BINS for p in panels}.items() <= rows.items()  # every panel of every bin
 
 
 @pytest.mark.slow  # the simulator generates a (tiny) synthetic test split

@@ -65,5 +65,6 @@ class RerunStream:
             rec.log(f"{sequence}/{name}", self._rr.Image(rgb))
 
     def close(self) -> None:
-        """Flush what was logged (the file, or the viewer connection)."""
+        """Flush what was logged and close the sink (the file is complete, the viewer keeps the data)."""
         self.recording.flush()
+        self.recording.disconnect()

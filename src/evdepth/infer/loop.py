@@ -11,9 +11,16 @@ with a :class:`~evdepth.infer.live.RerunStream`, to the viewer too.
 The inverse-depth colours have one full scale per sequence: ``1 / near_depth`` when given, else the
 inverse of the ``near_percentile``-th percentile of the first window's last depth map, fixed from then on.
 
-Timing: wall-clock seconds of the whole loop (reading, network, IWE, drawing, encoding, PNGs, live),
-split into ``network`` (reading a window and running the network over it), ``iwe`` and ``output`` (the
-rest); ``bins_per_s`` over the whole, ``real_time_factor`` = bins/s x bin duration (>= 1: real time).
+The drawing, encoding, PNGs and live logging run in a second thread
+(:class:`~evdepth.infer.worker.BackgroundWorker`), a window behind the network: on two cores the network
+(with one torch thread) and the output each get one.
+
+Timing: wall-clock seconds of the whole loop (reading, network, IWE, drawing, encoding, PNGs, live, until
+the video is complete); the main thread's ``network`` (reading a window and running the network over it)
+and ``iwe``, and the output thread's ``output`` (overlapping them); ``bins_per_s`` over the whole,
+``real_time_factor`` = bins/s x bin duration (>= 1: real time). CPU seconds (less sensitive to a busy
+machine than wall time): the ``process``'s, the ``main_thread``'s (the network with one torch thread) and
+the ``output_thread``'s; the larger of the two threads' per bin bounds the bins/s on two free cores.
 """
 
 from __future__ import annotations
@@ -34,12 +41,15 @@ from evdepth.eval.windows import network_windows
 from evdepth.infer.live import RerunStream
 from evdepth.infer.panels import FrameCanvas, FramePanels, panel_images
 from evdepth.infer.video import DEFAULT_CODEC, Mp4Writer
+from evdepth.infer.worker import BackgroundWorker
 from evdepth.viz import save_png
 
 VIDEO_DIR = "videos"
 PNG_DIR = "frames"
 #: Provenance attributes naming a converted recording (in this order of preference); else the file's stem.
 NAME_ATTRS = ("recording", "sequence")
+#: Windows computed ahead of the output thread (bounded memory: each holds T frames and T + 1 IWEs).
+MAX_PENDING_WINDOWS = 2
 
 
 @dataclass(frozen=True)
@@ -91,6 +101,7 @@ class SequenceInference:
     pngs: list[Path]
     seconds: float
     phase_seconds: dict[str, float] = field(default_factory=dict)
+    cpu_seconds: dict[str, float] = field(default_factory=dict)
 
     @property
     def bins_per_s(self) -> float:
@@ -113,6 +124,7 @@ class SequenceInference:
             "pngs": [str(p) for p in self.pngs],
             "seconds": self.seconds,
             "phase_seconds": dict(self.phase_seconds),
+            "cpu_seconds": dict(self.cpu_seconds),
             "bins_per_s": self.bins_per_s,
             "real_time_factor": self.real_time_factor,
         }
@@ -143,6 +155,67 @@ def _inverse_depth_scale(depth: np.ndarray, settings: InferenceSettings) -> floa
     if not valid.size:
         return 1.0
     return 1.0 / float(np.percentile(valid, settings.near_percentile))
+
+
+@dataclass
+class _WindowArrays:
+    """What the output thread draws of one window (numpy): bins ``start ..``, count frames (T, 2, H, W),
+    edge times (T + 1,), the IWE at every edge (2, T + 1, H, W) and the depths (T, H, W)."""
+
+    start: int
+    frames: np.ndarray
+    t_edges: np.ndarray
+    iwe: np.ndarray
+    depth: np.ndarray
+
+
+class _FrameOutput:
+    """The output side of :func:`infer_sequence`: per bin, draw the frame and send it to the video, the
+    PNGs and the live stream (run in the :class:`~evdepth.infer.worker.BackgroundWorker`'s thread)."""
+
+    def __init__(
+        self,
+        name: str,
+        video: Mp4Writer,
+        png_dir: Path,
+        height: int,
+        width: int,
+        settings: InferenceSettings,
+        live: RerunStream | None,
+        bar: tqdm,
+    ) -> None:
+        self.name = name
+        self.video = video
+        self.png_dir = png_dir
+        self.settings = settings
+        self.live = live
+        self.bar = bar
+        self.height, self.width = height, width
+        self.canvas: FrameCanvas | None = None
+        self.pngs: list[Path] = []
+        self.seconds = 0.0
+        self.cpu_seconds = 0.0
+
+    def __call__(self, window: _WindowArrays) -> None:
+        started, started_cpu = time.perf_counter(), time.thread_time()
+        settings = self.settings
+        if self.canvas is None:
+            scale = _inverse_depth_scale(window.depth[-1], settings)
+            self.canvas = FrameCanvas(self.height, self.width, settings.scale, scale)
+        for j in range(len(window.frames)):
+            b = window.start + j
+            t = float(window.t_edges[j + 1])
+            arrays = FramePanels(window.frames[j], window.iwe[:, j + 1], window.depth[j])
+            images = panel_images(arrays, self.canvas.inv_depth_max)
+            frame = self.canvas.frame(images, f"{self.name}   t = {t:.3f} s   bin {b}")
+            self.video.write(frame)
+            if settings.png_every is not None and (b + 1) % settings.png_every == 0:
+                self.pngs.append(save_png(self.png_dir / f"bin_{b:06d}.png", frame))
+            if self.live is not None:
+                self.live.log(self.name, b, t, {**images, "frame": frame})
+        self.bar.update(len(window.frames))
+        self.seconds += time.perf_counter() - started
+        self.cpu_seconds += time.thread_time() - started_cpu
 
 
 @torch.no_grad()
@@ -181,61 +254,53 @@ def infer_sequence(
     fps = settings.fps if settings.fps is not None else 1.0 / bin_duration
     out_dir = Path(out_dir)
     video_path = out_dir / VIDEO_DIR / f"{name}.mp4"
-    pngs: list[Path] = []
-    phases = {"network": 0.0, "iwe": 0.0, "output": 0.0}
-    canvas: FrameCanvas | None = None
+    phases = {"network": 0.0, "iwe": 0.0}
     bar = tqdm(total=n, desc=name, unit="bin", disable=not progress)
-    start_time = time.perf_counter()
+    start_time, start_cpu, start_main_cpu = time.perf_counter(), time.process_time(), time.thread_time()
     try:
         with Mp4Writer(video_path, fps, settings.codec) as video:
-            windows = network_windows(
-                net,
-                sequence,
-                settings.window,
-                n_bins=n,
-                min_events=settings.min_events,
-                device=device,
-                dtype=dtype,
+            output = _FrameOutput(
+                name, video, out_dir / PNG_DIR / name, sequence.height, sequence.width, settings, live, bar
             )
-            tick = time.perf_counter()
-            for win in windows:
-                tock = time.perf_counter()
-                phases["network"] += tock - tick
-                iwe = win.iwe(backend, win.flows()).cpu().numpy()  # (2, T + 1, H, W)
-                depth = win.depth[:, 0].cpu().numpy()
+            with BackgroundWorker(output, max_pending=MAX_PENDING_WINDOWS) as worker:
+                windows = network_windows(
+                    net,
+                    sequence,
+                    settings.window,
+                    n_bins=n,
+                    min_events=settings.min_events,
+                    device=device,
+                    dtype=dtype,
+                )
                 tick = time.perf_counter()
-                phases["iwe"] += tick - tock
-                if canvas is None:
-                    inv_depth_max = _inverse_depth_scale(depth[-1], settings)
-                    canvas = FrameCanvas(sequence.height, sequence.width, settings.scale, inv_depth_max)
-                for j in range(win.n_bins):
-                    b = win.start + j
-                    t = float(win.clip.t_edges[j + 1])
-                    arrays = FramePanels(win.clip.frames[j], iwe[:, j + 1], depth[j])
-                    images = panel_images(arrays, canvas.inv_depth_max)
-                    frame = canvas.frame(images, f"{name}   t = {t:.3f} s   bin {b}")
-                    video.write(frame)
-                    if settings.png_every is not None and (b + 1) % settings.png_every == 0:
-                        pngs.append(save_png(out_dir / PNG_DIR / name / f"bin_{b:06d}.png", frame))
-                    if live is not None:
-                        live.log(name, b, t, {**images, "frame": frame})
-                bar.update(win.n_bins)
-                tock = time.perf_counter()
-                phases["output"] += tock - tick
-                tick = tock
+                for win in windows:
+                    tock = time.perf_counter()
+                    phases["network"] += tock - tick
+                    iwe = win.iwe(backend, win.flows()).cpu().numpy()  # (2, T + 1, H, W)
+                    depth = win.depth[:, 0].cpu().numpy()
+                    tick = time.perf_counter()
+                    phases["iwe"] += tick - tock
+                    worker.put(_WindowArrays(win.start, win.clip.frames, win.clip.t_edges, iwe, depth))
+                    tick = time.perf_counter()
     finally:
         bar.close()
     seconds = time.perf_counter() - start_time
+    cpu_seconds = {
+        "process": time.process_time() - start_cpu,
+        "main_thread": time.thread_time() - start_main_cpu,
+        "output_thread": output.cpu_seconds,
+    }
     return SequenceInference(
         name=name,
         source=str(sequence.path),
         n_bins=n,
         bin_duration=bin_duration,
         fps=fps,
-        frame_size=canvas.size,
-        inv_depth_max=canvas.inv_depth_max,
+        frame_size=output.canvas.size,
+        inv_depth_max=output.canvas.inv_depth_max,
         video=video_path,
-        pngs=pngs,
+        pngs=output.pngs,
         seconds=seconds,
-        phase_seconds=phases,
+        phase_seconds={**phases, "output": output.seconds},
+        cpu_seconds=cpu_seconds,
     )
