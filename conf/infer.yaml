@@ -58,3 +58,12 @@ hydra:
   callbacks:
     output_dir:
       _target_: evdepth.apps.cli.OutputDirCheck
+  help:
+    app_name: evdepth-infer
+    header: |
+      evdepth-infer: run a trained network on a recording (ground truth or not) and write a video and PNGs
+      of the events, the image of warped events and the inverse depth, with bins/s.
+      Name the checkpoint (ckpt=<file> or run_id=<MLflow run>) and the data (dataset=<name> with its
+      dataset.path / dataset.root, or data_path=<sequence .h5 or folder>), e.g.
+        evdepth-infer ckpt=<run>/checkpoints/last.ckpt dataset=aedat4 dataset.path=<rec.aedat4>
+      +live=true also streams every frame to a Rerun viewer (pip install 'evdepth[live]'; rerun.* below).
