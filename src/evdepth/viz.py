@@ -56,8 +56,19 @@ def events_rgb(frame: np.ndarray, max_count: float | None = None) -> np.ndarray:
     scale = _robust_max(frame) if max_count is None else float(max_count)
     if not scale > 0:
         raise input_error("events_rgb", "max_count", "a positive count", max_count)
-    neg, pos = np.clip(np.nan_to_num(frame) / scale, 0.0, 1.0)
-    rgb = np.stack([1.0 - neg, 1.0 - np.minimum(1.0, neg + pos), 1.0 - pos], axis=-1)
+    # In place, channel by channel (a frame per video frame in evdepth-infer): 1 - neg, 1 - min(1, neg + pos),
+    # 1 - pos of the clipped levels.
+    level = np.nan_to_num(frame)
+    level /= scale
+    np.clip(level, 0.0, 1.0, out=level)
+    neg, pos = level
+    rgb = np.empty((*neg.shape, 3))
+    np.subtract(1.0, neg, out=rgb[..., 0])
+    green = rgb[..., 1]
+    np.add(neg, pos, out=green)
+    np.minimum(1.0, green, out=green)
+    np.subtract(1.0, green, out=green)
+    np.subtract(1.0, pos, out=rgb[..., 2])
     return _to_uint8(rgb)
 
 
