@@ -37,7 +37,13 @@ from evdepth.errors import input_error
 from evdepth.eval.report import write_json
 from evdepth.eval.weights import load_weights
 from evdepth.infer.live import RerunStream, import_rerun
-from evdepth.infer.loop import InferenceSettings, SequenceInference, infer_sequence, sequence_name
+from evdepth.infer.loop import (
+    InferenceSettings,
+    SequenceInference,
+    infer_sequence,
+    prepare_backend,
+    sequence_name,
+)
 
 APP = "evdepth-infer"
 RESULT_FILE = "infer.json"
@@ -165,6 +171,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     backend = build_backend(cfg.backend)
     live = _live_stream(cfg)
     net = net.to(device).eval()
+    prepare_backend(backend, device)  # the kernel's first call builds or loads its op: not in the bins/s
     results: list[SequenceInference] = []
     try:
         names = output_names(files)

@@ -38,16 +38,21 @@ from evdepth.checks import check_int, check_number, check_positive
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
 from evdepth.eval.windows import network_windows
+from evdepth.events.batch import collate_events
+from evdepth.events.types import Events
 from evdepth.infer.live import RerunStream
 from evdepth.infer.panels import FrameCanvas, FramePanels, panel_images
 from evdepth.infer.video import DEFAULT_CODEC, Mp4Writer
 from evdepth.infer.worker import BackgroundWorker
+from evdepth.loss.window import warp_window
 from evdepth.viz import save_png
 
 VIDEO_DIR = "videos"
 PNG_DIR = "frames"
 #: Provenance attributes naming a converted recording (in this order of preference); else the file's stem.
 NAME_ATTRS = ("recording", "sequence")
+#: Image side [px] of :func:`prepare_backend`'s one-event window.
+PREPARE_SIZE = 8
 #: Windows computed ahead of the output thread (bounded memory: each holds T frames and T + 1 IWEs).
 MAX_PENDING_WINDOWS = 2
 
@@ -128,6 +133,15 @@ class SequenceInference:
             "bins_per_s": self.bins_per_s,
             "real_time_factor": self.real_time_factor,
         }
+
+
+def prepare_backend(backend: object, device: torch.device, dtype: torch.dtype = torch.float32) -> None:
+    """Warp one event once, so that a backend with a compiled op builds or loads it (the kernel's first
+    call: seconds, more on a busy machine) before anything is timed."""
+    ev = Events(np.zeros(1), np.full(1, PREPARE_SIZE / 2), np.full(1, PREPARE_SIZE / 2), np.ones(1))
+    events = collate_events([[ev]], min_events=0, dtype=dtype).to(device)
+    flows = torch.zeros((1, 1, 2, PREPARE_SIZE, PREPARE_SIZE), dtype=dtype, device=device)
+    warp_window(flows, events, backend, 1)
 
 
 def sequence_name(sequence: SequenceFile) -> str:
