@@ -49,8 +49,8 @@ from evdepth.apps.eval_config import (
 )
 from evdepth.atomic import atomic_path
 from evdepth.components import build_backend, build_net
-from evdepth.data.cache import ensure_dataset
 from evdepth.data.format import SequenceFile
+from evdepth.data.selection import select_sequence_files
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
 from evdepth.eval.metrics import ScaleGrid
@@ -85,34 +85,15 @@ def resolve_device(name: str) -> torch.device:
 
 def held_out_files(cfg: DictConfig, protocol: HeldOutProtocol) -> tuple[list[Path], str]:
     """The sequence files to evaluate (``data_path``, else those of ``protocol``) and a description of
-    where they come from."""
-    if cfg.data_path is not None:
-        path = Path(str(cfg.data_path)).expanduser()
-        if path.is_file():
-            files = [path]
-        elif path.is_dir():
-            files = sorted(path.glob("*.h5")) or sorted((path / protocol.split).glob("*.h5"))
-            if not files:
-                expected = f"a folder with *.h5 sequence files (or a {protocol.split}/ subfolder)"
-                raise input_error("data_path", "data_path", expected, f"no sequence file in '{path}'")
-        else:
-            raise input_error(
-                "data_path", "data_path", "an existing sequence file or folder", f"'{path}' does not exist"
-            )
-        source = str(path)
-    else:
-        split = protocol.split
-        cached = ensure_dataset(
-            protocol.dataset, cfg.cache_root, num_workers=cfg.num_workers, progress=cfg.progress
-        )
-        if split not in cached.files:
-            raise input_error("split", "split", f"one of {sorted(cached.files)}", repr(split))
-        files = cached.files[split]
-        if not files:
-            # Real datasets list their sequences by name (dataset.sequences), the synthetic ones count them.
-            lists = "sequences" if "sequences" in protocol.dataset else "splits"
-            raise input_error(f"dataset.{lists}.{split}", split, "at least one held-out sequence", 0)
-        source = f"{cached.root} ({split})"
+    where they come from (:func:`~evdepth.data.selection.select_sequence_files`)."""
+    files, source = select_sequence_files(
+        cfg.data_path,
+        protocol.split,
+        protocol.dataset,
+        cfg.cache_root,
+        num_workers=cfg.num_workers,
+        progress=cfg.progress,
+    )
     if protocol.sequences is not None:
         files = files[: int(protocol.sequences)]
     return files, source

@@ -31,9 +31,10 @@ from evdepth.apps.cli import cli_errors, stop_on_sigterm
 from evdepth.apps.eval import checkpoint_run, resolve_device
 from evdepth.checks import check_int
 from evdepth.components import build_backend, build_net
-from evdepth.data.cache import ensure_dataset
 from evdepth.data.format import SequenceFile
+from evdepth.data.selection import select_sequence_files
 from evdepth.errors import input_error
+from evdepth.eval.evaluate import sequence_name
 from evdepth.eval.report import write_json
 from evdepth.eval.weights import load_weights
 from evdepth.infer.live import RerunStream, import_rerun
@@ -42,7 +43,6 @@ from evdepth.infer.loop import (
     SequenceInference,
     infer_sequence,
     prepare_backend,
-    sequence_name,
 )
 
 APP = "evdepth-infer"
@@ -77,25 +77,11 @@ def resolve_checkpoint(cfg: DictConfig, run_dir: Path) -> tuple[Path, str | None
 
 
 def sequence_files(cfg: DictConfig) -> tuple[list[Path], str]:
-    """The sequence files to run on and where they come from: ``data_path`` (a file, or a folder's ``*.h5``
-    or its ``<split>/*.h5``), else the ``split`` of the cached ``dataset`` (converted or generated on first
-    use by :func:`~evdepth.data.cache.ensure_dataset`), as ``evdepth-eval`` selects its held-out files."""
+    """The sequence files to run on and where they come from: ``data_path``, else the ``split`` of the
+    cached ``dataset``, as ``evdepth-eval`` selects its held-out files
+    (:func:`~evdepth.data.selection.select_sequence_files`)."""
     check_int(APP, "max_sequences", cfg.max_sequences, low=1, allow_none=True)
-    if cfg.data_path is not None:
-        path = Path(str(cfg.data_path)).expanduser()
-        if path.is_file():
-            files = [path]
-        elif path.is_dir():
-            files = sorted(path.glob("*.h5")) or sorted((path / str(cfg.split)).glob("*.h5"))
-            if not files:
-                expected = f"a folder with *.h5 sequence files (or a {cfg.split}/ subfolder)"
-                raise input_error("data_path", "data_path", expected, f"no sequence file in '{path}'")
-        else:
-            raise input_error(
-                "data_path", "data_path", "an existing sequence file or folder", f"'{path}' does not exist"
-            )
-        source = str(path)
-    elif cfg.get("dataset") is None:
+    if cfg.data_path is None and cfg.get("dataset") is None:
         raise input_error(
             APP,
             "dataset / data_path",
@@ -103,16 +89,14 @@ def sequence_files(cfg: DictConfig) -> tuple[list[Path], str]:
             "or data_path=<sequence .h5 or folder>",
             "neither (a checkpoint records no data)",
         )
-    else:
-        cached = ensure_dataset(
-            cfg.dataset, cfg.cache_root, num_workers=cfg.num_workers, progress=cfg.progress
-        )
-        if cfg.split not in cached.files:
-            raise input_error("split", "split", f"one of {sorted(cached.files)}", repr(cfg.split))
-        files = cached.files[cfg.split]
-        if not files:
-            raise input_error(f"dataset.splits.{cfg.split}", cfg.split, "at least one sequence", 0)
-        source = f"{cached.root} ({cfg.split})"
+    files, source = select_sequence_files(
+        cfg.data_path,
+        str(cfg.split),
+        cfg.get("dataset"),
+        cfg.cache_root,
+        num_workers=cfg.num_workers,
+        progress=cfg.progress,
+    )
     if cfg.max_sequences is not None:
         files = files[: cfg.max_sequences]
     return files, source

@@ -163,12 +163,20 @@ def _focal_baselines(sequences: Sequence[SequenceFile], focal_baseline: float | 
 SEQUENCE_NAME_ATTRS = ("recording", "sequence")
 
 
+def sequence_name(sequence: SequenceFile) -> str:
+    """The recording a sequence file holds: its provenance ``recording`` / ``sequence``, else its stem."""
+    for key in SEQUENCE_NAME_ATTRS:
+        value = sequence.attrs.get(key)
+        if isinstance(value, str) and value.strip():
+            return value.strip()
+    return sequence.path.stem
+
+
 def sequence_names(sequences: Sequence[SequenceFile]) -> list[str]:
-    """One distinct name per file: its provenance ``recording`` / ``sequence``, else the file's stem
-    (a repeated name gets `` #2``, `` #3``, ...)."""
+    """One distinct :func:`sequence_name` per file (a repeated name gets `` #2``, `` #3``, ...)."""
     names: list[str] = []
     for sf in sequences:
-        name = next((str(sf.attrs[a]) for a in SEQUENCE_NAME_ATTRS if sf.attrs.get(a)), sf.path.stem)
+        name = sequence_name(sf)
         base, n = name, 1
         while name in names:
             n += 1

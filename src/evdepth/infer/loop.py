@@ -37,6 +37,7 @@ from tqdm import tqdm
 from evdepth.checks import check_int, check_number, check_positive
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
+from evdepth.eval.evaluate import sequence_name
 from evdepth.eval.windows import network_windows
 from evdepth.events.batch import collate_events
 from evdepth.events.types import Events
@@ -49,8 +50,6 @@ from evdepth.viz import save_png
 
 VIDEO_DIR = "videos"
 PNG_DIR = "frames"
-#: Provenance attributes naming a converted recording (in this order of preference); else the file's stem.
-NAME_ATTRS = ("recording", "sequence")
 #: Image side [px] of :func:`prepare_backend`'s one-event window.
 PREPARE_SIZE = 8
 #: Windows computed ahead of the output thread (bounded memory: each holds T frames and T + 1 IWEs).
@@ -142,15 +141,6 @@ def prepare_backend(backend: object, device: torch.device, dtype: torch.dtype = 
     events = collate_events([[ev]], min_events=0, dtype=dtype).to(device)
     flows = torch.zeros((1, 1, 2, PREPARE_SIZE, PREPARE_SIZE), dtype=dtype, device=device)
     warp_window(flows, events, backend, 1)
-
-
-def sequence_name(sequence: SequenceFile) -> str:
-    """The recording's name (provenance ``recording`` / ``sequence`` of the converters), else the stem."""
-    for key in NAME_ATTRS:
-        value = sequence.attrs.get(key)
-        if isinstance(value, str) and value.strip():
-            return value.strip()
-    return sequence.path.stem
 
 
 def _bin_duration(sf: SequenceFile, n: int) -> float:
@@ -255,7 +245,8 @@ def infer_sequence(
         out_dir: the folder to write into.
         settings: see :class:`InferenceSettings`.
         device: where the network and the CM op run.
-        name: the sequence's name in the captions and file names (default: :func:`sequence_name`).
+        name: the sequence's name in the captions and file names (default:
+            :func:`~evdepth.eval.evaluate.sequence_name`).
         live: a Rerun stream to log every frame to as well.
         progress: a tqdm bar over bins.
     """
