@@ -58,6 +58,14 @@ def test_offline_run_logs_params_metrics_and_artifacts(tiny, store, tmp_path):
     assert read_run_record(stage.checkpoint.parent).run_id == result.run_id
 
 
+def test_max_steps_is_exact_in_learning_steps_mid_batch(tiny, tmp_path):
+    # 2 windows per batch (slice_len 10, window 5): 3 steps end inside the second batch, not at its end (4).
+    result = train(tiny("trainer.max_steps=3", "evaluate.enabled=false", "logger=none"), tmp_path / "run")
+    ckpt = torch.load(result.stages[0].checkpoint, map_location="cpu", weights_only=False)
+    assert ckpt["global_step"] == 3
+    assert _optimizer_steps(result.stages[0].checkpoint) == 3
+
+
 def test_resume_after_interruption_continues_the_same_run(tiny, store, tmp_path, monkeypatch):
     run_dir = tmp_path / "run"
 

@@ -4,7 +4,9 @@ Each training batch is a :class:`~evdepth.data.datamodule.ClipBatch` of B slices
 sequences, so the recurrent state is reset first). The net steps through the bins; after every
 window of T bins the window's depth maps and poses give T flow maps, the loss ``L_CM + λ·L_geo``
 is computed, one Adam step is taken (gradient clip) and the state is detached. One optimiser step
-per window, so Lightning's ``global_step`` counts learning steps. ``train/steps_skipped`` counts the
+per window, so Lightning's ``global_step`` counts learning steps, and ``trainer.max_steps`` is exact in them:
+a batch stops at the window whose step reaches it (Lightning itself checks the limit between batches only,
+so a batch of 5 windows would overshoot ``max_steps=3`` by 2). ``train/steps_skipped`` counts the
 windows of a batch without a learning step (no gradient path; under DDP: on no rank).
 
 Validation: the same forward over the val slices without learning; logs ``val/loss``, ``val/cm``,
@@ -91,6 +93,8 @@ class OfflineSchedule(RecurrentSchedule):
         start = time.perf_counter()
         totals, cms, geos, steps = [], [], [], 0
         for w, events in enumerate(batch.windows):
+            if self._step_limit_reached():
+                break
             depths, poses = self.forward_window(batch.frames[:, w * T : (w + 1) * T])
             terms = self.window_loss(depths, poses, batch.K, events, *window_gt(batch, w))
             where = (
@@ -105,11 +109,18 @@ class OfflineSchedule(RecurrentSchedule):
         self.net.reset()
         B = batch.batch_size
         # Learning throughput of this batch: windows of B slices per second (forward, loss, steps).
-        self.log("train/windows_per_s", B * len(batch.windows) / (time.perf_counter() - start), batch_size=B)
+        self.log("train/windows_per_s", B * len(totals) / (time.perf_counter() - start), batch_size=B)
         self.log("train/loss", torch.stack(totals).mean(), prog_bar=True, batch_size=B)
         self.log("train/cm", torch.stack(cms).mean(), batch_size=B)
         self.log("train/geo", torch.stack(geos).mean(), batch_size=B)
-        self.log("train/steps_skipped", float(len(batch.windows) - steps), batch_size=B)
+        self.log("train/steps_skipped", float(len(totals) - steps), batch_size=B)
+
+    def _step_limit_reached(self) -> bool:
+        """True once ``trainer.max_steps`` learning steps are taken (-1: no limit): the rest of the batch is
+        not learned from, so the limit holds in learning steps, not in batches (the ranks of DDP take their
+        steps together, so they stop at the same window)."""
+        max_steps = self.trainer.max_steps
+        return max_steps is not None and 0 <= max_steps <= self.global_step
 
     @torch.no_grad()
     def validation_step(self, batch: ClipBatch, batch_idx: int) -> None:
