@@ -203,7 +203,7 @@ def plot(rows: list[dict], path: Path) -> Path:
 
     from evdepth.viz import save_figure
 
-    fig = Figure(figsize=(max(5.0, 1.3 * len(rows) + 2.5), 5), layout="constrained")
+    fig = Figure(figsize=(max(5.0, 1.3 * len(rows) + 2.5) + 2.2, 5), layout="constrained")
     ax = fig.subplots()
     colours = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
     for k, row in enumerate(rows):
@@ -238,7 +238,8 @@ def plot(rows: list[dict], path: Path) -> Path:
         fontsize=8,
     )
     ax.margins(y=0.12)
-    ax.legend(fontsize=7)
+    # Right of the bars, so that the legend covers none of them.
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     return save_figure(fig, path)
 
 

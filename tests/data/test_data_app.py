@@ -69,7 +69,7 @@ TINY = [
 def test_app_generates_and_previews(tmp_path):
     from hydra import compose, initialize_config_module
 
-    from evdepth.apps.data import run
+    from evdepth.apps.data import preview_panels, run
     from evdepth.data.format import SequenceFile
     from evdepth.events.frames import count_frame
 
@@ -89,7 +89,16 @@ def test_app_generates_and_previews(tmp_path):
     has_events = count_frame(ev.x, ev.y, ev.p, 32, 40).sum(axis=0) > 0
     np.testing.assert_array_equal(np.any(events_png != 255, axis=2), has_events)  # white = no events
     grid_png = cv2.imread(str(tmp_path / "run/preview/train_seq0000.png"))
-    assert grid_png.shape == (2 * 32 + 2, 3 * 40 + 4, 3)  # rows = bins, columns = events/depth/flow
+    assert grid_png.shape[0] > 2 * 32 and grid_png.shape[1] > 3 * 40  # the labelled grid: titles, keys
+    # rows = bins, columns = events / depth / flow, each titled; keys at the scales the panels were drawn
+    with SequenceFile(cached.files["train"][0]) as f:
+        chosen, rows, keys = preview_panels(f, 2, cfg.dataset.min_events_per_bin)
+    assert chosen == [0, 9]
+    assert [[p.title for p in row] for row in rows] == [
+        [f"events of bin {j}", f"GT depth at edge {j + 1}", f"GT flow of bin {j}"] for j in chosen
+    ]
+    assert keys.events and keys.min_depth > 0 and keys.max_flow > 0
+    np.testing.assert_array_equal(rows[1][0].image, events_png[..., ::-1])
 
     cached_again, _ = run(cfg, tmp_path / "run2")
     assert cached_again.generated == 0
@@ -121,3 +130,21 @@ def test_console_script(tmp_path):
         cwd=tmp_path,
     )
     assert bad.returncode != 0 and "dataset.bin_duration" in bad.stderr
+
+
+@pytest.mark.parametrize(
+    ("dataset", "key"), [("mvsec", "dataset.root"), ("dsec", "dataset.root"), ("aedat4", "dataset.path")]
+)
+def test_a_required_key_left_out_is_one_line_naming_the_override(dataset, key, tmp_path, capsys):
+    from hydra import compose, initialize_config_module
+
+    from evdepth.apps.cli import INPUT_ERROR_STATUS, cli_errors
+    from evdepth.apps.data import run
+
+    with initialize_config_module("evdepth.conf", version_base="1.3"):
+        cfg = compose("data", overrides=[f"dataset={dataset}", f"cache_root={tmp_path}"])
+    with pytest.raises(SystemExit) as stop, cli_errors("evdepth-data"):  # what evdepth-data's main does
+        run(cfg, tmp_path / "run")
+    assert stop.value.code == INPUT_ERROR_STATUS
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == f"evdepth-data: error: {key}: a value is required (add {key}=<value> to the command)"

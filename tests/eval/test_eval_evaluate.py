@@ -123,7 +123,8 @@ def test_depth_pose_net_end_to_end_finite_metrics_and_images(eval_files, eval_ca
     for k in kinds:
         img = r.images[f"seq000_w0000_{k}"]
         assert img.shape == (H, W, 3) and img.dtype == np.uint8
-    assert r.images["seq000_w0000_summary"].shape == (H, len(kinds) * W + (len(kinds) - 1) * 2, 3)
+    summary = r.images["seq000_w0000_summary"]  # the titled strip with its keys (tests/core/test_panels.py)
+    assert summary.dtype == np.uint8 and summary.shape[0] > H and summary.shape[1] > len(kinds) * W
 
 
 def test_bad_arguments(eval_files, eval_case, tmp_path):

@@ -4,8 +4,9 @@
   for the whole process, that the apps' ``hydra.run.dir`` / ``hydra.sweep.dir`` patterns append to the
   time: two runs started in the same second get two folders. :class:`OutputDirCheck` (a Hydra callback)
   creates the folder before Hydra does, so an unusable path is one clear line, not a traceback.
-- Errors: :func:`cli_errors` prints a bad input (:class:`~evdepth.errors.EvdepthInputError`) or an expected
-  fault of the run as one line ``<app>: <message>`` on stderr and exits non-zero (2 for bad input).
+- Errors: :func:`cli_errors` prints a bad input (:class:`~evdepth.errors.EvdepthInputError`, or a required
+  config key left at ``???``: OmegaConf's ``MissingMandatoryValue``) or an expected fault of the run as one
+  line ``<app>: <message>`` on stderr and exits non-zero (2 for bad input).
 - SIGTERM: :func:`stop_on_sigterm` turns it into :class:`Terminated` at once (wherever the process is, e.g.
   waiting on a tracking server), so the job's MLflow run is closed as KILLED and the process exits with
   128 + 15 and a message; a second SIGTERM ends the process at once.
@@ -25,6 +26,7 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import MissingMandatoryValue
 
 from evdepth.errors import EvdepthInputError
 
@@ -84,9 +86,19 @@ def cli_errors(app: str, faults: Mapping[type[BaseException], int] | None = None
     except EvdepthInputError as e:
         print(f"{app}: error: {e}", file=sys.stderr)
         sys.exit(INPUT_ERROR_STATUS)
+    except MissingMandatoryValue as e:
+        print(f"{app}: error: {missing_value_line(e)}", file=sys.stderr)
+        sys.exit(INPUT_ERROR_STATUS)
     except tuple(faults) as e:
         print(f"{app}: {type(e).__name__}: {e}", file=sys.stderr)
         sys.exit(next(status for kind, status in faults.items() if isinstance(e, kind)))
+
+
+def missing_value_line(error: MissingMandatoryValue) -> str:
+    """``"dataset.root: a value is required (add dataset.root=<value> to the command)"``: the key a config
+    left at ``???`` and the override that gives it."""
+    key = error.full_key or "a key"
+    return f"{key}: a value is required (add {key}=<value> to the command)"
 
 
 class OutputDirCheck(Callback):

@@ -11,7 +11,9 @@ The preview, in the Hydra run dir under ``preview/``: for the first ``preview.se
 ``preview.split`` and ``preview.bins`` evenly spaced bins j of each, the event count frame of bin j
 (positive red, negative blue), the GT depth at its end edge j + 1 (inverse depth, magma) and the GT
 flow of bin j (Middlebury wheel), one PNG each, plus one ``seqXXXX.png`` grid per sequence
-(rows = bins; columns = events, depth, flow). Colour scales are shared within a sequence.
+(rows = bins; columns = events, depth, flow; each panel titled, with the event colours, a depth colour bar
+in metres and the flow wheel in px/bin beside them: :mod:`evdepth.panels`). Colour scales are shared within
+a sequence.
 """
 
 from __future__ import annotations
@@ -29,13 +31,13 @@ from evdepth.data.cache import CachedDataset, ensure_dataset
 from evdepth.data.clips import read_clip
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
-from evdepth.viz import depth_rgb, events_rgb, flow_rgb, grid, save_png
+from evdepth.panels import Keys, Panel, labelled_grid
+from evdepth.viz import depth_rgb, events_rgb, flow_rgb, save_png
 
 
-def preview_sequence(
-    sf: SequenceFile, bins: int, min_events: int, out_dir: Path, stem: str, scale: int
-) -> list[Path]:
-    """Write the preview PNGs of one sequence file; returns the paths written (grid last).
+def preview_panels(sf: SequenceFile, bins: int, min_events: int) -> tuple[list[int], list[list[Panel]], Keys]:
+    """The bins previewed of one sequence file, their titled panels (a row per bin: events, GT depth, GT flow
+    where the file has them) and the keys at the scales drawn.
 
     The count frames are the network's input (:func:`~evdepth.data.clips.read_clip`: remapped from raw
     pixels for recorded data). In a file with sparse GT depth the bins are chosen among those whose end
@@ -45,10 +47,10 @@ def preview_sequence(
     if sf.depth_edges is not None and np.any(sf.depth_edges >= 1):
         candidates = sf.depth_edges[sf.depth_edges >= 1] - 1
     picks = np.linspace(0, len(candidates) - 1, num=min(bins, len(candidates))).round().astype(int)
-    chosen = np.unique(candidates[picks])
+    chosen = [int(j) for j in np.unique(candidates[picks])]
     frames, depths, flows = [], [], []
     for j in chosen:
-        clip = read_clip(sf, int(j), int(j) + 1, gt_fields=("depth", "flow"), min_events=min_events)
+        clip = read_clip(sf, j, j + 1, gt_fields=("depth", "flow"), min_events=min_events)
         frames.append(clip.frames[0])
         depths.append(clip.depth[1] if clip.depth is not None else None)
         flows.append(clip.flow[0] if clip.flow is not None else None)
@@ -59,17 +61,34 @@ def preview_sequence(
     mags = [np.hypot(*f) for f in flows if f is not None]
     flow_max = max((float(np.percentile(m[m > 0], 99)) for m in mags if np.any(m > 0)), default=None)
 
-    written, rows = [], []
+    rows = []
     for j, frame, depth, flow in zip(chosen, frames, depths, flows, strict=True):
-        row = [events_rgb(frame, max_count=count_max)]
+        row = [Panel(f"events of bin {j}", events_rgb(frame, max_count=count_max))]
         if depth is not None:
-            row.append(depth_rgb(depth, min_depth=min_depth))
+            row.append(Panel(f"GT depth at edge {j + 1}", depth_rgb(depth, min_depth=min_depth)))
         if flow is not None:
-            row.append(flow_rgb(flow, max_flow=flow_max))
-        for kind, img in zip(("events", "depth", "flow"), row, strict=False):
-            written.append(save_png(out_dir / f"{stem}_bin{int(j):04d}_{kind}.png", img, scale=scale))
+            row.append(Panel(f"GT flow of bin {j}", flow_rgb(flow, max_flow=flow_max)))
         rows.append(row)
-    written.append(save_png(out_dir / f"{stem}.png", grid(rows), scale=scale))
+    # The keys at the scales drawn (depth_rgb / flow_rgb fall back to 1 where every value is 0 or invalid).
+    keys = Keys(
+        events=True,
+        min_depth=(1.0 if min_depth is None else min_depth) if any(d is not None for d in depths) else None,
+        max_flow=(1.0 if flow_max is None else flow_max) if mags else None,
+    )
+    return chosen, rows, keys
+
+
+def preview_sequence(
+    sf: SequenceFile, bins: int, min_events: int, out_dir: Path, stem: str, scale: int
+) -> list[Path]:
+    """Write the preview PNGs of one sequence file (:func:`preview_panels`: one PNG per panel, enlarged
+    ``scale`` x, and the labelled grid ``<stem>.png``); returns the paths written (grid last)."""
+    chosen, rows, keys = preview_panels(sf, bins, min_events)
+    written = []
+    for j, row in zip(chosen, rows, strict=True):
+        for kind, panel in zip(("events", "depth", "flow"), row, strict=False):
+            written.append(save_png(out_dir / f"{stem}_bin{j:04d}_{kind}.png", panel.image, scale=scale))
+    written.append(save_png(out_dir / f"{stem}.png", labelled_grid(rows, keys, title=sf.path.name)))
     return written
 
 

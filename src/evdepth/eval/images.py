@@ -3,8 +3,10 @@
 Per window: the accumulated events (``events``), the image of events warped by the predicted flow to one
 reference time (``iwe_pred``, and ``iwe_gt`` with the GT flow when it exists), the median-scaled predicted
 depth (``depth_pred``) next to the GT depth (``depth_gt``), the predicted flow (``flow_pred``, and
-``flow_gt``) and a ``summary`` grid of all of them in that order. Paired images share one colour scale
-(events with IWEs, predicted with GT depth, predicted with GT flow) so they can be compared by eye.
+``flow_gt``) and a ``summary`` strip of all of them in that order, each panel titled, with the keys beside
+them (:mod:`evdepth.panels`: event colours, a depth colour bar in metres, the flow wheel in px/bin). Paired
+images share one colour scale (events with IWEs, predicted with GT depth, predicted with GT flow) so they can
+be compared by eye.
 """
 
 from __future__ import annotations
@@ -13,12 +15,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evdepth.viz import depth_rgb, events_rgb, flow_rgb, grid
+from evdepth.panels import Keys, Panel, labelled_grid
+from evdepth.viz import depth_rgb, events_rgb, flow_rgb
 
 # Percentile of the positive values used as full scale of a shared colour map (robust to hot pixels).
 _SCALE_PERCENTILE = 99.0
 # Depth percentile shown at full brightness.
 _NEAR_PERCENTILE = 1.0
+# Full scale of a colour map over values that are all zero or invalid (what evdepth.viz falls back to).
+_EMPTY_SCALE = 1.0
 
 
 def _percentile_of_positive(values: list[np.ndarray], q: float) -> float | None:
@@ -67,5 +72,29 @@ class WindowPictures:
         out["flow_pred"] = flow_rgb(self.flow_pred, max_flow=max_flow)
         if self.flow_gt is not None:
             out["flow_gt"] = flow_rgb(self.flow_gt, max_flow=max_flow)
-        out["summary"] = grid([list(out.values())])
+        panels, keys = self.summary_panels(out, near, max_flow)
+        out["summary"] = labelled_grid([panels], keys)
         return out
+
+    def summary_panels(
+        self, images: dict[str, np.ndarray], near: float | None, max_flow: float | None
+    ) -> tuple[list[Panel], Keys]:
+        """The titled panels of the ``summary`` strip (``images``: name -> RGB, in strip order) and its keys
+        at the scales the images were drawn with (``near`` [m], ``max_flow`` [px/bin]; None: every value was
+        0 or invalid, drawn at evdepth.viz's fallback scale)."""
+        scaled = " (median-scaled)" if self.depth_gt is not None else ""
+        titles = {
+            "events": "events of the window",
+            "iwe_pred": "IWE, predicted flow",
+            "iwe_gt": "IWE, GT flow",
+            "depth_pred": f"predicted depth{scaled}",
+            "depth_gt": "GT depth (black: none)",
+            "flow_pred": "predicted flow (1 bin)",
+            "flow_gt": "GT flow (1 bin)",
+        }
+        keys = Keys(
+            events=True,
+            min_depth=_EMPTY_SCALE if near is None else near,
+            max_flow=_EMPTY_SCALE if max_flow is None else max_flow,
+        )
+        return [Panel(titles[name], image) for name, image in images.items()], keys

@@ -166,8 +166,9 @@ def plot_distances(path: str | os.PathLike, records_by_mode: dict[str, list[Flig
 
 def plot_top_view(path: str | os.PathLike, arena: Arena, record: FlightRecord, dpi: int) -> Path:
     """Figure 6: the arena from above (x right, y up [m]), obstacles grey, the path autonomous (blue) and
-    piloted (red), interventions as red crosses."""
-    fig = Figure(figsize=(5, 5 * arena.scene.room[1] / arena.scene.room[0] + 0.5))
+    piloted (red, only where the safety pilot flew), interventions as red crosses, the start as a black dot;
+    the legend, right of the arena, names only what the flight shows."""
+    fig = Figure(figsize=(6.4, 5 * arena.scene.room[1] / arena.scene.room[0] + 0.5), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     room = arena.scene.room
     ax.add_patch(Rectangle((0, 0), room[0], room[1], fill=False, color="k"))
@@ -181,13 +182,16 @@ def plot_top_view(path: str | os.PathLike, arena: Arena, record: FlightRecord, d
     pieces = np.stack([record.xy[:-1], record.xy[1:]], axis=1)  # (n, 2, 2): one piece per bin
     colours = np.where(record.piloted, PILOTED_COLOUR, AUTONOMOUS_COLOUR)
     ax.add_collection(LineCollection(pieces, colors=list(colours), linewidths=1.2))
-    ax.plot(*record.xy[0], "o", color="k", ms=4)
-    for s in record.segments:
-        if s.ended_by == ENDED_BY_INTERVENTION:
-            ax.plot(*s.xy, "x", color=PILOTED_COLOUR, ms=6)
+    ax.plot(*record.xy[0], "o", color="k", ms=4, label="start")
     ax.plot([], [], color=AUTONOMOUS_COLOUR, label="autonomous")
-    ax.plot([], [], color=PILOTED_COLOUR, label="safety pilot")
-    ax.legend(loc="upper right", fontsize=7)
+    if np.any(record.piloted):
+        ax.plot([], [], color=PILOTED_COLOUR, label="safety pilot flying")
+    ends = [s.xy for s in record.segments if s.ended_by == ENDED_BY_INTERVENTION]
+    if ends:
+        xs, ys = zip(*ends, strict=True)
+        ax.plot(xs, ys, "x", color=PILOTED_COLOUR, ms=6, ls="none", label="intervention")
+    # Outside the arena (right of it), so that the legend never hides a part of the path.
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, borderaxespad=0.0)
     ax.set_xlim(-0.2, room[0] + 0.2)
     ax.set_ylim(-0.2, room[1] + 0.2)
     ax.set_aspect("equal")
@@ -195,5 +199,4 @@ def plot_top_view(path: str | os.PathLike, arena: Arena, record: FlightRecord, d
     ax.set_ylabel("y [m]")
     label = MODE_LABELS.get(record.mode, record.mode)
     ax.set_title(f"{label}, flight {record.seed}: {len(record.interventions)} interventions")
-    fig.tight_layout()
     return save_figure(fig, path, dpi)
