@@ -3,7 +3,7 @@
 # (and the resolved config) to MLflow.
 #   evdepth-bench                                                      # the full study (CPU; CUDA if present)
 #   evdepth-bench bench.backend=[batched,kernel] bench.events_per_bin=[1000,10000]
-#   evdepth-bench -m bench.backend=batched,kernel bench.events_per_bin=1000,10000   # one job per case
+#   evdepth-bench -m bench.backend=batched,kernel   # one job per backend, then their comparison (sweep dir)
 defaults:
   - _self_
 
@@ -89,3 +89,9 @@ mlflow:
   # null: $MLFLOW_TRACKING_URI, else the embedded SQLite store ./mlruns/mlflow.db (see evdepth.tracking).
   tracking_uri: null
   run_name: null                     # null: "<backends> <devices>"
+
+hydra:
+  callbacks:
+    # -m sweeps: the jobs' CSVs merged into one comparison in the sweep folder (evdepth.apps.bench).
+    sweep_comparison:
+      _target_: evdepth.apps.bench.SweepComparison

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -66,3 +67,42 @@ def compose_merge(tmp_path: Path):
                 f"extra_csv=[{tmp_path / 'run' / 'speed_study.csv'}]",
             ],
         )
+
+
+def _tiny_cfg(*overrides: str):
+    with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
+        return compose(config_name="bench", overrides=[*TINY, *overrides])
+
+
+@pytest.mark.slow
+def test_a_sweep_of_backends_is_compared_in_the_sweep_folder(tmp_path, monkeypatch):
+    import torch
+
+    from evdepth.apps.bench import compare_sweep
+    from evdepth.bench.summary import kernel_ratios
+
+    uri = f"sqlite:///{tmp_path}/store/mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    sweep = tmp_path / "sweep"
+    # What `evdepth-bench -m bench.backend=batched,kernel` runs: one job per backend, each in its folder.
+    for job, backend in enumerate(("batched", "kernel")):
+        run(_tiny_cfg(f"bench.backend=[{backend}]", "bench.device=[cpu,cuda]"), sweep / str(job))
+    written = compare_sweep(_tiny_cfg("bench.device=[cpu,cuda]"), sweep)
+    assert {p.name for p in written} >= {"speed_study.csv", "speed_study.png", "ratios.txt"}
+    merged = read_csv(sweep / "speed_study.csv")
+    assert {r.backend for r in merged} == {"batched", "kernel"}
+    ratios = kernel_ratios(merged, phases=("warp+splat", "backward", "total"))
+    assert {(r.other, r.events_per_bin) for r in ratios} == {("batched", 2), ("batched", 5)}
+    assert "batched" in (sweep / "ratios.txt").read_text()
+    client = MlflowClient(uri)
+    (experiment,) = [e for e in client.search_experiments() if e.name == "speed_study"]
+    names = sorted(r.info.run_name for r in client.search_runs([experiment.experiment_id]))
+    devices = "cpu+cuda" if torch.cuda.is_available() else "cpu"  # a skipped CUDA is not in the names
+    assert names == sorted([f"batched {devices}", f"kernel {devices}", "comparison of 2 jobs"])
+    # Two jobs that measured the same cases (a sweep of something else, e.g. bench.threads): nothing merged.
+    again = tmp_path / "same"
+    for job in range(2):
+        (again / str(job)).mkdir(parents=True)
+        shutil.copy(sweep / "0" / "speed_study.csv", again / str(job) / "speed_study.csv")
+    assert compare_sweep(_tiny_cfg("mlflow.enabled=false"), again) == []
+    assert not (again / "speed_study.csv").exists()

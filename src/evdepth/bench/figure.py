@@ -24,6 +24,12 @@ from evdepth.viz import save_figure
 BACKEND_COLOURS = {"naive": "tab:red", "batched": "tab:blue", "kernel": "tab:green"}
 DEVICE_STYLES = {"cpu": "-", "cuda": "--"}
 BAND_COLOURS = ("tab:orange", "tab:purple", "tab:brown", "tab:cyan")
+#: What the speed-up panel says where the rows hold no kernel case next to another backend's.
+NO_SPEEDUP_NOTE = (
+    "no speed-up: the kernel and another backend\nwere not measured at the same sizes here\n"
+    "(one run: bench.backend=[batched,kernel];\na sweep -m bench.backend=batched,kernel\n"
+    "compares its jobs in the sweep folder)"
+)
 
 
 @dataclass(frozen=True)
@@ -129,9 +135,22 @@ def plot_cm_study(
                 pts = [(n, ref[n] / kernel[n]) for n in sorted(set(ref) & set(kernel)) if kernel[n] > 0]
                 if pts:
                     _line(ax, pts, other, device, f"vs {other}, {phase} ({device})", style=style)
-    ax.axhline(1.0, color="grey", lw=0.8)
     ax.set_title("speed-up of the kernel")
-    ax.set_ylabel("runtime ratio other / kernel")
+    speedup_ax = ax
+    if ax.get_legend_handles_labels()[0]:
+        ax.axhline(1.0, color="grey", lw=0.8)
+        ax.set_ylabel("runtime ratio other / kernel")
+    else:
+        ax.text(
+            0.5,
+            0.5,
+            NO_SPEEDUP_NOTE,
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=8,
+            wrap=True,
+        )
 
     ax = axes[1, 2]
     _bands(ax, bands, bin_duration_s, label=False)
@@ -150,6 +169,10 @@ def plot_cm_study(
     ax.set_ylabel("peak memory increase [MiB]")
 
     for ax in axes.flat:
+        if ax is speedup_ax and not ax.get_legend_handles_labels()[0]:
+            ax.set_xticks([])
+            ax.set_yticks([])
+            continue
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("events per bin")
