@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 import time
@@ -54,8 +55,13 @@ def goal_lines(modes: dict) -> list[str]:
     lines = []
     for key, name in (("median_m", "median distance"), ("per_intervention_m", "m per intervention")):
         value = {m: modes[m][key] for m in ORDER if m in modes}
-        if len(value) < len(ORDER) or any(v is None for v in value.values()):
-            lines.append(f"{name}: goals not checked, a mode without interventions or missing ({value})")
+        # No intervention in a mode: no distance between interventions (None) and inf m per intervention.
+        calm = [m for m, v in value.items() if v is None or not math.isfinite(v)]
+        absent = [m for m in ORDER if m not in modes]
+        if calm or absent:
+            why = [f"{', '.join(calm)} without interventions"] if calm else []
+            why += [f"{', '.join(absent)} not flown"] if absent else []
+            lines.append(f"{name}: goals not checked ({'; '.join(why)})")
             continue
         ordered = all(value[a] > value[b] for a, b in zip(ORDER[:-1], ORDER[1:], strict=True))
         shown = ", ".join(f"{m} {v:.2f}" for m, v in value.items())

@@ -60,10 +60,18 @@ def main(argv: list[str] | None = None) -> int:
 
     from evdepth.bench.config import CMStudyConfig, PipelineConfig, StudyConfig
     from evdepth.bench.records import write_csv
-    from evdepth.bench.study import run_study
+    from evdepth.bench.study import cuda_unavailable_reason, run_study
     from evdepth.bench.summary import format_ratios, kernel_ratios
     from evdepth.bench.timing import TimingPolicy
 
+    no_cuda = cuda_unavailable_reason()
+    if "cuda" in args.devices and no_cuda is not None:
+        print(
+            f"gpu_speed_study: --devices {' '.join(args.devices)} needs CUDA, but {no_cuda}; nothing "
+            "measured (the CPU study: --devices cpu, or evdepth-bench)",
+            file=sys.stderr,
+        )
+        return 2
     caps = {
         "naive": args.naive_max_events_per_bin,
         "batched": args.batched_max_events_per_bin,

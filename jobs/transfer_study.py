@@ -54,6 +54,7 @@ def main() -> None:
         f"schedule.heldout.every={args.every}",
         f"schedule.stream.max_windows={args.windows}",
         "logger.experiment_name=transfer_study",
+        f"logger.run_name=transfer-{args.source}-to-{args.target}",  # not experiment=main's "main"
         f"hydra.run.dir={run_dir}",
         *args.overrides,
     ]

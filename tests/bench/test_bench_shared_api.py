@@ -141,3 +141,18 @@ def test_gpu_scripts_import_without_hydra_mlflow_or_lightning():
         [sys.executable, "-c", BARE_IMPORTS, str(REPO / "jobs")], capture_output=True, text=True, timeout=300
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the refusal is for machines without CUDA")
+def test_gpu_speed_study_without_cuda_refuses_in_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "gpu.csv"
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "jobs" / "gpu_speed_study.py"), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("gpu_speed_study: --devices cuda needs CUDA") and "--devices cpu" in line
+    assert not out.exists()

@@ -493,3 +493,13 @@ def test_non_finite_gradients_stop_the_run_naming_the_parameter(tiny, store, tmp
     record = read_run_record(tmp_path / "run" / "checkpoints")
     assert _status(store, record.run_id) == "FAILED"
     assert not (tmp_path / "run" / "checkpoints" / "last.ckpt").exists()
+
+
+@pytest.mark.parametrize("recipe", ["mvsec", "dsec", "uzh_fpv"])
+def test_a_real_data_recipe_without_data_root_names_data_root(recipe, tmp_path):
+    from evdepth.errors import EvdepthInputError
+    from evdepth.train.runner import validate_job
+
+    cfg = compose_train([f"experiment={recipe}", "logger=none"])
+    with pytest.raises(EvdepthInputError, match=r"^data_root: field 'data_root': expected the folder of the"):
+        validate_job(cfg, tmp_path / "run")

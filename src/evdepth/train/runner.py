@@ -28,7 +28,7 @@ from pathlib import Path
 import lightning as L
 import torch
 from lightning.pytorch.utilities.rank_zero import rank_zero_only
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from evdepth.checks import check_int
 from evdepth.components import build_net
@@ -75,7 +75,8 @@ def validate_job(cfg: DictConfig, run_dir: Path) -> str:
     """Check the job's settings before it starts (a clear error naming the key); returns ``schedule.kind``.
 
     Checked: the schedule kind; ``seed`` (0 .. 2**32 - 1, numpy's range), ``threads`` (null or >= 1),
-    ``trainer.max_steps`` / ``max_epochs`` (integers >= -1); every learning setting (finite lr, clip and
+    ``trainer.max_steps`` / ``max_epochs`` (integers >= -1); a recipe's ``data_root`` where the dataset's
+    folder or file is taken from it (:func:`check_data_root`); every learning setting (finite lr, clip and
     weights; the pretrain stage's under ``schedule.pretrain``); the model's arguments (finite scales) by
     building it once; ``resume_allow`` (config keys); and, for a new run, that ``run_dir`` holds no other
     run's files (:func:`refuse_used_run_dir`). Warns when ``schedule.lr`` is 0 (nothing would learn).
@@ -87,6 +88,7 @@ def validate_job(cfg: DictConfig, run_dir: Path) -> str:
     check_int("threads", "threads", cfg.threads, low=1, allow_none=True)
     check_int("trainer.max_steps", "max_steps", cfg.trainer.get("max_steps"), low=-1)
     check_int("trainer.max_epochs", "max_epochs", cfg.trainer.get("max_epochs"), low=-1, allow_none=True)
+    check_data_root(cfg)
     allowed = cfg.get("resume_allow") or []
     if isinstance(allowed, str) or not all(isinstance(k, str) for k in allowed):
         raise input_error(
@@ -103,6 +105,24 @@ def validate_job(cfg: DictConfig, run_dir: Path) -> str:
     if cfg.resume is None:
         refuse_used_run_dir(run_dir)
     return kind
+
+
+def check_data_root(cfg: DictConfig) -> None:
+    """A clear error naming ``data_root`` when a recipe (``experiment=mvsec``, ...) takes the dataset's folder
+    or file from it (``dataset.root: ${data_root}``) and it is not given: the user sets ``data_root``, so the
+    error names it, not the ``dataset`` key it fills."""
+    if "data_root" not in cfg or not (OmegaConf.is_missing(cfg, "data_root") or cfg.data_root is None):
+        return
+    raw = OmegaConf.to_container(cfg.dataset, resolve=False)
+    filled = [key for key, value in raw.items() if value == "${data_root}"]
+    if filled:
+        raise input_error(
+            "data_root",
+            "data_root",
+            f"the folder of the {cfg.dataset.get('name', 'dataset')} files (data_root=<folder>; it sets "
+            f"dataset.{filled[0]})",
+            None,
+        )
 
 
 def refuse_used_run_dir(run_dir: Path) -> None:
