@@ -15,10 +15,8 @@
 # draws the combined figure without measuring anything.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bench=evdepth-bench
-if ! command -v "$bench" >/dev/null 2>&1; then
-  bench=.venv/bin/evdepth-bench
-fi
+source jobs/find_tools.sh
+bench="$(evdepth_tool evdepth-bench)"
 echo "load before the study: $(uptime)"
 "$bench" hydra.run.dir="outputs/speed_study/$(date -u +%Y%m%d-%H%M%S)" "$@"
 echo "load after the study: $(uptime)"
