@@ -67,7 +67,10 @@ def write_recording(root: Path, n_events: int, rate: float, seed: int) -> str:
     t0, duration = 1.5e9, n_events / rate
     with h5py.File(folder / "outdoor_day1_data.hdf5", "w") as f:
         ds = f.create_dataset(
-            "davis/left/events", shape=(n_events, 4), dtype=np.float64, chunks=(WRITE_CHUNK // 8, 4)
+            "davis/left/events",
+            shape=(n_events, 4),
+            dtype=np.float64,
+            chunks=(min(WRITE_CHUNK // 8, n_events), 4),
         )
         for a in range(0, n_events, WRITE_CHUNK):
             n = min(WRITE_CHUNK, n_events - a)

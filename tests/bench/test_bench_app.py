@@ -69,9 +69,9 @@ def compose_merge(tmp_path: Path):
         )
 
 
-def _tiny_cfg(*overrides: str):
+def _tiny_cfg(*overrides: str, hydra_node: bool = False):
     with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
-        return compose(config_name="bench", overrides=[*TINY, *overrides])
+        return compose(config_name="bench", overrides=[*TINY, *overrides], return_hydra_config=hydra_node)
 
 
 @pytest.mark.slow
@@ -87,7 +87,8 @@ def test_a_sweep_of_backends_is_compared_in_the_sweep_folder(tmp_path, monkeypat
     # What `evdepth-bench -m bench.backend=batched,kernel` runs: one job per backend, each in its folder.
     for job, backend in enumerate(("batched", "kernel")):
         run(_tiny_cfg(f"bench.backend=[{backend}]", "bench.device=[cpu,cuda]"), sweep / str(job))
-    written = compare_sweep(_tiny_cfg("bench.device=[cpu,cuda]"), sweep)
+    # The callback's config, as Hydra hands it over at the end of a sweep: with the hydra node.
+    written = compare_sweep(_tiny_cfg("bench.device=[cpu,cuda]", hydra_node=True), sweep)
     assert {p.name for p in written} >= {"speed_study.csv", "speed_study.png", "ratios.txt"}
     merged = read_csv(sweep / "speed_study.csv")
     assert {r.backend for r in merged} == {"batched", "kernel"}

@@ -154,6 +154,8 @@ def compare_sweep(cfg: DictConfig, sweep_dir: Path) -> list[Path]:
     ]
     result = StudyResult(rows, [], [])
     tags = {"backend": ",".join(sorted({r.backend for r in rows})), "role": "sweep comparison"}
+    # The sweep's config without its hydra node (a job's keys there, e.g. hydra.job.num, are unset now).
+    cfg = OmegaConf.masked_copy(cfg, [key for key in cfg if key != "hydra"])
     with _tracking(cfg, f"comparison of {len(job_csvs)} jobs", tags):
         written = write_outputs(result, cfg, sweep_dir)
         if notes:
