@@ -125,7 +125,6 @@ def plot_cm_study(
     ax.set_ylabel("peak memory increase [MiB]")
 
     ax = axes[1, 1]
-    _bands(ax, bands, bin_duration_s, label=False)
     for phase, style in (("total", None), ("warp+splat", ":")):
         times = _series(rows, phase, "median_ms")
         for device in sorted({d for _, d in times}):
@@ -138,6 +137,7 @@ def plot_cm_study(
     ax.set_title("speed-up of the kernel")
     speedup_ax = ax
     if ax.get_legend_handles_labels()[0]:
+        _bands(ax, bands, bin_duration_s, label=False)
         ax.axhline(1.0, color="grey", lw=0.8)
         ax.set_ylabel("runtime ratio other / kernel")
     else:
