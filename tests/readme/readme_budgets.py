@@ -129,6 +129,19 @@ def _bench_comparison(work: Path) -> None:
     assert "batched" in ratios and "x" in ratios, ratios
 
 
+def _transfer_study(work: Path) -> None:
+    from mlflow.tracking import MlflowClient
+
+    assert list(work.glob("outputs/transfer/transfer_curves.csv")), "no outputs/transfer/transfer_curves.csv"
+    client = MlflowClient(f"sqlite:///{work / 'mlruns' / 'mlflow.db'}")
+    experiment = client.get_experiment_by_name("transfer_study")
+    parents = [
+        r for r in client.search_runs([experiment.experiment_id]) if "mlflow.parentRunId" not in r.data.tags
+    ]
+    names = [r.info.run_name for r in parents]
+    assert names == ["transfer-synthetic_street-to-synthetic_street_blobs"], names  # not experiment=main's
+
+
 NOT_A_USER_LINE = "sets up the environment this test runs in (PATH holds its bin/); .ci/run does it afresh"
 
 README_LINES: dict[str, Run | Checked | NotRun] = {
@@ -301,7 +314,7 @@ README_LINES: dict[str, Run | Checked | NotRun] = {
             "schedule.heldout.sequences=1",
             "schedule.heldout.max_bins=10",
         ),
-        check=_files("outputs/transfer/transfer_curves.csv"),
+        check=_transfer_study,
     ),
     "python jobs/fly_study.py": Checked(
         "pre-training and flights (minutes): experiment=fly_pretrain and evdepth-fly, checked above"
