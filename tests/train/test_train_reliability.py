@@ -519,3 +519,13 @@ def test_an_unreachable_tracking_store_at_start_is_one_line(cache_root, tmp_path
     assert "Traceback" not in done.stderr
     [line] = [ln for ln in done.stderr.splitlines() if ln.startswith("evdepth-train:")]
     assert "'http://127.0.0.1:9' is unreachable" in line
+
+
+@pytest.mark.parametrize("recipe", ["mvsec", "dsec", "uzh_fpv"])
+def test_a_real_data_recipe_without_data_root_names_data_root(recipe, tmp_path):
+    from evdepth.errors import EvdepthInputError
+    from evdepth.train.runner import validate_job
+
+    cfg = compose_train([f"experiment={recipe}", "logger=none"])
+    with pytest.raises(EvdepthInputError, match=r"^data_root: field 'data_root': expected the folder of the"):
+        validate_job(cfg, tmp_path / "run")
