@@ -142,6 +142,11 @@ def _transfer_study(work: Path) -> None:
     assert names == ["transfer-synthetic_street-to-synthetic_street_blobs"], names  # not experiment=main's
 
 
+#: The real DVXplorer sample the README's "your own camera" lines use as ``$REC`` (the shared data folder).
+SAMPLE = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "dvxplorer_sample.aedat4"
+CAMERA = {"REC": str(SAMPLE)}
+CAMERA_RUN = "outputs/readme_camera"
+
 NOT_A_USER_LINE = "sets up the environment this test runs in (PATH holds its bin/); .ci/run does it afresh"
 
 README_LINES: dict[str, Run | Checked | NotRun] = {
@@ -319,6 +324,72 @@ README_LINES: dict[str, Run | Checked | NotRun] = {
     "python jobs/fly_study.py": Checked(
         "pre-training and flights (minutes): experiment=fly_pretrain and evdepth-fly, checked above"
     ),
+    "evdepth-eval run_id=<mlflow run id> backend=kernel": Checked(
+        "the checkpoint artifact of an MLflow run: tests/eval/test_eval_of_training_run.py evaluates one"
+    ),
+    "evdepth-infer ckpt=outputs/.../checkpoints/last.ckpt data_path=<seq.h5 or folder>": Checked(
+        "the same app as the camera lines below (run) on a sequence file: tests/infer runs data_path="
+    ),
+    "python jobs/bench_raw_decoders.py --out outputs/bench_raw_decoders.csv": Checked(
+        "decodes 5 M events with four decoders (minutes): tests/data/sources/test_prophesee.py decodes"
+    ),
+    "python jobs/bench_infer.py --out outputs/bench_infer.csv": Checked(
+        "times evdepth-infer over 250 bins: the camera lines below (run) run the same loop"
+    ),
+    # --- Recordings of one's own camera
+    "evdepth-data dataset=aedat4 dataset.path=<recording.aedat4>": Checked(
+        "the camera lines below (run) convert the real sample; tests/data/sources/test_aedat4.py too"
+    ),
+    "evdepth-data dataset=prophesee dataset.path=<recording.raw>": Checked(
+        "tests/data/sources/test_prophesee.py converts a RAW file through evdepth-data"
+    ),
+    "evdepth-data dataset=rosbag dataset.path=<bag> dataset.events_topic=/dvs/events": Checked(
+        "tests/data/sources/test_rosbag.py converts bags through evdepth-data"
+    ),
+    "evdepth-data dataset=rosbag_mvsec dataset.path=outdoor_day2_data.bag "
+    "dataset.gt_path=outdoor_day2_gt.bag": Checked(
+        "tests/data/sources/test_rosbag.py converts an MVSEC-layout bag pair through evdepth-data"
+    ),
+    "REC=../shared/data/dvxplorer_sample.aedat4": NotRun(
+        "a shell assignment: the lines below get REC (the same sample) in their environment"
+    ),
+    "evdepth-data dataset=aedat4 dataset.path=$REC dataset.subsample=2": Run(
+        "camera",
+        ("num_workers=0", "preview.sequences=1", "preview.bins=2"),
+        env=CAMERA,
+        check=_files("outputs/*/*/preview/train_seq0000.png"),
+    ),
+    "evdepth-train dataset=aedat4 dataset.path=$REC dataset.subsample=2 evaluate.split=train "
+    "data.slice_len=20 data.batch_size=2 trainer.max_steps=20": Run(
+        "camera",
+        (
+            "trainer.max_steps=2",
+            "data.num_workers=0",
+            "evaluate.max_bins=10",
+            "evaluate.max_image_windows=1",
+            "trainer.enable_progress_bar=false",
+            "threads=1",
+            f"hydra.run.dir={CAMERA_RUN}",
+        ),
+        env=CAMERA,
+        check=_files(f"{CAMERA_RUN}/checkpoints/last.ckpt", f"{CAMERA_RUN}/eval.json"),
+    ),
+    "evdepth-train schedule=online dataset=aedat4 dataset.path=$REC dataset.subsample=2 evaluate.split=train "
+    "schedule.stream.sequences=1 schedule.heldout.split=train": Checked(
+        "one online pass over the sample (~1 min): experiment=online_smoke (run) learns online on a stream"
+    ),
+    "evdepth-infer ckpt=outputs/<date>/<time>_<id>/checkpoints/last.ckpt dataset=aedat4 dataset.path=$REC "
+    "dataset.subsample=2": Run(
+        "camera",
+        ("max_bins=20", "png_every=10", "num_workers=0", "progress=false"),
+        replace={"outputs/<date>/<time>_<id>": CAMERA_RUN},
+        env=CAMERA,
+        check=_files("outputs/*/*/videos/dvxplorer_sample.mp4", "outputs/*/*/frames/*.png"),
+    ),
+    "evdepth-infer ckpt=<...>/last.ckpt dataset=aedat4 dataset.path=$REC dataset.subsample=2 "
+    "+live=true": Checked(
+        "streams to a Rerun viewer: tests/infer writes the same stream to a .rrd file and reads it back"
+    ),
     # --- Real event datasets: files this machine does not have
     **{
         line: NotRun("needs the recorded dataset (not on this machine); tests/data/sources/ read its layout")
@@ -328,7 +399,8 @@ README_LINES: dict[str, Run | Checked | NotRun] = {
             "evdepth-eval ckpt=<run>/checkpoints/last.ckpt dataset=mvsec dataset.root=<folder>",
             "evdepth-eval ckpt=<ckpt> dataset=dsec dataset.root=<folder> split=train",
             "evdepth-eval ckpt=<ckpt> dataset=dsec dataset.root=<folder> split=val "
-            "disparity.approx_ratio=<ratio>",
+            "disparity.approx_ratio=<ratio> "
+            "disparity.city_scales='{interlaken: 20.2, thun: 33.9, zurich_city: 28.6}'",
             "evdepth-eval ckpt=<ckpt> dataset=dsec dataset.root=<folder> split=test "
             "disparity.approx_ratio=<ratio> "
             "submission.dir=dsec_submission submission.timestamps=<folder>/test_disparity_timestamps",

@@ -144,7 +144,10 @@ APP_CONFIGS = {
     "evdepth-data": "data",
     "evdepth-bench": "bench",
     "evdepth-fly": "fly",
+    "evdepth-infer": "infer",
 }
+#: A README placeholder (``<folder>``, ``<recording.raw>``, ``<...>``): composed as a plain value.
+PLACEHOLDER = re.compile(r"<[^<>\s]*(?: [^<>\s]+)*>")
 
 
 def sweep_points(overrides: list[str]) -> list[list[str]]:
@@ -184,6 +187,7 @@ def _recipe_sweeps(script: Path) -> list[list[str]]:
 def check_without_running(command: str) -> None:
     """The check of a :class:`Checked` line: a Hydra app's overrides compose (every point of a sweep), an
     ablation recipe's sweeps compose, a jobs/ script's ``--help`` works and names the line's options."""
+    command = PLACEHOLDER.sub("placeholder", command).replace("$REC", "recording.aedat4")
     tokens = shlex.split(command)
     if tokens[0] in APP_CONFIGS:
         _compose_points(APP_CONFIGS[tokens[0]], [t for t in tokens[1:] if t != "-m"])
