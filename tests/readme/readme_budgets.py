@@ -384,7 +384,7 @@ README_LINES: dict[str, Run | Checked | NotRun] = {
         ("max_bins=20", "png_every=10", "num_workers=0", "progress=false"),
         replace={"outputs/<date>/<time>_<id>": CAMERA_RUN},
         env=CAMERA,
-        check=_files("outputs/*/*/videos/dvxplorer_sample.mp4", "outputs/*/*/frames/*.png"),
+        check=_files("outputs/*/*/videos/dvxplorer_sample.mp4", "outputs/*/*/frames/dvxplorer_sample/*.png"),
     ),
     "evdepth-infer ckpt=<...>/last.ckpt dataset=aedat4 dataset.path=$REC dataset.subsample=2 "
     "+live=true": Checked(
