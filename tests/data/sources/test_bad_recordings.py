@@ -154,6 +154,20 @@ CASES = [
         r"nowhere",
     ),
     BadRecording(
+        "aedat4: no calibration and a focal length of 1e300 px",
+        lambda d: _aedat4(d, _real_aedat4(), "dataset.focal_length=1e300"),
+        r"dataset\.focal_length.*field of view.*1e\+300 px",
+    ),
+    BadRecording(
+        "aedat4: a calibration whose fx gives a field of view of 0 deg",
+        lambda d: _aedat4(
+            d,
+            _real_aedat4(),
+            _calibration(d, {**CALIBRATION, "K": [[1e300, 0, 160], [0, 1e300, 120], [0, 0, 1]]}),
+        ),
+        r"calib\.yaml: field 'K'.*field of view",
+    ),
+    BadRecording(
         "any reader: a bin duration of 0",
         lambda d: _aedat4(d, _real_aedat4(), "dataset.bin_duration=0"),
         r"dataset\.bin_duration.*positive",

@@ -226,6 +226,28 @@ def assumed_focal_length(cfg: dict, width: int) -> tuple[float, str]:
     )
 
 
+#: The horizontal fields of view [deg] a camera model may have: event cameras' lenses, from telephoto to
+#: fisheye, lie well inside; outside, the focal length is a typo (``dataset.focal_length=1e300`` made every
+#: flow of training vanish).
+PLAUSIBLE_HFOV_DEG = (1.0, 179.0)
+
+
+def check_field_of_view(model: CameraModel, source: str, field: str) -> None:
+    """Refuse a camera whose fx gives a horizontal field of view outside :data:`PLAUSIBLE_HFOV_DEG`."""
+    fx = float(model.K[0, 0])
+    hfov = math.degrees(2 * math.atan(model.width / (2 * fx)))
+    low, high = PLAUSIBLE_HFOV_DEG
+    if not low <= hfov <= high:
+        fx_range = [model.width / (2 * math.tan(math.radians(a) / 2)) for a in (high, low)]
+        raise input_error(
+            source,
+            field,
+            f"a focal length giving a {low:g}-{high:g} deg field of view over the {model.width} px sensor "
+            f"({fx_range[0]:.3g} to {fx_range[1]:.3g} px)",
+            f"{fx:.6g} px ({hfov:.3g} deg)",
+        )
+
+
 def camera_model(cfg: dict, width: int, height: int, carried: CameraModel | None = None) -> CameraModel:
     """The raw camera of a single-sensor config for a sensor of ``width`` × ``height`` (module docstring):
     ``dataset.calibration``, else the recording's own calibration ``carried``, else the assumed pinhole (a
@@ -237,6 +259,7 @@ def camera_model(cfg: dict, width: int, height: int, carried: CameraModel | None
         else:
             focal, origin = assumed_focal_length(cfg, width)
             model = assumed_pinhole(width, height, focal, origin)
+            check_field_of_view(model, "dataset.focal_length", "focal_length")
             log.warning("%s: %s", cfg["path"], model.description)
             return model
     else:
@@ -253,6 +276,7 @@ def camera_model(cfg: dict, width: int, height: int, carried: CameraModel | None
         expected = f"the sensor size of {cfg['path']}: {width} x {height}"
         source = calibration if calibration is not None else model.description
         raise input_error(str(source), "resolution", expected, f"{model.width} x {model.height}")
+    check_field_of_view(model, str(calibration if calibration is not None else model.description), "K")
     return model
 
 
