@@ -151,11 +151,14 @@ NOT_A_USER_LINE = "sets up the environment this test runs in (PATH holds its bin
 
 README_LINES: dict[str, Run | Checked | NotRun] = {
     # --- Set up
-    "python3 -m venv .venv && . .venv/bin/activate": NotRun(NOT_A_USER_LINE),
-    'pip install "torch>=2.4,<2.15" --index-url https://download.pytorch.org/whl/cpu': NotRun(
-        "downloads from the PyTorch index, which this machine and CI cannot reach"
+    "python3 -m venv .venv && . .venv/bin/activate && pip install -e . "
+    "&& evdepth-train experiment=main": NotRun(
+        f"{NOT_A_USER_LINE}; its job, evdepth-train experiment=main, is checked among the examples"
     ),
-    'pip install -e ".[dev]"': NotRun(NOT_A_USER_LINE),
+    'python3 -m venv .venv && . .venv/bin/activate && pip install -e ".[dev]" && python -m pytest': NotRun(
+        f"{NOT_A_USER_LINE}; the test suite itself"
+    ),
+    # --- Examples
     "evdepth-train experiment=smoke": Run(
         "room",
         (*SMOKE, f"hydra.run.dir={SMOKE_RUN}"),
@@ -164,8 +167,6 @@ README_LINES: dict[str, Run | Checked | NotRun] = {
     "evdepth-train experiment=main": Checked(
         "the street world's data and 11 min of training; the same offline job as experiment=smoke (run)"
     ),
-    "python -m pytest": NotRun("the test suite itself"),
-    # --- Examples
     "evdepth-train experiment=smoke backend=kernel schedule.geo_weight=0.1": Checked(
         "experiment=smoke (run) with another backend; the kernel trains in tests/train"
     ),
