@@ -372,3 +372,30 @@ def test_evaluating_an_empty_split_names_the_sequences_key(tiny_root, tmp_path):
     protocol = HeldOutProtocol(config(tiny_root), "val", None, None, window=2, base=1)
     with pytest.raises(EvdepthInputError, match=r"dataset\.sequences\.val: field 'val'.*at least one"):
         held_out_files(cfg, protocol)
+
+
+def test_the_test_split_is_evaluated_without_the_training_folders(tiny_root, tmp_path):
+    """``evdepth-eval dataset=dsec split=test`` (the benchmark submission) on a root holding only the test
+    sequences: the test split alone is converted (issue 32: every training folder was required)."""
+    import shutil
+
+    from evdepth.data.selection import select_sequence_files
+
+    shutil.rmtree(tiny_root / "train")
+    files, source = select_sequence_files(
+        None, "test", config(tiny_root), tmp_path / "cache", num_workers=0, progress=False
+    )
+    assert [dsec_name(f) for f in files] == ["seq_b"] and source.endswith("(test)")
+    with pytest.raises(EvdepthInputError, match=r"dataset\.sequences\.train: field 'seq_a'"):
+        select_sequence_files(
+            None, "train", config(tiny_root), tmp_path / "cache", num_workers=0, progress=False
+        )
+
+
+def dsec_name(path: Path) -> str:
+    import json
+
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return json.loads(f.attrs["provenance"])["sequence"]
