@@ -22,12 +22,9 @@ import aedat
 import numpy as np
 
 from evdepth.checks import check_int
-from evdepth.data.sources.recording import EventChunk, Recording, check_event_times
+from evdepth.data.sources.recording import MICROSECONDS_PER_SECOND, EventChunk, Recording, check_event_times
 from evdepth.data.sources.sensor import camera_model, sensor_camera, validate_sensor_config
 from evdepth.errors import input_error
-
-#: Timestamps are integer µs; dividing (not multiplying by 1e-6) gives the nearest float64 seconds.
-MICROSECONDS_PER_SECOND = 1e6
 
 
 @dataclass(frozen=True)

@@ -29,11 +29,16 @@ import numpy as np
 from faery.extension import evt
 
 from evdepth.checks import check_int, check_positive
-from evdepth.data.sources.recording import EventChunk, Recording, check_event_times
+from evdepth.data.sources.recording import (
+    MICROSECONDS_PER_SECOND,
+    EventChunk,
+    Recording,
+    check_event_times,
+    chunk_from_batches,
+)
 from evdepth.data.sources.sensor import camera_model, sensor_camera, validate_sensor_config
 from evdepth.errors import input_error
 
-MICROSECONDS_PER_SECOND = 1e6
 #: The formats read: the header's name -> (decoder version, bytes per word).
 FORMATS = {
     "2.0": ("evt2", 4),
@@ -172,20 +177,10 @@ def iter_events(path: Path, header: RawHeader, chunk_events: int, t0_us: int) ->
             pending.append(tuple(column[start : start + chunk_events] for column in batch))
             held += len(pending[-1][0])
             if held >= chunk_events:
-                yield _chunk(pending, t0_us)
+                yield chunk_from_batches(pending, t0_us)
                 pending, held = [], 0
     if pending:
-        yield _chunk(pending, t0_us)
-
-
-def _chunk(batches: list[tuple[np.ndarray, ...]], t0_us: int) -> EventChunk:
-    t, x, y, on = (np.concatenate(column) for column in zip(*batches, strict=True))
-    return EventChunk(
-        t=(t.astype(np.int64) - t0_us).astype(np.float64) / MICROSECONDS_PER_SECOND,
-        x=x.astype(np.int64),
-        y=y.astype(np.int64),
-        p=np.where(on, 1, -1).astype(np.int8),
-    )
+        yield chunk_from_batches(pending, t0_us)
 
 
 def validate(cfg: dict) -> None:

@@ -172,6 +172,23 @@ class EventChunk:
         return int(self.t.shape[0])
 
 
+#: Microseconds per second: the event cameras' clock unit (integer µs; dividing, not multiplying by 1e-6,
+#: gives the nearest float64 seconds).
+MICROSECONDS_PER_SECOND = 1e6
+
+
+def chunk_from_batches(batches: list[tuple[np.ndarray, ...]], t0_us: int) -> EventChunk:
+    """One :class:`EventChunk` of decoded batches (t [µs], x, y, on: bool or 0/1); times [s] after
+    ``t0_us``."""
+    t, x, y, on = (np.concatenate(column) for column in zip(*batches, strict=True))
+    return EventChunk(
+        t=(t.astype(np.int64) - t0_us).astype(np.float64) / MICROSECONDS_PER_SECOND,
+        x=x.astype(np.int64),
+        y=y.astype(np.int64),
+        p=np.where(on, 1, -1).astype(np.int8),
+    )
+
+
 @dataclass
 class DepthFrame:
     """One GT depth map.

@@ -45,7 +45,14 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from evdepth.checks import check_int, check_positive
-from evdepth.data.sources.recording import DepthFrame, EventChunk, Recording, check_event_times
+from evdepth.data.sources.recording import (
+    MICROSECONDS_PER_SECOND,
+    DepthFrame,
+    EventChunk,
+    Recording,
+    check_event_times,
+    chunk_from_batches,
+)
 from evdepth.data.sources.sensor import (
     CameraModel,
     SensorCamera,
@@ -55,7 +62,6 @@ from evdepth.data.sources.sensor import (
 )
 from evdepth.errors import input_error
 
-MICROSECONDS_PER_SECOND = 1e6
 NANOSECONDS_PER_MICROSECOND = 1000
 EVENT_ARRAY = "dvs_msgs/msg/EventArray"
 EVENT_PACKET = "event_camera_msgs/msg/EventPacket"
@@ -283,20 +289,10 @@ def iter_events(path: Path, topic: EventTopic, chunk_events: int, t0_us: int) ->
             pending.append(batch)
             held += len(batch[0])
         if held >= chunk_events:
-            yield _chunk(pending, t0_us)
+            yield chunk_from_batches(pending, t0_us)
             pending, held = [], 0
     if pending:
-        yield _chunk(pending, t0_us)
-
-
-def _chunk(batches: list[tuple[np.ndarray, ...]], t0_us: int) -> EventChunk:
-    t, x, y, on = (np.concatenate(column) for column in zip(*batches, strict=True))
-    return EventChunk(
-        t=(t - t0_us).astype(np.float64) / MICROSECONDS_PER_SECOND,
-        x=x,
-        y=y,
-        p=np.where(on, 1, -1).astype(np.int8),
-    )
+        yield chunk_from_batches(pending, t0_us)
 
 
 def camera_info(path: Path, topic: str | None) -> CameraModel | None:
