@@ -272,6 +272,20 @@ class PixelSelection:
         return inside, inside & ((x - c.left) % self.step == 0) & ((y - c.top) % self.step == 0)
 
 
+def undistorted(camera: DistortedCamera) -> RectifiedCamera:
+    """``camera`` undistorted to its own K (equidistant, R = I), on its own grid."""
+    raw_to_rect, rect_to_raw = rectification_maps(camera, np.eye(3), camera.K, camera.height, camera.width)
+    return RectifiedCamera(
+        K=camera.K,
+        height=camera.height,
+        width=camera.width,
+        raw_height=camera.height,
+        raw_width=camera.width,
+        raw_to_rect=raw_to_rect,
+        rect_to_raw=rect_to_raw,
+    )
+
+
 def rectified_camera(calibration: Path, cfg: dict) -> tuple[RectifiedCamera, PixelSelection | None]:
     """The output camera of the camchain's ``cam0`` under ``dataset.preprocess`` (module docstring), with
     the raw pixel selection of ``raw_crop_subsample`` (None for ``rectify_crop_pool``).
@@ -289,29 +303,9 @@ def rectified_camera(calibration: Path, cfg: dict) -> tuple[RectifiedCamera, Pix
     selection = None
     if preprocess == RAW_CROP_SUBSAMPLE:
         selection = PixelSelection(crop, cfg["subsample"])
-        grid = selection.camera(raw)
-        raw_to_rect, rect_to_raw = rectification_maps(grid, np.eye(3), grid.K, grid.height, grid.width)
-        camera = RectifiedCamera(
-            K=grid.K,
-            height=grid.height,
-            width=grid.width,
-            raw_height=grid.height,
-            raw_width=grid.width,
-            raw_to_rect=raw_to_rect,
-            rect_to_raw=rect_to_raw,
-        )
+        camera = undistorted(selection.camera(raw))
     else:
-        raw_to_rect, rect_to_raw = rectification_maps(raw, np.eye(3), raw.K, raw.height, raw.width)
-        full = RectifiedCamera(
-            K=raw.K,
-            height=raw.height,
-            width=raw.width,
-            raw_height=raw.height,
-            raw_width=raw.width,
-            raw_to_rect=raw_to_rect,
-            rect_to_raw=rect_to_raw,
-        )
-        camera = crop_and_subsample(full, crop, cfg["subsample"])
+        camera = crop_and_subsample(undistorted(raw), crop, cfg["subsample"])
     if (camera.height, camera.width) != (cfg["height"], cfg["width"]):
         expected = f"the output size dataset.height x dataset.width = {cfg['height']} x {cfg['width']}"
         raise input_error("dataset.crop/subsample", "crop", expected, f"{camera.height} x {camera.width}")
