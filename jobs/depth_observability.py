@@ -109,7 +109,7 @@ def measure(dataset_cfg, cache_root: str, num_workers: int, args: argparse.Names
     from evdepth.data.cache import ensure_dataset
     from evdepth.data.clips import read_clip
     from evdepth.data.format import SequenceFile
-    from evdepth.eval.metrics import constant_depth_baseline
+    from evdepth.eval.depth_metrics import constant_depth_baseline
     from evdepth.events.batch import collate_events
 
     dataset_cfg.splits = {split: args.sequences if split == args.split else 0 for split in dataset_cfg.splits}

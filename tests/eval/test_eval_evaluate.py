@@ -14,8 +14,9 @@ import pytest
 import torch
 from torch import nn
 
+from evdepth.eval.depth_metrics import depth_metric_keys
+from evdepth.eval.disparity_metrics import ScaleGrid
 from evdepth.eval.evaluate import evaluate_sequences
-from evdepth.eval.metrics import ScaleGrid, depth_metric_keys
 from evdepth.model import DepthPoseNet
 
 H, W = 40, 48  # the eval_case of conftest.py

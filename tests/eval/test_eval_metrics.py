@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from evdepth.errors import EvdepthInputError
-from evdepth.eval.metrics import (
+from evdepth.eval.depth_metrics import (
     MetricAccumulator,
     constant_depth_baseline,
     depth_metric_keys,

@@ -11,8 +11,7 @@ import torch
 
 from evdepth.data.format import write_sequence
 from evdepth.errors import EvdepthInputError
-from evdepth.eval.evaluate import evaluate_sequences
-from evdepth.eval.metrics import (
+from evdepth.eval.disparity_metrics import (
     BestScaleSearch,
     DisparityAccumulator,
     ScaleGrid,
@@ -20,6 +19,7 @@ from evdepth.eval.metrics import (
     disparity_metrics,
     disparity_pair,
 )
+from evdepth.eval.evaluate import evaluate_sequences
 from evdepth.events.binning import bin_events
 from evdepth.events.sequence import Sequence
 from evdepth.events.types import Events

@@ -52,8 +52,8 @@ from evdepth.components import build_backend, build_net
 from evdepth.data.format import SequenceFile
 from evdepth.data.selection import select_sequence_files
 from evdepth.errors import input_error
+from evdepth.eval.disparity_metrics import ScaleGrid
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
-from evdepth.eval.metrics import ScaleGrid
 from evdepth.eval.protocol import HeldOutProtocol
 from evdepth.eval.report import format_table, result_document, write_json
 from evdepth.eval.submission import SubmissionWriter, plan_sequence

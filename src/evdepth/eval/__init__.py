@@ -1,8 +1,10 @@
 """Evaluation (docs/design.md §8): depth / disparity metrics, the evaluation loop over held-out sequences,
 the paper's tables, the DSEC submission.
 
-- :mod:`evdepth.eval.metrics`: per-frame depth and disparity metrics, the constant-depth baseline, the
-  per-dataset accumulator (numpy only);
+- :mod:`evdepth.eval.depth_metrics`: per-frame depth metrics, the constant-depth baseline, the per-dataset
+  accumulator (numpy only);
+- :mod:`evdepth.eval.disparity_metrics`: per-frame disparity metrics and the dataset's scale modes (DSEC,
+  numpy only);
 - :mod:`evdepth.eval.evaluate`: :func:`evaluate_sequences` -> :class:`EvalResult`;
 - :mod:`evdepth.eval.protocol`: a training run's held-out evaluation read from its config (``run_protocol``),
   shared by training and ``evdepth-eval``;
@@ -16,17 +18,9 @@ the paper's tables, the DSEC submission.
   so it is not imported here.
 """
 
+from evdepth.eval.depth_metrics import MetricAccumulator, constant_depth_baseline, depth_metrics, median_scale
+from evdepth.eval.disparity_metrics import BestScaleSearch, DisparityAccumulator, ScaleGrid, disparity_metrics
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
-from evdepth.eval.metrics import (
-    BestScaleSearch,
-    DisparityAccumulator,
-    MetricAccumulator,
-    ScaleGrid,
-    constant_depth_baseline,
-    depth_metrics,
-    disparity_metrics,
-    median_scale,
-)
 
 __all__ = [
     "BestScaleSearch",

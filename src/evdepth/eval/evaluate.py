@@ -4,15 +4,15 @@ For every sequence the network runs bin by bin from a zero state (no gradients),
 (:func:`~evdepth.eval.windows.network_windows`, the loop inference shares):
 
 - **Depth** (Table 1): at every bin j whose end edge j + 1 has GT depth,
-  :func:`~evdepth.eval.metrics.depth_metrics` of the predicted depth vs ``gt/depth[j + 1]``, with the pixels
-  of the count frame of bin j (the network's input; zero for an empty bin) as the event mask; the
-  constant-depth baseline (:func:`~evdepth.eval.metrics.constant_depth_baseline`) on the same frames. An edge
-  whose GT depth is all zero (no GT frame there: real datasets have GT at only some edges) is not scored
-  and counts in ``n_skipped``, never as a frame.
+  :func:`~evdepth.eval.depth_metrics.depth_metrics` of the predicted depth vs ``gt/depth[j + 1]``, with the
+  pixels of the count frame of bin j (the network's input; zero for an empty bin) as the event mask; the
+  constant-depth baseline (:func:`~evdepth.eval.depth_metrics.constant_depth_baseline`) on the same frames.
+  An edge whose GT depth is all zero (no GT frame there: real datasets have GT at only some edges) is not
+  scored and counts in ``n_skipped``, never as a frame.
 - **Disparity** (Table 2, DSEC): where a focal length x baseline is known (the argument, or the file's
   provenance attribute ``focal_baseline``), the same frames in the disparity domain
-  (:class:`~evdepth.eval.metrics.DisparityAccumulator`: per-frame median, ``approx`` ratio, one ``best``
-  factor for the whole set).
+  (:class:`~evdepth.eval.disparity_metrics.DisparityAccumulator`: per-frame median, ``approx`` ratio, one
+  ``best`` factor for the whole set).
 - **CM loss and RSAT** per loss window of ``window`` consecutive bins (windows tile the sequence from bin 0;
   a trailing partial window is used for depth only, since both figures depend on T): the flow of each bin is
   ``flow_from_depth_pose(depth, pose, K)`` (docs/design.md §5), events are warped with ``backend`` (§3),
@@ -46,18 +46,15 @@ from evdepth.backends import CMBackend
 from evdepth.checks import check_int, check_positive
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
-from evdepth.eval.images import WindowPictures
-from evdepth.eval.metrics import (
+from evdepth.eval.depth_metrics import (
     DEFAULT_CUTOFFS,
-    DisparityAccumulator,
     MetricAccumulator,
-    ScaleGrid,
     constant_depth_baseline,
     depth_metrics,
-    disparity_metrics,
-    disparity_pair,
     median_scale,
 )
+from evdepth.eval.disparity_metrics import DisparityAccumulator, ScaleGrid, disparity_metrics, disparity_pair
+from evdepth.eval.images import WindowPictures
 from evdepth.eval.windows import network_windows
 from evdepth.events.batch import EventBatch
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
@@ -279,11 +276,11 @@ def evaluate_sequences(
             last complete window if a sequence has fewer than k // 2 + 1; None = no images) ...
         max_image_windows: ... for at most this many windows in all.
         min_events: empty-bin threshold (docs/design.md §2).
-        cutoffs, max_depth: see :func:`~evdepth.eval.metrics.depth_metrics`.
+        cutoffs, max_depth: see :func:`~evdepth.eval.depth_metrics.depth_metrics`.
         focal_baseline: focal length [px] x stereo baseline [m] of every file; None: each file's provenance
             attribute ``focal_baseline`` where it has one. Where known, every depth frame is also scored in
-            the disparity domain (:class:`~evdepth.eval.metrics.DisparityAccumulator`, keys ``disp_*``) in
-            the ``disparity_scales`` ("median", "approx" with ``disparity_ratio``, "best" over
+            the disparity domain (:class:`~evdepth.eval.disparity_metrics.DisparityAccumulator`, keys
+            ``disp_*``) in the ``disparity_scales`` ("median", "approx" with ``disparity_ratio``, "best" over
             ``best_grid``).
         city_scales: {sequence-name prefix: fixed disparity factor} (module docstring); None: no such row.
         on_depth: called with (file index, edge, (H, W) depth) for every predicted depth (edge j + 1 for bin

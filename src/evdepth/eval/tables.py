@@ -12,9 +12,10 @@ docs/paper-protocol.md), in the paper's layout with its published rows beside.
   factor; then the paper's published rows (its Table 2: its two scale rules and the two supervised
   stereo baselines, scored by the DSEC benchmark on the test set).
 
-Formatting only: the figures are the result's means (:mod:`evdepth.eval.metrics`). A table renders as
-fixed-width text (the terminal) or Markdown (the MLflow artifact), and as a JSON-ready dict
-(``eval.json``). A cell without a figure (e.g. no frame had events) shows ``-`` / ``null``.
+Formatting only: the figures are the result's means (:mod:`evdepth.eval.depth_metrics`,
+:mod:`evdepth.eval.disparity_metrics`). A table renders as fixed-width text (the terminal) or Markdown (the
+MLflow artifact), and as a JSON-ready dict (``eval.json``). A cell without a figure (e.g. no frame had
+events) shows ``-`` / ``null``.
 """
 
 from __future__ import annotations
@@ -22,8 +23,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from evdepth.eval.depth_metrics import cutoff_name
+from evdepth.eval.disparity_metrics import PE_THRESHOLDS
 from evdepth.eval.evaluate import EvalResult
-from evdepth.eval.metrics import PE_THRESHOLDS, cutoff_name
 
 #: Table 2's scale rules in the paper's order, with their row labels (each names its rule).
 SCALE_MODE_LABELS: dict[str, str] = {

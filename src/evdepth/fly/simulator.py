@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from evdepth.eval.metrics import median_scale
+from evdepth.eval.depth_metrics import median_scale
 from evdepth.events.bin_time import is_empty_bin
 from evdepth.events.frames import count_frame
 from evdepth.fly.arena import Arena

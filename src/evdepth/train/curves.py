@@ -23,8 +23,8 @@ from typing import Any
 import lightning as L
 
 from evdepth.atomic import atomic_path
+from evdepth.eval.depth_metrics import DEFAULT_CUTOFFS, cutoff_name
 from evdepth.eval.evaluate import evaluate_sequences
-from evdepth.eval.metrics import DEFAULT_CUTOFFS, cutoff_name
 from evdepth.viz import save_figure
 
 #: The MAE of the curve: dense, over the pixels with GT depth up to the largest cutoff (docs/design.md §8).

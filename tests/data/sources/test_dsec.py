@@ -19,6 +19,9 @@ from source_helpers import (
 )
 
 from evdepth.data.sources import dsec
+from evdepth.data.sources.dsec_calibration import focal_baseline_from_q, read_calibration
+from evdepth.data.sources.dsec_disparity import read_disparity
+from evdepth.data.sources.dsec_events import chunk_bounds
 from evdepth.errors import EvdepthInputError
 
 RAW_H, RAW_W = 6, 8
@@ -111,9 +114,9 @@ def test_events_come_back_exactly_in_bounded_chunks(tiny_root):
 def test_chunks_end_at_millisecond_boundaries_and_cover_every_event():
     index = dsec_ms_to_idx(EVENTS[:, 0])
     np.testing.assert_array_equal(index, [0, 2, 5, 6])  # first events at or after 0, 1, 2, 3 ms
-    assert dsec.chunk_bounds(index, 7, 3) == [(0, 2), (2, 5), (5, 7)]
+    assert chunk_bounds(index, 7, 3) == [(0, 2), (2, 5), (5, 7)]
     # A millisecond with more events than the chunk size is cut by count.
-    assert dsec.chunk_bounds(np.array([0, 0]), 5, 2) == [(0, 2), (2, 4), (4, 5)]
+    assert chunk_bounds(np.array([0, 0]), 5, 2) == [(0, 2), (2, 4), (4, 5)]
 
 
 def test_rectification_is_the_rectify_map_and_its_inverse_the_radtan_model(tiny_root):
@@ -143,7 +146,7 @@ def test_depth_is_focal_baseline_over_disparity_at_the_disparity_timestamps(tiny
 
 
 def test_the_real_cam_to_cam_yaml_reads_end_to_end():
-    calib = dsec.read_calibration(shared_data_file("dsec_cam_to_cam.yaml"))
+    calib = read_calibration(shared_data_file("dsec_cam_to_cam.yaml"))
     fx = 583.3081203392971
     np.testing.assert_allclose(
         calib.K_rect, [[fx, 0, 336.83414459228516], [0, fx, 220.91131019592285], [0, 0, 1]]
@@ -172,7 +175,7 @@ def test_missing_files_and_keys_are_named(tiny_root):
     del doc["disparity_to_depth"]["cams_03"]
     (tiny_root / "train" / "seq_a" / "calibration" / "cam_to_cam.yaml").write_text(yaml.safe_dump(doc))
     with pytest.raises(EvdepthInputError, match=r"cam_to_cam\.yaml: field 'disparity_to_depth\.cams_03'"):
-        dsec.read_calibration(tiny_root / "train" / "seq_a" / "calibration" / "cam_to_cam.yaml")
+        read_calibration(tiny_root / "train" / "seq_a" / "calibration" / "cam_to_cam.yaml")
 
 
 def test_a_disparity_png_that_is_not_a_regular_file_is_named_before_anything_is_read(tiny_root):
@@ -184,7 +187,7 @@ def test_a_disparity_png_that_is_not_a_regular_file_is_named_before_anything_is_
     ):
         dsec.recordings(config(tiny_root))
     with pytest.raises(EvdepthInputError, match=r"000002\.png.*found a FIFO"):
-        dsec.read_disparity(png, RAW_H, RAW_W)
+        read_disparity(png, RAW_H, RAW_W)
     png.unlink()
     png.mkdir()
     with pytest.raises(EvdepthInputError, match=r"000002\.png.*found a folder"):
@@ -349,12 +352,10 @@ def test_bad_calibration_values_are_named(tmp_path, case):
     doc, words = BAD_CALIBRATIONS[case]
     folder = write_sequence(tmp_path / "train" / "seq_a", calib=doc())
     with pytest.raises(EvdepthInputError, match=rf"cam_to_cam\.yaml: field 'intrinsics\.{words}"):
-        dsec.read_calibration(folder / "calibration" / "cam_to_cam.yaml")
+        read_calibration(folder / "calibration" / "cam_to_cam.yaml")
 
 
 def test_a_focal_baseline_without_float32_depths_names_the_q_matrix():
-    from evdepth.data.sources.dsec import focal_baseline_from_q
-
     Q = np.zeros((4, 4))
     Q[2, 3], Q[3, 2] = 1e36, 1e-10  # f·b = 1e46: depth overflows float32 (it named the cache's gt/depth)
     with pytest.raises(EvdepthInputError, match=r"cam_to_cam\.yaml: field 'Q'.*finite positive depths"):

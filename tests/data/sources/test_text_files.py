@@ -12,7 +12,7 @@ import os
 import pytest
 from source_helpers import write_camchain
 
-from evdepth.data.sources.dsec import read_calibration
+from evdepth.data.sources.dsec_calibration import read_calibration
 from evdepth.data.sources.kalibr import read_kalibr_camera
 from evdepth.data.sources.uzh_fpv import read_cam_imu
 from evdepth.errors import EvdepthInputError
