@@ -1,13 +1,13 @@
 """Quick CPU speed comparison of the kernel backend against the batched PyTorch backend.
 
 Forward + backward of the CM loss (docs/design.md §4) through ``warp_splat`` on the speed-study inputs
-(:func:`evdepth.bench.inputs.synthetic_cm_inputs`: B = 1, T = 10, 128 x 128, base = T, float32, 10% padding
-per bin) at each events-per-bin value and thread count; the median wall time of the repeats after one
+(:func:`evdepth.bench.synthetic_inputs.synthetic_cm_inputs`: B = 1, T = 10, 128 x 128, base = T, float32, 10%
+padding per bin) at each events-per-bin value and thread count; the median wall time of the repeats after one
 warm-up call (which also JIT-builds the kernel), and the process CPU time per call (``cpu_ms``: on a machine
 shared with other work, wall time >> cpu_ms / threads shows contention). Writes one CSV row per (backend,
-events per bin, threads) with the kernel's speed-up over batched (wall-time medians) and the machine
-(torch version, logical CPUs, CPU model and SIMD extension: :mod:`evdepth.bench.machine`) and the kernel's
-build (``kernel_isa``: the vector variant compiled, ``avx512``, ``avx2`` or ``scalar``).
+events per bin, threads) with the kernel's speed-up over batched (wall-time medians) and the machine (torch
+version, logical CPUs, CPU model and SIMD extension: :mod:`evdepth.bench.machine`) and the kernel's build
+(``kernel_isa``: the vector variant compiled, ``avx512``, ``avx2`` or ``scalar``).
 
     python jobs/bench_kernel.py                                   # 10k and 100k events/bin, 1 and 2 threads
     python jobs/bench_kernel.py --events-per-bin 10000 --threads 2 --out kernel_vs_batched.csv
@@ -72,8 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     import_from_checkout()
     from evdepth.backends import get_backend
-    from evdepth.bench.inputs import synthetic_cm_inputs
     from evdepth.bench.machine import available_cpus, cpu_isa, cpu_model, kernel_build_isa
+    from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
     from evdepth.bench.table import write_table
 
     machine = {"torch": torch.__version__, "cpus": available_cpus(), "cpu": cpu_model(), "isa": cpu_isa()}

@@ -2,12 +2,11 @@
 
 Each build of the CPU op (``native``: the default ``-march=native``; ``avx2``: ``-mavx2 -mfma``; ``portable``:
 no ISA flags, the scalar reference) is compiled under its own module name and loaded into this process, and
-all are timed **interleaved**: every round times each build and the batched backend in
-turn (forward + CM loss + backward, the speed-study inputs of
-:func:`evdepth.bench.inputs.synthetic_cm_inputs`: B = 1, T = 10, 128 x 128, base = T, float32, 10 % padding),
-so that a load on the machine affects all alike and the ratios stay meaningful. Reported per (build, events
-per bin, threads): the median over rounds of each round's median wall time, the speed-up over batched and
-over the portable build.
+all are timed **interleaved**: every round times each build and the batched backend in turn (forward + CM
+loss + backward, the speed-study inputs of :func:`evdepth.bench.synthetic_inputs.synthetic_cm_inputs`: B = 1,
+T = 10, 128 x 128, base = T, float32, 10 % padding), so that a load on the machine affects all alike and the
+ratios stay meaningful. Reported per (build, events per bin, threads): the median over rounds of each round's
+median wall time, the speed-up over batched and over the portable build.
 
 Writes ``<out>.csv`` and ``<out>.png`` (bars per build; title: CPU, threads, load average).
 
@@ -120,8 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     import_from_checkout()
     from evdepth.backends import get_backend
     from evdepth.backends.kernel import KernelBackend
-    from evdepth.bench.inputs import synthetic_cm_inputs
     from evdepth.bench.machine import cpu_model
+    from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
     from evdepth.bench.table import write_table
 
     builds = {name: build_extension(name) for name in args.builds}

@@ -5,8 +5,8 @@ flow gradients of the CM loss and of a random linear functional, float64 and flo
 runs a float64 ``torch.autograd.gradcheck`` of the CUDA op on a tiny case, and times forward and
 forward+backward (CM loss included) with CUDA events (warm-up, then the median of the repeats) at 1k, 10k
 and 100k events per bin (B = 1, T = 10, 128 x 128, base = T; the speed-study inputs of
-:func:`evdepth.bench.inputs.synthetic_cm_inputs`). The CPU op is timed on the same inputs for comparison
-(``--cpu-repeats 0`` skips it). Timing and machine columns (CPU model, SIMD extension) come from
+:func:`evdepth.bench.synthetic_inputs.synthetic_cm_inputs`). The CPU op is timed on the same inputs for
+comparison (``--cpu-repeats 0`` skips it). Timing and machine columns (CPU model, SIMD extension) come from
 :mod:`evdepth.bench`.
 
     python jobs/gpu_check.py                      # CSV to $OUT/gpu_check.csv (or ./gpu_check.csv)
@@ -56,7 +56,7 @@ def relative_error(actual: torch.Tensor, expected: torch.Tensor) -> float:
 
 def check_case(seed: int, dtype: torch.dtype, per_bin: int = 3000):
     """A mid-size case, two windows, events leaving the image: the speed-study inputs at 32 x 48."""
-    from evdepth.bench.inputs import synthetic_cm_inputs
+    from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
 
     inputs = synthetic_cm_inputs(
         per_bin, batch_size=2, num_bins=4, height=32, width=48, base=3, max_flow=3.0, seed=seed, dtype=dtype
@@ -134,8 +134,8 @@ def timings(events_per_bin: list[int], warmup: int, repeats: int, cpu_repeats: i
     """One row per (events per bin, device, stage): CUDA with ``warmup`` and ``repeats`` calls, then the CPU
     with one warm-up call and ``cpu_repeats`` calls (none: the CPU is skipped)."""
     from evdepth.backends.kernel import KernelBackend
-    from evdepth.bench.inputs import synthetic_cm_inputs
     from evdepth.bench.machine import available_cpus, cpu_isa, cpu_model, device_name
+    from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
     from evdepth.bench.timing import time_call
     from evdepth.loss import cm_loss
 

@@ -23,7 +23,7 @@ from checkout import REPO, import_from_checkout  # noqa: E402  (jobs/checkout.py
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    from evdepth.bench.config import PAPER_EVENTS_PER_BIN
+    from evdepth.bench.study_config import PAPER_EVENTS_PER_BIN
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=REPO / "outputs" / "gpu_speed_study.csv", help="CSV to write")
@@ -58,9 +58,9 @@ def main(argv: list[str] | None = None) -> int:
         run_worker(*args.worker)
         return 0
 
-    from evdepth.bench.config import CMStudyConfig, PipelineConfig, StudyConfig
     from evdepth.bench.records import write_csv
     from evdepth.bench.study import cuda_unavailable_reason, run_study
+    from evdepth.bench.study_config import CMStudyConfig, PipelineConfig, StudyConfig
     from evdepth.bench.summary import format_ratios, kernel_ratios
     from evdepth.bench.timing import TimingPolicy
 

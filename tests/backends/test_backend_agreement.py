@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from evdepth.backends.bilinear import inside
-from evdepth.bench.inputs import synthetic_cm_inputs
+from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
 from evdepth.loss import cm_loss
 
 # (seed, B, T, H, W, base, max events per (window, bin)); H != W everywhere, base below, at and above T.

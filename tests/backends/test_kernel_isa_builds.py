@@ -25,7 +25,7 @@ from evdepth.backends.kernel import KernelToolchainMissing, loader
 _CASE = """
 import sys, torch
 from evdepth.backends.kernel import cpu_extension
-from evdepth.bench.inputs import synthetic_cm_inputs
+from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
 xy, z, b, p, w, flows = [t.detach() for t in synthetic_cm_inputs(777, batch_size=2, num_bins=6, height=40,
                                                                     width=52).args()]
 ext = cpu_extension()

@@ -14,7 +14,7 @@ import torch
 
 from evdepth.backends.kernel import KernelBackend, KernelToolchainMissing, cpu_extension
 from evdepth.backends.kernel import ops as kernel_ops
-from evdepth.bench.inputs import synthetic_cm_inputs
+from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
 from evdepth.errors import EvdepthInputError
 from evdepth.loss import cm_loss, cm_loss_per_reference
 

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from evdepth.backends.bilinear import inside
-from evdepth.bench.inputs import PADDING_POSITION, num_padding, synthetic_cm_inputs
 from evdepth.bench.memory import CPU_HWM_METHOD, memory_method, peak_memory_increase_mb
+from evdepth.bench.synthetic_inputs import PADDING_POSITION, num_padding, synthetic_cm_inputs
 from evdepth.bench.timing import TimingPolicy, summarize, time_phase
 from evdepth.errors import EvdepthInputError
 

@@ -130,7 +130,8 @@ sys.path.insert(0, sys.argv[1])
 from checkout import import_from_checkout
 import_from_checkout()
 import gpu_check, gpu_speed_study
-import evdepth.backends.kernel, evdepth.bench.config, evdepth.bench.inputs, evdepth.bench.machine
+import evdepth.backends.kernel, evdepth.bench.study_config, evdepth.bench.synthetic_inputs
+import evdepth.bench.machine
 import evdepth.bench.records, evdepth.bench.study, evdepth.bench.summary, evdepth.bench.table
 import evdepth.bench.timing, evdepth.bench.worker, evdepth.loss
 """

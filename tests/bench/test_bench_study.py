@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import pytest
 
-from evdepth.bench.config import (
+from evdepth.bench.memory import MEMORY_METHODS
+from evdepth.bench.phases import PHASES
+from evdepth.bench.pipeline import PIPELINE_PHASES
+from evdepth.bench.study import BenchCase, measure_case_isolated, plan_cases, run_study
+from evdepth.bench.study_config import (
     CMStudyConfig,
     PipelineConfig,
     StudyConfig,
     study_config_from_dict,
     study_config_to_dict,
 )
-from evdepth.bench.memory import MEMORY_METHODS
-from evdepth.bench.phases import PHASES
-from evdepth.bench.pipeline import PIPELINE_PHASES
-from evdepth.bench.study import BenchCase, measure_case_isolated, plan_cases, run_study
 from evdepth.bench.timing import TimingPolicy
 from evdepth.errors import EvdepthInputError
 

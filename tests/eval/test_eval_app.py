@@ -15,7 +15,7 @@ from hydra import compose, initialize_config_module
 
 from evdepth.apps.eval import run
 from evdepth.errors import EvdepthInputError
-from evdepth.eval.report import format_table
+from evdepth.eval.result_report import format_table
 from evdepth.model import DepthPoseNet
 
 # Plain-PyTorch backend (no compiler needed), one sequence, a 5-bin window of its first 5 bins, its pictures.

@@ -245,7 +245,7 @@ def test_evdepth_eval_writes_both_tables_into_eval_json_and_tables_md(tmp_path):
 def test_tables_and_metrics_are_logged_to_mlflow(tmp_path):
     from mlflow.tracking import MlflowClient
 
-    from evdepth.eval.report import result_document, write_json
+    from evdepth.eval.result_report import result_document, write_json
     from evdepth.eval.runs import log_evaluation
 
     (tmp_path / "mlruns").mkdir()

@@ -20,7 +20,7 @@ from evdepth.components import build_net
 from evdepth.data.format import SequenceFile
 from evdepth.errors import EvdepthInputError
 from evdepth.events.frames import count_frame
-from evdepth.infer.panels import CAPTION_HEIGHT, GAP, TITLE_HEIGHT, frame_size
+from evdepth.infer.frame_canvas import CAPTION_HEIGHT, GAP, TITLE_HEIGHT, frame_size
 from evdepth.model import DepthPoseNet
 from evdepth.viz import depth_rgb, events_rgb
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from evdepth.errors import EvdepthInputError
-from evdepth.infer.panels import (
+from evdepth.infer.frame_canvas import (
     BAR_GAP,
     BAR_WIDTH,
     CAPTION_HEIGHT,

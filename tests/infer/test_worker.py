@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from evdepth.infer.worker import BackgroundWorker
+from evdepth.infer.background_worker import BackgroundWorker
 
 
 def test_items_are_consumed_in_order_in_another_thread():

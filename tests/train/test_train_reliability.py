@@ -464,7 +464,7 @@ def test_a_bad_event_found_while_training_names_the_file_and_the_event(tiny, cac
     import h5py
 
     from evdepth.data.datamodule import ClipDataset
-    from evdepth.train.components import dataset_files
+    from evdepth.train.job_settings import dataset_files
     from evdepth.train.training_data import SeededItems
 
     cfg = tiny()

@@ -33,10 +33,10 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from evdepth.atomic import atomic_path
-from evdepth.bench.config import StudyConfig, study_config_from_dict
 from evdepth.bench.figure import EventRateBand, plot_cm_study, plot_pipeline
 from evdepth.bench.records import Measurement, read_csv, write_csv
 from evdepth.bench.study import StudyResult, cuda_unavailable_reason, run_study
+from evdepth.bench.study_config import StudyConfig, study_config_from_dict
 from evdepth.bench.summary import format_ratios, kernel_ratios
 from evdepth.tracking import tracked_run
 

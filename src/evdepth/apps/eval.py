@@ -55,7 +55,7 @@ from evdepth.errors import input_error
 from evdepth.eval.disparity_metrics import ScaleGrid
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
 from evdepth.eval.protocol import HeldOutProtocol
-from evdepth.eval.report import format_table, result_document, write_json
+from evdepth.eval.result_report import format_table, result_document, write_json
 from evdepth.eval.submission import SubmissionWriter, plan_sequence
 from evdepth.eval.tables import Table, paper_tables, tables_markdown
 from evdepth.eval.weights import StoredWeights, apply_weights, read_state_dict

@@ -54,7 +54,7 @@ from evdepth.fly.report import (
 )
 from evdepth.fly.simulator import FlightSetup, PhaseTimes, fly
 from evdepth.sim.config import SimConfig
-from evdepth.train.components import learning_config
+from evdepth.train.job_settings import learning_config
 from evdepth.train.recurrent import NonFiniteError
 
 SEGMENTS_FILE = "interventions.csv"

@@ -35,7 +35,7 @@ from evdepth.data.format import SequenceFile
 from evdepth.data.selection import select_sequence_files
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import sequence_name
-from evdepth.eval.report import write_json
+from evdepth.eval.result_report import write_json
 from evdepth.eval.weights import load_weights
 from evdepth.infer.live import RerunStream, import_rerun
 from evdepth.infer.loop import (

@@ -23,7 +23,7 @@ from typing import Any
 
 from evdepth.backends import get_backend
 from evdepth.backends.inputs import validate_cm_inputs
-from evdepth.bench.inputs import CMInputs
+from evdepth.bench.synthetic_inputs import CMInputs
 from evdepth.loss import cm_loss
 
 PHASES: tuple[str, ...] = ("warp", "splat", "warp+splat", "backward", "total")

@@ -23,9 +23,9 @@ import numpy as np
 import torch
 
 from evdepth.backends import get_backend
-from evdepth.bench.config import PipelineConfig, TimingPolicy
-from evdepth.bench.inputs import synthetic_cm_inputs
 from evdepth.bench.memory import peak_memory_increase_mb
+from evdepth.bench.study_config import PipelineConfig, TimingPolicy
+from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
 from evdepth.bench.timing import SplitTimer, TimingStats, synchronizer, time_phase
 from evdepth.events.frames import count_frame
 from evdepth.geometry import flow_from_depth_pose, make_intrinsics, window_geometric_consistency

@@ -25,13 +25,13 @@ import torch
 
 from evdepth.atomic import atomic_path
 from evdepth.backends import BACKEND_NAMES
-from evdepth.bench.config import StudyConfig, study_config_from_dict, study_config_to_dict
-from evdepth.bench.inputs import synthetic_cm_inputs
 from evdepth.bench.machine import available_cpus, device_name, kernel_build_isa, machine_description
 from evdepth.bench.memory import NO_METHOD, memory_method, peak_memory_increase_mb
 from evdepth.bench.phases import phases_for
 from evdepth.bench.pipeline import learning_step_memory, learning_step_parts, time_learning_steps
 from evdepth.bench.records import Measurement
+from evdepth.bench.study_config import StudyConfig, study_config_from_dict, study_config_to_dict
+from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
 from evdepth.bench.timing import synchronizer, time_phase
 from evdepth.checks import check_int
 from evdepth.errors import input_error

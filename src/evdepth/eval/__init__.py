@@ -10,7 +10,7 @@ the paper's tables, the DSEC submission.
   shared by training and ``evdepth-eval``;
 - :mod:`evdepth.eval.images`: the pictures of an evaluated window;
 - :mod:`evdepth.eval.weights`: network weights from a checkpoint or state_dict file;
-- :mod:`evdepth.eval.report`: text table and JSON summary;
+- :mod:`evdepth.eval.result_report`: text table and JSON summary;
 - :mod:`evdepth.eval.tables`: the paper's Table 1 (depth MAE per cutoff) and Table 2 (disparity per scale
   mode) as text, Markdown and JSON;
 - :mod:`evdepth.eval.submission`: the DSEC disparity benchmark PNGs;

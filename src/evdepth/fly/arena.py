@@ -1,6 +1,6 @@
 """The randomised obstacle arena of one closed-loop flight, and its GT geometry queries.
 
-Built from the project's flight world (:mod:`evdepth.sim.flight`, a ``flight_*`` scene of
+Built from the project's flight world (:mod:`evdepth.sim.flight_arena`, a ``flight_*`` scene of
 ``dataset.sim``): the drone's start is drawn first (uniformly, ``start_margin`` from the walls, any
 heading), then the obstacles are placed by the simulator's own layout, kept ``obstacle_clearance`` clear
 of the first ``start_clear`` metres straight ahead (the only path known before the flight) and anywhere

@@ -2,8 +2,8 @@
 
 Per bin, on the timelines ``bin`` (the bin's index) and ``time`` (its end edge [s], the file's clock), the
 entities ``<sequence>/events``, ``<sequence>/iwe`` and ``<sequence>/inverse_depth`` get the panel images of
-:mod:`evdepth.infer.panels` (RGB, unscaled, the same colour maps as the video) and ``<sequence>/frame`` the
-whole video frame. ``rerun`` is imported only here, when a stream is opened.
+:mod:`evdepth.infer.frame_canvas` (RGB, unscaled, the same colour maps as the video) and ``<sequence>/frame``
+the whole video frame. ``rerun`` is imported only here, when a stream is opened.
 
 Where the data go: ``save`` (an ``.rrd`` file, opened later with ``rerun <file>``), else ``connect`` (the gRPC
 URL of a viewer already running, e.g. ``rerun+http://127.0.0.1:9876/proxy``), else a viewer is spawned.

@@ -4,7 +4,7 @@ The network runs exactly as in evaluation (:func:`~evdepth.eval.windows.network_
 ``window`` bins from bin 0, bin by bin from a zero state, no gradients; no GT is needed or read). Per
 window, the events are warped once through the predicted flows to every edge of the window (base = T,
 :meth:`~evdepth.eval.windows.NetworkWindow.iwe`); bin j of the window then gets the frame of
-:mod:`evdepth.infer.panels` with its count frame, the IWE at its end edge j + 1 and the depth predicted
+:mod:`evdepth.infer.frame_canvas` with its count frame, the IWE at its end edge j + 1 and the depth predicted
 there. Every frame goes into the MP4; every ``png_every``-th (bins N - 1, 2N - 1, ...) also into a PNG;
 with a :class:`~evdepth.infer.live.RerunStream`, to the viewer too.
 
@@ -12,8 +12,8 @@ The inverse-depth colours have one full scale per sequence: ``1 / near_depth`` w
 inverse of the ``near_percentile``-th percentile of the first window's last depth map, fixed from then on.
 
 The drawing, encoding, PNGs and live logging run in a second thread
-(:class:`~evdepth.infer.worker.BackgroundWorker`), a window behind the network: on two cores the network
-(with one torch thread) and the output each get one.
+(:class:`~evdepth.infer.background_worker.BackgroundWorker`), a window behind the network: on two cores the
+network (with one torch thread) and the output each get one.
 
 Timing: wall-clock seconds of the whole loop (reading, network, IWE, drawing, encoding, PNGs, live, until
 the video is complete); the main thread's ``network`` (reading a window and running the network over it)
@@ -41,10 +41,10 @@ from evdepth.eval.evaluate import sequence_name
 from evdepth.eval.windows import network_windows
 from evdepth.events.batch import collate_events
 from evdepth.events.types import Events
+from evdepth.infer.background_worker import BackgroundWorker
+from evdepth.infer.frame_canvas import FrameCanvas, FramePanels, panel_images
 from evdepth.infer.live import RerunStream
-from evdepth.infer.panels import FrameCanvas, FramePanels, panel_images
 from evdepth.infer.video import DEFAULT_CODEC, Mp4Writer
-from evdepth.infer.worker import BackgroundWorker
 from evdepth.loss.window import warp_window
 from evdepth.viz import save_png
 
@@ -175,7 +175,8 @@ class _WindowArrays:
 
 class _FrameOutput:
     """The output side of :func:`infer_sequence`: per bin, draw the frame and send it to the video, the
-    PNGs and the live stream (run in the :class:`~evdepth.infer.worker.BackgroundWorker`'s thread)."""
+    PNGs and the live stream (run in the thread of
+    :class:`~evdepth.infer.background_worker.BackgroundWorker`)."""
 
     def __init__(
         self,

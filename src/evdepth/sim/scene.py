@@ -7,7 +7,7 @@ texture coordinates (level-0 texels), so the texture is attached to the geometry
 contrast: 1, or 0 for an untextured surface (the sky of a street), which shows its albedo only.
 
 Layouts (which obstacles, where): ``room`` and ``forest`` place boxes and poles anywhere in the room
-(here), ``flight`` (:mod:`evdepth.sim.flight`) and ``street`` (:mod:`evdepth.sim.street`) around the
+(here), ``flight`` (:mod:`evdepth.sim.flight_arena`) and ``street`` (:mod:`evdepth.sim.street`) around the
 camera path. Every layout keeps its obstacles ``obstacle_clearance`` away from the path.
 
 Surface ids: room faces 0..5 (2 * axis + side, side 1 = the face at the maximum of the axis), then six
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evdepth.sim import flight, street
+from evdepth.sim import flight_arena, street
 from evdepth.sim.camera import RayGrid
 from evdepth.sim.config import SimConfig
 from evdepth.sim.placement import Box, Obstacles, Pole, distance_to_box, place, yaw_matrix
@@ -163,7 +163,7 @@ def build_scene(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator) -> S
     """
     room = np.array([cfg.room_length, cfg.room_width, cfg.room_height])
     if cfg.layout == "flight":
-        obstacles = flight.flight_obstacles(cfg, path, rng)
+        obstacles = flight_arena.flight_obstacles(cfg, path, rng)
     elif cfg.layout == "street":
         obstacles = street.street_obstacles(cfg, path, rng)
     else:

@@ -39,7 +39,7 @@ from evdepth.tracking.run_lifecycle import default_run_name, finishing, reopen_r
 from evdepth.tracking.sweep import sweep_parent
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import RUN_FILE, read_run_record, resolve_resume
-from evdepth.train.components import learning_config
+from evdepth.train.job_settings import learning_config
 from evdepth.train.recurrent import LearningConfig
 from evdepth.train.stages import (
     StageResult,

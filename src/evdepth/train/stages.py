@@ -51,8 +51,8 @@ from evdepth.train.checkpoints import (
     read_run_record,
     write_run_record,
 )
-from evdepth.train.components import dataset_files
 from evdepth.train.curves import CurvePoint, HeldOutCurve, OfflineCurve, plot_curves, write_curve_csv
+from evdepth.train.job_settings import dataset_files
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.online import OnlineSchedule
 from evdepth.train.previews import PreviewImages

@@ -36,8 +36,8 @@ from evdepth.tracking.run_lifecycle import (
 )
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import RUN_FILE, latest_checkpoint, read_run_record, write_run_record
-from evdepth.train.components import learning_config
 from evdepth.train.curves import plot_curves, write_curve_csv
+from evdepth.train.job_settings import learning_config
 from evdepth.train.recurrent import LearningConfig
 from evdepth.train.stages import (
     StageResult,
