@@ -72,7 +72,7 @@ class Mp4Writer:
             self._writer, self._size = writer, size
         elif size != self._size:
             raise input_error(str(self.path), "frame", f"the size of the first frame {self._size}", size)
-        self._writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))  # 8x faster than a reversed-stride copy
+        self._writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))  # faster than a reversed-stride copy
         self.frames += 1
 
     def __exit__(

@@ -9,7 +9,7 @@ the flags are ``-march=native``). Flags: ``-O3 -fopenmp -ffp-contract=off -march
 ``-fno-trapping-math -fno-math-errno -mprefer-vector-width=512``: no contraction, so that its float32
 arithmetic rounds as numpy's does; no floating-point traps or errno, which lets the compiler vectorise the
 branch-free loops (selects, sqrt) without changing any result; full AVX-512 vectors where the CPU has them
-(about 8 % faster than GCC's default 256-bit ones on the development machine).
+(faster than GCC's default 256-bit ones: docs/benchmarks.md §2).
 """
 
 from __future__ import annotations

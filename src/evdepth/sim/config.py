@@ -105,7 +105,8 @@ class SimConfig:
     min_cos_incidence: float = 0.25  # clamp of |cos| of the viewing angle in the texture footprint
     supersample: int = 1  # s x s rays per pixel, averaged in linear intensity
     # numpy (the vectorised reference) or compiled (sim/render_cpu.cpp, built on first use, needs a C++
-    # compiler; 7x faster on 1 thread, 10x on 2 (torch's intra-op threads); equal within float32 rounding)
+    # compiler; faster, and more so with torch's intra-op threads; equal within float32 rounding; figures:
+    # docs/benchmarks.md §2)
     renderer: str = "numpy"
     # --- camera and motion -------------------------------------------------------------------
     fov_deg: float = 90.0  # horizontal field of view; fx = fy = (W / 2) / tan(fov / 2)
