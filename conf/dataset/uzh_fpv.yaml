@@ -6,9 +6,18 @@
 # Reader: evdepth.data.sources.uzh_fpv. Layout: <root>/<sequence>/events.txt (+ groundtruth.txt in the
 # *_davis_with_gt archives; the *_davis archives have none) and <root>/<calibration> (the Kalibr camchain of
 # indoor_forward_calib_davis).
+# Or the published ROS bags <root>/<sequence>.bag (e.g. indoor_forward_3_davis_with_gt.bag) in place of the
+# sequence folders: the same events and GT poses (docs/design.md §9.5).
 kind: uzh_fpv
 name: uzh_fpv
-root: ???              # folder holding the unpacked sequence folders and the calibration folder
+root: ???              # folder holding the unpacked sequence folders (or bags) and the calibration folder
+# text (<root>/<sequence>/events.txt, groundtruth.txt) or bag (<root>/<sequence>.bag); null: the one there
+# for each sequence (an error naming both where both are).
+format: null
+# The bags' topics (events: the rpg DVS driver's; pose: the Leica GT, absent from the *_davis bags).
+bag_topics:
+  events: /dvs/events       # dvs_msgs/EventArray
+  pose: /groundtruth/pose   # geometry_msgs/PoseStamped, the body (IMU) pose like groundtruth.txt
 calibration: indoor_forward_calib_davis   # camchain YAML under root, or a folder with one camchain*.yaml
 raw_height: 260        # px, the DAVIS346 sensor; a calibration of another resolution is an error
 raw_width: 346
@@ -34,7 +43,7 @@ count_remap: nearest
 # Splits whose sequences must have groundtruth.txt (the paper trains on three flights without GT).
 require_gt: [val, test]
 min_events_per_bin: 10
-chunk_lines: 1000000   # lines of events.txt parsed at a time (bounded memory)
+chunk_lines: 1000000   # lines of events.txt parsed at a time, or events of bag messages (bounded memory)
 sequences:
   # The paper's lists (supplement, "Training"; the authors' get_uzh_fpv.py has the same).
   train: [indoor_forward_3_davis_with_gt, indoor_forward_5_davis_with_gt, indoor_forward_6_davis_with_gt,

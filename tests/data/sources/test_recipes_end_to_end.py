@@ -2,6 +2,8 @@
 dataset's published layout at the real sensor size (AEDAT4: the real DVXplorer file) -> ``evdepth-data`` ->
 ``evdepth-train experiment=<recipe>`` with a step budget -> ``evdepth-eval`` on the trained checkpoint ->
 the printed tables and ``eval.json`` / ``tables.md``: finite values, the right sequences and frame counts.
+MVSEC and UZH-FPV also from their published ROS bags (written with ``rosbags``), whose conversion must give
+the very sequence files of the HDF5 / text files holding the same recording (every array equal).
 
 The apps run in this process through their Hydra ``main`` (command-line overrides in ``sys.argv``), so the
 configs are composed, validated and reported exactly as on the command line. The recipe values that may
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +24,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from bag_writer import BagWriter
 from hydra import compose, initialize_config_module
 from omegaconf import DictConfig, OmegaConf
 from source_helpers import (
@@ -47,6 +51,7 @@ from evdepth.apps import data as data_app
 from evdepth.apps import eval as eval_app
 from evdepth.apps import train as train_app
 from evdepth.data.format import SequenceFile
+from evdepth.data.sources.rosbag import ros_seconds
 
 pytestmark = pytest.mark.slow  # 10-20 s each on 2 cores: three apps, a real-size recording
 
@@ -58,6 +63,10 @@ EVAL_BINS = 6
 DURATION = 0.3
 #: Each recording's clock starts here [s] (the files hold absolute times, as the real ones do).
 T0 = 1000.0
+#: The bag recordings' clock starts here [ROS ns]: a 2018 ROS time, as MVSEC's and UZH-FPV's are.
+T0_ROS_NS = 1_540_000_000 * 10**9
+#: Event messages per second of recording in the bags (the rpg DVS driver publishes at about 30 Hz).
+MESSAGES_PER_SECOND = 30
 
 CHEAP_TRAIN = [
     "logger=none",
@@ -168,6 +177,67 @@ def convert_train_evaluate(
     document = json.loads((eval_dir / "eval.json").read_text())
     tables = eval_dir / "tables.md"
     return printed, document, tables.read_text() if tables.is_file() else ""
+
+
+def convert(tmp_path: Path, monkeypatch, capsys, dataset: list[str]) -> Path:
+    """``evdepth-data <dataset>`` into ``tmp_path/cache`` (returned)."""
+    cache = tmp_path / "cache"
+    out = run_app(
+        data_app.main,
+        "evdepth-data",
+        [*dataset, f"cache_root={cache}", "num_workers=0", "progress=false", "preview.scale=1"]
+        + [f"hydra.run.dir={tmp_path / 'data'}"],
+        monkeypatch,
+        capsys,
+    )
+    assert "generated" in out
+    return cache
+
+
+def converted_files(cache: Path) -> dict[str, Path]:
+    """The sequence files of a dataset cache by the recording each was converted from."""
+    files = {}
+    for path in sorted(cache.rglob("seq_*.h5")):
+        with h5py.File(path, "r") as f:
+            files[json.loads(f.attrs["provenance"])["recording"]] = path
+    return files
+
+
+def assert_same_sequence_files(a: Path, b: Path) -> None:
+    """Every dataset of the sequence files ``a`` and ``b`` (events, bins, raw pixels, GT depth and poses) is
+    equal, and so are the file attributes but the provenance (which names the files converted)."""
+
+    def contents(path: Path) -> tuple[dict[str, np.ndarray], dict]:
+        arrays = {}
+
+        def keep(name: str, node) -> None:
+            if isinstance(node, h5py.Dataset):
+                arrays[name] = node[()]
+
+        with h5py.File(path, "r") as f:
+            f.visititems(keep)
+            attrs = {k: v for k, v in f.attrs.items() if k != "provenance"}
+        return arrays, attrs
+
+    (left, left_attrs), (right, right_attrs) = contents(a), contents(b)
+    assert sorted(left) == sorted(right) and left_attrs.keys() == right_attrs.keys()
+    for key, value in left_attrs.items():
+        np.testing.assert_array_equal(value, right_attrs[key], err_msg=key)
+    for name, value in left.items():
+        np.testing.assert_array_equal(value, right[name], err_msg=name)
+
+
+def bag_clock(t: np.ndarray) -> np.ndarray:
+    """ROS times [ns] of times ``t`` [s] after :data:`T0_ROS_NS`, on the cameras' microsecond clock."""
+    return T0_ROS_NS + np.round(np.asarray(t) * 1e6).astype(np.int64) * 1000
+
+
+def write_event_messages(bag: BagWriter, topic: str, t_ns: np.ndarray, x, y, on) -> None:
+    """The events as ``dvs_msgs/EventArray`` messages of :data:`MESSAGES_PER_SECOND` (whole events each)."""
+    span_s = (int(t_ns[-1]) - int(t_ns[0])) / 1e9
+    for part in np.array_split(np.arange(len(t_ns)), max(1, round(span_s * MESSAGES_PER_SECOND))):
+        if len(part):
+            bag.event_array(topic, t_ns[part], x[part], y[part], on[part])
 
 
 def assert_finite_figures(document: dict) -> None:
@@ -283,6 +353,85 @@ def test_mvsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     assert_finite_figures(document)
     assert_printed_like_the_json(printed, document)
     assert table["title"] in printed and "### Table 1" in tables
+
+
+def test_mvsec_recipe_on_the_published_bags_gives_the_hdf5_dataset(tmp_path, monkeypatch, capsys):
+    """MVSEC's bags (<seq>_data.bag, <seq>_gt.bag, found by their names) through the recipe end to end, and
+    the same recording as the HDF5 files MVSEC's tool writes from them (event and pose times
+    ``ts.to_sec()``) converts to the same sequence files."""
+    hdf5_root, bag_root = tmp_path / "hdf5", tmp_path / "bags"
+    cfg = compose_recipe("mvsec", [f"data_root={bag_root}"]).dataset
+    assert cfg.format is None  # the format is what the folder holds
+    topics = cfg.bag_topics
+    raw_to_rect, rect_to_raw = fisheye_maps(DAVIS346_K, DAVIS346_H, DAVIS346_W)
+    scene = StripeScene(DAVIS346_H, DAVIS346_W, fx=float(DAVIS346_K[0, 0]))
+    depth_first, depth_period, pose_period = 0.024, 0.05, 0.01
+    depth_times = {}
+    for seed, sequence in enumerate([*cfg.sequences.train, *cfg.sequences.test]):
+        lead = float(cfg.spans[sequence][0]) if sequence in cfg.spans else 0.0
+        t, x, y, p = scene.events(lead, DURATION, seed)
+        xr, yr, inside = raw_pixels(rect_to_raw, x, y)
+        t_ns, xr, yr, on = bag_clock(t[inside]), xr[inside], yr[inside], p[inside] > 0
+        if lead:  # one lone first event, the span starting `lead` seconds after it
+            t_ns = np.concatenate([[T0_ROS_NS], t_ns])
+            xr, yr = np.concatenate([[DAVIS346_W // 2], xr]), np.concatenate([[DAVIS346_H // 2], yr])
+            on = np.concatenate([[True], on])
+        depth_ns = bag_clock(lead + depth_first + depth_period * np.arange(int(DURATION / depth_period)))
+        depth = scene.depth()
+        depth[:, :20] = np.nan
+        pose_ns = bag_clock(lead + pose_period * np.arange(int(DURATION / pose_period) + 1))
+        poses = scene.camera_to_world(ros_seconds(pose_ns), ros_seconds(T0_ROS_NS) + lead)
+        # The HDF5 files as mvsec_h5py.py writes them from the bags: times ts.to_sec(), p = 2 polarity - 1.
+        events = np.column_stack([xr, yr, ros_seconds(t_ns), np.where(on, 1.0, -1.0)])
+        paths = write_mvsec(
+            hdf5_root,
+            sequence,
+            events,
+            np.repeat(depth[None], len(depth_ns), axis=0),
+            ros_seconds(depth_ns),
+            poses,
+            ros_seconds(pose_ns),
+            camchain_fields=davis346_camchain_fields(),
+            maps=(raw_to_rect[..., 0], raw_to_rect[..., 1]),
+        )
+        folder = bag_root / paths["calib"].parent.name
+        shutil.copytree(paths["calib"], folder / paths["calib"].name, dirs_exist_ok=True)
+        with BagWriter(folder / f"{sequence}_data.bag") as bag:
+            write_event_messages(bag, topics.events, t_ns, xr, yr, on)
+        with BagWriter(folder / f"{sequence}_gt.bag") as bag:
+            for stamp in depth_ns:
+                bag.depth(topics.depth, int(stamp), depth)
+            for stamp, pose in zip(pose_ns, poses, strict=True):
+                bag.pose(topics.pose, int(stamp), tuple(pose[:3, 3]), (0.0, 0.0, 0.0, 1.0))
+        if sequence in cfg.sequences.test:
+            depth_times[sequence] = (ros_seconds(T0_ROS_NS) + lead, ros_seconds(depth_ns))
+
+    printed, document, tables = convert_train_evaluate(
+        tmp_path / "run",
+        monkeypatch,
+        capsys,
+        ["experiment=mvsec", f"data_root={bag_root}"],
+        ["dataset=mvsec", f"dataset.root={bag_root}"],
+    )
+    assert sequence_names(document) == list(cfg.sequences.test)
+    expected = sum(
+        frames_with_gt(times, start, cfg.bin_duration, EVAL_BINS, cfg.gt_timing)
+        for start, times in depth_times.values()
+    )
+    assert expected > 0 and document["n_frames"] == expected
+    assert_finite_figures(document)
+    assert_printed_like_the_json(printed, document)
+    assert "### Table 1" in tables
+    from_bags = converted_files(tmp_path / "run" / "cache")
+    from_hdf5 = converted_files(
+        convert(tmp_path / "hdf5_run", monkeypatch, capsys, ["dataset=mvsec", f"dataset.root={hdf5_root}"])
+    )
+    assert sorted(from_bags) == sorted(from_hdf5) == sorted([*cfg.sequences.train, *cfg.sequences.test])
+    for name, path in from_bags.items():
+        with h5py.File(path, "r") as f:
+            provenance = json.loads(f.attrs["provenance"])
+        assert provenance["format"] == "bag", provenance
+        assert_same_sequence_files(path, from_hdf5[name])
 
 
 # --- DSEC
@@ -424,6 +573,83 @@ def test_uzh_fpv_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     # The recipe's held-out learning curve ran on the flight without GT depth: at the start and the end.
     curve = (tmp_path / "train" / "heldout_curve.csv").read_text().splitlines()
     assert [line.split(",")[1] for line in curve[1:]] == ["0", "1"]
+
+
+def test_uzh_fpv_recipe_on_the_published_bags_gives_the_text_dataset(tmp_path, monkeypatch, capsys):
+    """UZH-FPV's bags (<sequence>.bag: /dvs/events, /groundtruth/pose; the flight without GT has no pose
+    topic) through the recipe end to end, and the same flights as events.txt / groundtruth.txt (times as
+    the exact decimals of the ROS times) convert to the same sequence files."""
+    text_root, bag_root = tmp_path / "text", tmp_path / "bags"
+    full = compose_recipe("uzh_fpv", [f"data_root={bag_root}"]).dataset
+    topics = full.bag_topics
+    train = [name for name in full.sequences.train if not name.endswith("_with_gt")][0]  # a flight without GT
+    val = list(full.sequences.val)
+    sequences = f"dataset.sequences={{train: [{train}], val: [{', '.join(val)}], test: []}}"
+    fu, fv, pu, pv = DAVIS346_K[0, 0], DAVIS346_K[1, 1], DAVIS346_K[0, 2], DAVIS346_K[1, 2]
+    T_cam_imu = np.eye(4)
+    T_cam_imu[:3, 3] = [0.0, 0.02, -0.01]
+    for root in (text_root, bag_root):
+        write_uzh_camchain(
+            root / full.calibration / "camchain-imucam-indoor_forward_calib_davis.yaml",
+            (fu, fv, pu, pv),
+            (DAVIS346_W, DAVIS346_H),
+            T_cam_imu,
+        )
+    _, rect_to_raw = fisheye_maps(DAVIS346_K, DAVIS346_H, DAVIS346_W)
+    scene = StripeScene(DAVIS346_H, DAVIS346_W, fx=float(fu))
+    bag_root.mkdir(exist_ok=True)
+    for seed, name in enumerate([train, *val]):
+        lead = float(full.start_offset)
+        t, x, y, p = scene.events(lead, DURATION, seed)
+        xr, yr, inside = raw_pixels(rect_to_raw, x, y)
+        t_ns = np.concatenate([[T0_ROS_NS], bag_clock(t[inside])])
+        xr = np.concatenate([[DAVIS346_W // 2], xr[inside]])
+        yr = np.concatenate([[DAVIS346_H // 2], yr[inside]])
+        on = np.concatenate([[True], p[inside] > 0])
+        gt_ns = bag_clock(lead + 0.05 * np.arange(-2, int(DURATION / 0.05) + 3))  # the Leica at 20 Hz
+        position = scene.camera_to_world(ros_seconds(gt_ns), ros_seconds(T0_ROS_NS) + lead)[:, :3, 3]
+        quaternion = np.tile([0.0, 0.0, 0.0, 1.0], (len(gt_ns), 1))
+        with_gt = name.endswith("_with_gt")
+        # events.txt with each ROS time's exact decimal (microseconds), groundtruth.txt with its float.
+        events = np.column_stack([ros_seconds(t_ns), xr, yr, on.astype(int)])
+        groundtruth = np.column_stack([np.arange(len(gt_ns)), ros_seconds(gt_ns), position, quaternion])
+        write_uzh_sequence(text_root / name, events, groundtruth)
+        if not with_gt:
+            (text_root / name / "groundtruth.txt").unlink()
+        with BagWriter(bag_root / f"{name}.bag") as bag:
+            write_event_messages(bag, topics.events, t_ns, xr, yr, on)
+            if with_gt:
+                for stamp, row in zip(gt_ns, groundtruth, strict=True):
+                    bag.pose(topics.pose, int(stamp), tuple(row[2:5]), tuple(row[5:9]))
+
+    printed, document, tables = convert_train_evaluate(
+        tmp_path / "run",
+        monkeypatch,
+        capsys,
+        ["experiment=uzh_fpv", f"data_root={bag_root}"],
+        ["dataset=uzh_fpv", f"dataset.root={bag_root}", sequences],
+        ["split=val"],
+    )
+    assert sequence_names(document) == val
+    assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
+    assert document["n_windows"] == len(val) * (EVAL_BINS // WINDOW)
+    assert_finite_figures(document)
+    from_bags = converted_files(tmp_path / "run" / "cache")
+    from_text = converted_files(
+        convert(
+            tmp_path / "text_run",
+            monkeypatch,
+            capsys,
+            ["dataset=uzh_fpv", f"dataset.root={text_root}", sequences],
+        )
+    )
+    assert sorted(from_bags) == sorted(from_text) == sorted([train, *val])
+    for name, path in from_bags.items():
+        with h5py.File(path, "r") as f:
+            provenance = json.loads(f.attrs["provenance"])
+            assert ("gt/cam_pose" in f) == name.endswith("_with_gt")
+        assert provenance["format"] == "bag", provenance
+        assert_same_sequence_files(path, from_text[name])
 
 
 # --- AEDAT4

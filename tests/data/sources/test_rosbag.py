@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bag_writer import HEIGHT, T0_NS, WIDTH, BagWriter
 from evt_words import decode_evt3, encode_evt3, random_events
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
@@ -17,8 +18,6 @@ from source_helpers import convert_with_evdepth_data
 from evdepth.data.sources import rosbag
 from evdepth.errors import EvdepthInputError
 
-WIDTH, HEIGHT = 346, 260  # a DAVIS 346, as in MVSEC and UZH-FPV
-T0_NS = 1_500_000_000 * 10**9  # a ROS time [ns]
 K = [200.0, 0.0, 172.5, 0.0, 201.0, 129.5, 0.0, 0.0, 1.0]
 
 
@@ -26,97 +25,6 @@ def compose_dataset(preset: str, *overrides: str) -> dict:
     with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
         cfg = compose(config_name="data", overrides=[f"dataset={preset}", *overrides])
     return OmegaConf.to_container(cfg.dataset, resolve=True)
-
-
-class BagWriter:
-    """A ROS 1 bag file or ROS 2 folder written with ``rosbags``' writer and the reader's typestore."""
-
-    def __init__(self, path: Path, ros1: bool):
-        from rosbags.rosbag1 import Writer as Writer1
-        from rosbags.rosbag2 import Writer as Writer2
-
-        self.ros1, self.store = ros1, rosbag.typestore(ros1)
-        self.writer = Writer1(path) if ros1 else Writer2(path, version=9)
-        self.connections: dict[str, object] = {}
-
-    def __enter__(self):
-        self.writer.open()
-        return self
-
-    def __exit__(self, *exc):
-        self.writer.close()
-
-    def type(self, name: str):
-        return self.store.types[name]
-
-    def time(self, ns: int):
-        return self.type("builtin_interfaces/msg/Time")(sec=ns // 10**9, nanosec=ns % 10**9)
-
-    def header(self, ns: int):
-        fields = {"stamp": self.time(ns), "frame_id": "cam"}
-        return self.type("std_msgs/msg/Header")(**({"seq": 0, **fields} if self.ros1 else fields))
-
-    def write(self, topic: str, msgtype: str, ns: int, msg) -> None:
-        if topic not in self.connections:
-            self.connections[topic] = self.writer.add_connection(topic, msgtype, typestore=self.store)
-        serialize = self.store.serialize_ros1 if self.ros1 else self.store.serialize_cdr
-        self.writer.write(self.connections[topic], ns, serialize(msg, msgtype))
-
-    def event_array(self, topic: str, t_ns, x, y, p) -> None:
-        Event = self.type("dvs_msgs/msg/Event")
-        events = [
-            Event(x=int(a), y=int(b), ts=self.time(int(t)), polarity=bool(c))
-            for t, a, b, c in zip(t_ns, x, y, p, strict=True)
-        ]
-        msg = self.type(rosbag.EVENT_ARRAY)(
-            header=self.header(int(t_ns[-1])), height=HEIGHT, width=WIDTH, events=events
-        )
-        self.write(topic, rosbag.EVENT_ARRAY, int(t_ns[-1]), msg)
-
-    def camera_info(self, topic: str, ns: int, P: np.ndarray | None = None) -> None:
-        info = self.type(rosbag.CAMERA_INFO)
-        roi = self.type("sensor_msgs/msg/RegionOfInterest")(
-            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
-        )
-        matrices = {
-            "D": np.zeros(5),
-            "K": np.array(K),
-            "R": np.eye(3).ravel(),
-            "P": np.zeros(12) if P is None else P.ravel(),
-        }
-        if not self.ros1:
-            matrices = {k.lower(): v for k, v in matrices.items()}
-        msg = info(
-            header=self.header(ns),
-            height=HEIGHT,
-            width=WIDTH,
-            distortion_model="plumb_bob",
-            binning_x=0,
-            binning_y=0,
-            roi=roi,
-            **matrices,
-        )
-        self.write(topic, rosbag.CAMERA_INFO, ns, msg)
-
-    def pose(self, topic: str, ns: int, position, quaternion) -> None:
-        Point, Quat = self.type("geometry_msgs/msg/Point"), self.type("geometry_msgs/msg/Quaternion")
-        pose = self.type("geometry_msgs/msg/Pose")(position=Point(*position), orientation=Quat(*quaternion))
-        self.write(
-            topic, rosbag.POSE_STAMPED, ns, self.type(rosbag.POSE_STAMPED)(header=self.header(ns), pose=pose)
-        )
-
-    def depth(self, topic: str, ns: int, depth: np.ndarray) -> None:
-        data = depth.astype("<f4").tobytes()
-        msg = self.type(rosbag.IMAGE)(
-            header=self.header(ns),
-            height=HEIGHT,
-            width=WIDTH,
-            encoding="32FC1",
-            is_bigendian=0,
-            step=4 * WIDTH,
-            data=np.frombuffer(data, dtype=np.uint8),
-        )
-        self.write(topic, rosbag.IMAGE, ns, msg)
 
 
 def mvsec_like_bag(path: Path, events, ros1: bool = True, gt_path: Path | None = None) -> np.ndarray:
@@ -135,7 +43,7 @@ def mvsec_like_bag(path: Path, events, ros1: bool = True, gt_path: Path | None =
             bag.depth("/davis/left/depth_image_rect", T0_NS + k * 10_000_000, depth)
 
     with BagWriter(path, ros1) as bag:
-        bag.camera_info("/davis/left/camera_info", T0_NS)
+        bag.camera_info("/davis/left/camera_info", T0_NS, K)
         for part in np.array_split(np.arange(len(t_us)), 4):
             bag.event_array("/davis/left/events", t_ns[part], x[part], y[part], p[part])
         if gt_path is None:
@@ -280,7 +188,7 @@ def test_a_camera_info_with_a_projection_rectifies_onto_it(tmp_path):
     path = tmp_path / "rectified.bag"
     t, x, y, p = random_events(np.random.default_rng(11), 100, WIDTH, HEIGHT)
     with BagWriter(path, ros1=True) as bag:
-        bag.camera_info("/davis/left/camera_info", T0_NS, P=P)
+        bag.camera_info("/davis/left/camera_info", T0_NS, K, P=P)
         bag.event_array("/davis/left/events", T0_NS + t * 1000, x, y, p)
     cfg = compose_dataset(
         "rosbag_mvsec", f"dataset.path={path}", "dataset.pose_topic=null", "dataset.depth_topic=null"

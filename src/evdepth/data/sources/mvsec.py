@@ -12,6 +12,22 @@ scene is the sequence name without its trailing digits, e.g. ``outdoor_day`` for
   distortion, ``rectification_matrix``, ``projection_matrix``) and ``<scene>_left_x_map.txt``,
   ``<scene>_left_y_map.txt`` (260 rows x 346 values: the rectified x, resp. y, of each raw pixel).
 
+The same sequences as published in ROS bags (``dataset.format: bag``; null: the format whose data file the
+folder holds), beside the same ``<scene>_calib/`` folder:
+
+- ``<seq>_data.bag``: ``/davis/left/events`` (``dvs_msgs/EventArray`` of the 346 x 260 sensor);
+- ``<seq>_gt.bag``: ``/davis/left/depth_image_rect`` (``sensor_msgs/Image`` 32FC1 [m], 260 x 346) and
+  ``/davis/left/pose`` (``geometry_msgs/PoseStamped``), the topics of ``dataset.bag_topics``.
+
+The HDF5 files were written from these bags by the authors' tool (daniilidis-group/mvsec
+tools/mvsec_simple_reader/mvsec_h5py.py with mvsec_reader.py): event t = ``ts.to_sec()``,
+p = 2 · polarity − 1, pose times the header stamps, camera-to-world ``T_w_c`` from the position and
+quaternion. The bag path reads them the same way (:func:`~evdepth.data.sources.rosbag.ros_seconds`), so
+both formats give the same events and poses. Depth frames are stamped with the depth image's header stamp;
+the HDF5's ``depth_image_rect_ts`` are the bag record times of the gt bag's ``/davis/left/camera_info``
+messages (``ImageReader`` in mvsec_reader.py), equal where the gt bag was written at the header stamps (not
+checked against a published bag: none is available offline).
+
 Rectification: events through the dataset's own maps (the ``_x_map`` / ``_y_map`` files); count frames
 remapped through the inverse map of the camchain's model (``cv2.fisheye.initUndistortRectifyMap`` with
 R = ``rectification_matrix``, P = ``projection_matrix``); ``K_rect = projection_matrix[:, :3]``. The
@@ -36,6 +52,7 @@ import h5py
 import numpy as np
 
 from evdepth.checks import check_choice, check_int, check_number
+from evdepth.data.sources import rosbag
 from evdepth.data.sources.kalibr import read_kalibr_camera
 from evdepth.data.sources.recording import (
     CropBox,
@@ -64,7 +81,12 @@ POSE_TS_KEY = "davis/left/pose_ts"
 CAMERA = "cam0"
 POSE_CONVENTIONS = ("camera_to_world", "world_to_camera")
 _EVENT_COLUMNS = 4  # x, y, t, p
-DATA_SUFFIX = "_data.hdf5"
+#: ``dataset.format`` -> the suffixes of a sequence's data and ground-truth files.
+DATA_SUFFIXES = {"hdf5": "_data.hdf5", "bag": "_data.bag"}
+GT_SUFFIXES = {"hdf5": "_gt.hdf5", "bag": "_gt.bag"}
+FORMATS = tuple(DATA_SUFFIXES)
+#: The keys of ``dataset.bag_topics``: the published bags' topics read by the bag path.
+BAG_TOPIC_KEYS = ("events", "depth", "pose")
 
 
 def scene_of(sequence: str) -> str:
@@ -222,11 +244,26 @@ def iter_depth(path: Path, crop: CropBox, gt_rows: int | None) -> Iterator[Depth
                 str(path), DEPTH_TS_KEY, f"{depth.shape[0]} timestamps like {DEPTH_KEY}", ts.shape[0]
             )
         for k in range(depth.shape[0]):
-            frame = _read(depth, path, DEPTH_KEY, k)[crop.top : crop.bottom, crop.left : crop.right]
-            frame = np.where(np.isfinite(frame) & (frame > 0), frame, 0).astype(np.float32)
-            if gt_rows is not None:
-                frame[gt_rows:] = 0
-            yield DepthFrame(t=float(ts[k]), depth=frame)
+            yield gt_depth_frame(float(ts[k]), _read(depth, path, DEPTH_KEY, k), crop, gt_rows)
+
+
+def gt_depth_frame(t: float, image: np.ndarray, crop: CropBox, gt_rows: int | None) -> DepthFrame:
+    """The :class:`DepthFrame` at ``t`` [s] of a rectified 260 x 346 depth image [m]: cropped, NaN and
+    <= 0 -> 0, the output rows from ``gt_rows`` on zeroed."""
+    frame = image[crop.top : crop.bottom, crop.left : crop.right]
+    frame = np.where(np.isfinite(frame) & (frame > 0), frame, 0).astype(np.float32)
+    if gt_rows is not None:
+        frame[gt_rows:] = 0
+    return DepthFrame(t=t, depth=frame)
+
+
+def iter_bag_depth(path: Path, cfg: dict, crop: CropBox) -> Iterator[DepthFrame]:
+    """The GT depth frames of ``<seq>_gt.bag`` (``dataset.bag_topics.depth``), as :func:`iter_depth`."""
+    topic = cfg["bag_topics"]["depth"]
+    for stamp, image in rosbag.depth_images(
+        path, topic, cfg["raw_height"], cfg["raw_width"], "dataset.bag_topics.depth"
+    ):
+        yield gt_depth_frame(float(rosbag.ros_seconds(stamp)), image, crop, cfg.get("gt_rows"))
 
 
 def _poses(path: Path, convention: str, R_rect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -236,6 +273,14 @@ def _poses(path: Path, convention: str, R_rect: np.ndarray) -> tuple[np.ndarray,
         ts = _read(_dataset(f, path, POSE_TS_KEY, 1), path, POSE_TS_KEY, slice(None)).astype(np.float64)
     if ts.shape[0] != poses.shape[0]:
         raise input_error(str(path), POSE_TS_KEY, f"{poses.shape[0]} timestamps like {POSE_KEY}", ts.shape[0])
+    return rectified_poses(ts, poses, convention, R_rect)
+
+
+def rectified_poses(
+    ts: np.ndarray, poses: np.ndarray, convention: str, R_rect: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(times (P,) [s], camera-to-world (P, 4, 4)) of the rectified left camera from the left camera's poses
+    ``poses`` (P, 4, 4) stored under ``convention``."""
     if convention == "world_to_camera":
         poses = np.linalg.inv(poses)
     rect_from_cam = np.eye(4)
@@ -244,10 +289,60 @@ def _poses(path: Path, convention: str, R_rect: np.ndarray) -> tuple[np.ndarray,
     return ts, poses @ rect_from_cam.T
 
 
-def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
-    """The :class:`Recording` of one MVSEC sequence (module docstring)."""
-    camera, R_rect, files = rectified_camera(root, sequence, cfg)
-    data_path = _find(root, sequence, f"{sequence}{DATA_SUFFIX}", "MVSEC data file")
+def sequence_format(root: Path, sequence: str, cfg: dict) -> str:
+    """``dataset.format``, or for null the one format (:data:`FORMATS`) whose data file the sequence has in
+    ``root`` or its scene folder (an error naming both files where it has both, or neither)."""
+    if cfg.get("format") is not None:
+        return cfg["format"]
+    folders = (root, root / scene_of(sequence))
+    found = [f for f in FORMATS if any((d / f"{sequence}{DATA_SUFFIXES[f]}").is_file() for d in folders)]
+    if len(found) == 1:
+        return found[0]
+    names = " or ".join(f"{sequence}{DATA_SUFFIXES[f]}" for f in FORMATS)
+    if not found:
+        raise input_error(str(root), sequence, f"a data file {names}", "none")
+    raise input_error(
+        str(root),
+        "dataset.format",
+        f"one of {names}, or dataset.format={'|'.join(FORMATS)} naming the one to read",
+        "both files and dataset.format=null",
+    )
+
+
+def _span(sequence: str, cfg: dict, data_path: Path, t_first: float, t_last: float) -> tuple[float, float]:
+    """[t_start, t_end) [s] of a sequence whose events run from ``t_first`` to ``t_last``: the span of
+    ``dataset.spans`` after the first event (default: all of it), ending at the last event at the latest."""
+    span = (cfg.get("spans") or {}).get(sequence)
+    after_last = float(np.nextafter(t_last, np.inf))  # the half-open span then holds the last event
+    if span is None:
+        return t_first, after_last
+    t_start, t_end = t_first + float(span[0]), t_first + float(span[1])
+    if t_end > after_last:
+        log.warning(
+            "%s: dataset.spans.%s ends %.3f s after the first event, after the last event (%.3f s): "
+            "the span ends at the last event",
+            data_path,
+            sequence,
+            float(span[1]),
+            t_last - t_first,
+        )
+        t_end = after_last
+    if not t_start < t_end:
+        raise _empty_span_error(sequence, t_first, t_last, span)
+    return t_start, t_end
+
+
+def _empty_span_error(sequence: str, t_first: float, t_last: float, span) -> Exception:
+    return input_error(
+        f"dataset.spans.{sequence}",
+        sequence,
+        f"a span holding events (the recording lasts {t_last - t_first:.3f} s)",
+        repr(span),
+    )
+
+
+def _hdf5_events(data_path: Path, sequence: str, cfg: dict):
+    """(t_first, t_start, t_end, events) of a ``<seq>_data.hdf5``: the span's rows, found by binary search."""
     with _open_h5(data_path) as f:
         ds = _dataset(f, data_path, EVENTS_KEY, 2, (_EVENT_COLUMNS,))
         if ds.shape[0] == 0:
@@ -261,44 +356,71 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
                 f"time-sorted events over all {ds.shape[0]} rows",
                 f"the last row's t = {t_last!r} s before the first's {t_first!r} s",
             )
-        span = (cfg.get("spans") or {}).get(sequence)
-        after_last = float(np.nextafter(t_last, np.inf))  # the half-open span then holds the last event
-        if span is None:
-            t_start, t_end = t_first, after_last
-        else:
-            t_start, t_end = t_first + float(span[0]), t_first + float(span[1])
-            if t_end > after_last:
-                log.warning(
-                    "%s: dataset.spans.%s ends %.3f s after the first event, after the last event (%.3f s): "
-                    "the span ends at the last event",
-                    data_path,
-                    sequence,
-                    float(span[1]),
-                    t_last - t_first,
-                )
-                t_end = after_last
+        t_start, t_end = _span(sequence, cfg, data_path, t_first, t_last)
         start, stop = _first_index_at(ds, data_path, t_start), _first_index_at(ds, data_path, t_end)
     if stop <= start:
-        raise input_error(
-            f"dataset.spans.{sequence}",
-            sequence,
-            f"a span holding events (the recording lasts {t_last - t_first:.3f} s)",
-            repr(span),
-        )
-    gt_path = None
-    try:
-        gt_path = _find(root, sequence, f"{sequence}_gt.hdf5", "MVSEC ground-truth file")
-    except EvdepthInputError:
-        if cfg["require_gt"]:
-            raise
-    crop = CropBox.from_config(cfg["crop"], cfg["raw_height"], cfg["raw_width"], "dataset.crop")
+        raise _empty_span_error(sequence, t_first, t_last, (cfg.get("spans") or {}).get(sequence))
     chunk = cfg["chunk_events"]
 
     def events() -> Iterator[EventChunk]:
         return iter_events(data_path, start, stop, chunk)
 
+    return t_first, t_start, t_end, events
+
+
+def _bag_events(data_path: Path, sequence: str, cfg: dict):
+    """(t_first, t_start, t_end, events) of a ``<seq>_data.bag``: one pass counts and checks the events
+    (:func:`~evdepth.data.sources.rosbag.scan_events`), the events stream the span's messages."""
+    key = "dataset.bag_topics.events"
+    topic = rosbag.event_topic(data_path, cfg["bag_topics"]["events"], key)
+    if (topic.height, topic.width) != (cfg["raw_height"], cfg["raw_width"]):
+        expected = (
+            f"the {cfg['raw_width']} x {cfg['raw_height']} sensor (dataset.raw_width, dataset.raw_height)"
+        )
+        raise input_error(str(data_path), topic.topic, expected, f"{topic.width} x {topic.height}")
+    scan = rosbag.scan_events(data_path, topic, None)
+    t_first, t_last = (float(rosbag.ros_seconds(t)) for t in (scan.t_first_ns, scan.t_last_ns))
+    t_start, t_end = _span(sequence, cfg, data_path, t_first, t_last)
+    chunk = cfg["chunk_events"]
+
+    def events() -> Iterator[EventChunk]:
+        return rosbag.iter_ros_time_events(data_path, topic, chunk, t_start, t_end)
+
+    return t_first, t_start, t_end, events
+
+
+def _bag_ground_truth(gt_path: Path, cfg: dict, crop: CropBox, R_rect: np.ndarray):
+    """(depth, poses) of a ``<seq>_gt.bag`` (``dataset.bag_topics``; the topics checked up front)."""
+    topics = cfg["bag_topics"]
+    rosbag.check_topic(gt_path, topics["depth"], rosbag.IMAGE, "dataset.bag_topics.depth")
+    stamps, matrices = rosbag.pose_stamped(gt_path, topics["pose"], "dataset.bag_topics.pose")
+    poses = rectified_poses(rosbag.ros_seconds(stamps), matrices, cfg["pose_convention"], R_rect)
+
+    def depth() -> Iterator[DepthFrame]:
+        return iter_bag_depth(gt_path, cfg, crop)
+
+    return depth, poses
+
+
+def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
+    """The :class:`Recording` of one MVSEC sequence, from its HDF5 files or its bags (module docstring)."""
+    camera, R_rect, files = rectified_camera(root, sequence, cfg)
+    fmt = sequence_format(root, sequence, cfg)
+    data_path = _find(root, sequence, f"{sequence}{DATA_SUFFIXES[fmt]}", "MVSEC data file")
+    read_events = _hdf5_events if fmt == "hdf5" else _bag_events
+    t_first, t_start, t_end, events = read_events(data_path, sequence, cfg)
+    span = (cfg.get("spans") or {}).get(sequence)
+    gt_path = None
+    try:
+        gt_path = _find(root, sequence, f"{sequence}{GT_SUFFIXES[fmt]}", "MVSEC ground-truth file")
+    except EvdepthInputError:
+        if cfg["require_gt"]:
+            raise
+    crop = CropBox.from_config(cfg["crop"], cfg["raw_height"], cfg["raw_width"], "dataset.crop")
     depth = poses = None
-    if gt_path is not None:
+    if gt_path is not None and fmt == "bag":
+        depth, poses = _bag_ground_truth(gt_path, cfg, crop, R_rect)
+    elif gt_path is not None:
         with _open_h5(gt_path) as f:
             _dataset(f, gt_path, DEPTH_KEY, 3, (cfg["raw_height"], cfg["raw_width"]))
 
@@ -318,10 +440,12 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
         input_files=tuple(sorted({str(data_path), *files.values(), *([str(gt_path)] if gt_path else [])})),
         provenance={
             "source": "mvsec",
+            "format": fmt,
             "sequence": sequence,
             "data": str(data_path),
             "gt": str(gt_path) if gt_path else None,
             **files,
+            **({"bag_topics": dict(cfg["bag_topics"])} if fmt == "bag" else {}),
             "crop": list(cfg["crop"]),
             "gt_rows": cfg.get("gt_rows"),
             "span_after_first_event": None if span is None else [float(span[0]), float(span[1])],
@@ -331,18 +455,20 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
     )
 
 
-def _present_sequences(root: Path) -> list[str]:
-    """The MVSEC sequences with a data file in ``root`` or one of its scene folders."""
-    found = present_sequences(root, f"*{DATA_SUFFIX}", DATA_SUFFIX)
-    for folder in sorted(p for p in root.iterdir() if p.is_dir()):
-        found += present_sequences(folder, f"*{DATA_SUFFIX}", DATA_SUFFIX)
+def _present_sequences(root: Path, formats: tuple[str, ...] = FORMATS) -> list[str]:
+    """The MVSEC sequences with a data file of ``formats`` in ``root`` or one of its scene folders."""
+    found = []
+    for folder in [root, *sorted(p for p in root.iterdir() if p.is_dir())]:
+        for fmt in formats:
+            found += present_sequences(folder, f"*{DATA_SUFFIXES[fmt]}", DATA_SUFFIXES[fmt])
     return sorted(set(found))
 
 
 def validate(cfg: dict) -> None:
     """Check a ``dataset=mvsec`` config (errors name the key): ``root`` an existing folder, sizes, ``crop``,
-    ``gt_rows``, ``chunk_events`` >= 1, ``pose_convention``, ``require_gt``, ``sequences`` (each with its
-    ``<seq>_data.hdf5`` in ``root`` or its scene folder), ``spans``."""
+    ``gt_rows``, ``chunk_events`` >= 1, ``pose_convention``, ``require_gt``, ``format`` (null, hdf5 or bag),
+    ``bag_topics``, ``sequences`` (each with its data file of ``format`` in ``root`` or its scene folder; for
+    a null format exactly one of ``<seq>_data.hdf5`` and ``<seq>_data.bag``), ``spans``."""
     dataset_root(cfg, "the MVSEC sequences")
     for key in ("height", "width", "raw_height", "raw_width", "chunk_events"):
         check_int(f"dataset.{key}", key, cfg.get(key), low=1)
@@ -350,13 +476,19 @@ def validate(cfg: dict) -> None:
     check_int("dataset.gt_rows", "gt_rows", cfg.get("gt_rows"), low=0, allow_none=True)
     check_choice("dataset.pose_convention", "pose_convention", cfg.get("pose_convention"), POSE_CONVENTIONS)
     check_choice("dataset.require_gt", "require_gt", cfg.get("require_gt"), (True, False))
+    check_choice("dataset.format", "format", cfg.get("format"), (None, *FORMATS))
     root = Path(cfg["root"])
+    formats = FORMATS if cfg.get("format") is None else (cfg["format"],)
     for split, names in sequence_lists(cfg).items():
         for name in names:
             if not any(
-                (folder / f"{name}{DATA_SUFFIX}").is_file() for folder in (root, root / scene_of(name))
+                (folder / f"{name}{DATA_SUFFIXES[f]}").is_file()
+                for folder in (root, root / scene_of(name))
+                for f in formats
             ):
-                raise missing_sequence_error(split, name, root, _present_sequences(root))
+                raise missing_sequence_error(split, name, root, _present_sequences(root, formats))
+            if sequence_format(root, name, cfg) == "bag":
+                rosbag.check_topic_names(cfg, "bag_topics", BAG_TOPIC_KEYS)
     spans = cfg.get("spans") or {}
     if not isinstance(spans, dict):
         raise input_error("dataset.spans", "spans", "a mapping sequence -> [start, end] seconds", repr(spans))

@@ -33,6 +33,20 @@ class EdgePoses:
     edges_outside: int
 
 
+def quaternion_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (M, 3, 3) of unit quaternions ``q`` (M, 4) in (qx, qy, qz, qw) order (Hamilton)."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x, y, z, w = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=1,
+    )
+
+
 def _check_poses(times: np.ndarray, poses: np.ndarray, source: str) -> tuple[np.ndarray, np.ndarray]:
     times = np.asarray(times, dtype=np.float64)
     poses = np.asarray(poses, dtype=np.float64)

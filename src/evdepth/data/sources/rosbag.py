@@ -21,11 +21,16 @@ One bag (``dataset.path``) is one recording. Topics:
 
 The custom message types are registered with the typestore from their ``.msg`` definitions below (a ROS 1
 bag carries its own definitions, a ROS 2 ``.db3`` bag does not); ROS 1 EventArray messages are read with
-numpy from their serialized bytes (:func:`ros1_event_array`). Times are integer µs (ROS ns floored)
-since the first event; a first pass counts the events and checks them (times never going backwards nor
-jumping by more than ``dataset.max_time_gap_s``, pixels on the sensor; errors name the bag and the message's
-index on its topic), the second streams :class:`EventChunk` values of about ``dataset.chunk_events``
-events. The camera, crop, subsample and output size follow :mod:`evdepth.data.sources.sensor`.
+numpy from their serialized bytes (:func:`ros1_event_array`). Event times are read as integer ROS ns;
+this reader's recordings count integer µs (ROS ns floored) since the first event; a first pass counts the
+events and checks them (times never going backwards nor jumping by more than ``dataset.max_time_gap_s``,
+pixels on the sensor; errors name the bag and the message's index on its topic), the second streams
+:class:`EventChunk` values of about ``dataset.chunk_events`` events. The camera, crop, subsample and output
+size follow :mod:`evdepth.data.sources.sensor`.
+
+The MVSEC and UZH-FPV readers take their published bags through the lower-level functions here
+(:func:`scan_events`, :func:`iter_ros_time_events`, :func:`pose_stamped`, :func:`depth_images`), in absolute
+ROS seconds (:func:`ros_seconds`) as their HDF5 and text files hold them.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from evdepth.checks import check_int, check_positive
+from evdepth.data.sources.poses import quaternion_matrix
 from evdepth.data.sources.recording import (
     MICROSECONDS_PER_SECOND,
     DepthFrame,
@@ -63,6 +69,7 @@ from evdepth.data.sources.sensor import (
 from evdepth.errors import input_error
 
 NANOSECONDS_PER_MICROSECOND = 1000
+NANOSECONDS_PER_SECOND = 1_000_000_000
 EVENT_ARRAY = "dvs_msgs/msg/EventArray"
 EVENT_PACKET = "event_camera_msgs/msg/EventPacket"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
@@ -126,7 +133,8 @@ def open_bag(path: Path):
 
 
 def _connections(reader, path: Path, topic: str | None, types: tuple[str, ...], key: str, required: bool):
-    """The connections of ``topic`` (or, for null, of the bag's only topic of ``types``)."""
+    """The connections of ``topic`` (or, for null, of the bag's only topic of ``types``); ``key`` is the
+    config key naming the topic (e.g. ``dataset.events_topic``) in errors."""
     typed = sorted({c.topic for c in reader.connections if c.msgtype in types})
     if topic is None:
         if not required:
@@ -134,16 +142,14 @@ def _connections(reader, path: Path, topic: str | None, types: tuple[str, ...], 
         if len(typed) == 1:
             topic = typed[0]
         else:
-            expected = f"dataset.{key} naming one of the bag's topics of type {' or '.join(types)}: {typed}"
+            expected = f"{key} naming one of the bag's topics of type {' or '.join(types)}: {typed}"
             raise input_error(str(path), key, expected, "null")
     found = [c for c in reader.connections if c.topic == topic]
     if not found:
         expected = f"one of the bag's topics of type {' or '.join(types)}: {typed}"
-        raise input_error(str(path), f"dataset.{key}", expected, repr(topic))
+        raise input_error(str(path), key, expected, repr(topic))
     if any(c.msgtype not in types for c in found):
-        raise input_error(
-            str(path), f"dataset.{key}", f"a topic of type {' or '.join(types)}", found[0].msgtype
-        )
+        raise input_error(str(path), key, f"a topic of type {' or '.join(types)}", found[0].msgtype)
     return found
 
 
@@ -159,8 +165,20 @@ def _messages(reader, path: Path, connections, what: str, deserialize: bool = Tr
         raise input_error(str(path), what, "complete messages (a truncated bag?)", found) from None
 
 
-def _stamp_us(stamp) -> int:
-    return int(stamp.sec) * 1_000_000 + int(stamp.nanosec) // NANOSECONDS_PER_MICROSECOND
+def _stamp_ns(stamp) -> int:
+    return int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)
+
+
+def ros_seconds(ns: np.ndarray) -> np.ndarray:
+    """Float64 seconds of integer ROS times ``ns`` (any shape) as ROS 1 Python gives them: ``float(secs) +
+    float(nsecs) / 1e9`` (genpy ``TVal.to_sec``, ros/genpy src/genpy/rostime.py), which MVSEC's bag-to-HDF5
+    tool used for its event and pose times (daniilidis-group/mvsec tools/mvsec_simple_reader/mvsec_reader.py).
+    For times from 2^29 s on (any ROS wall-clock time after 1987) it is the correctly rounded value of the
+    exact decimal ``secs.nsecs``: the one rounding error of ``nsecs / 1e9`` (<= 2^-54 s) is below the
+    distance from any such decimal to a rounding midpoint of the seconds' grid (>= 2^-23 / 1e9 s)."""
+    ns = np.asarray(ns, dtype=np.int64)
+    secs = ns // NANOSECONDS_PER_SECOND
+    return secs.astype(np.float64) + (ns - secs * NANOSECONDS_PER_SECOND).astype(np.float64) / 1e9
 
 
 @dataclass(frozen=True)
@@ -174,10 +192,10 @@ class EventTopic:
 
 
 def _decode(msg, msgtype: str, decoder, path: Path, index: int) -> tuple[np.ndarray, ...]:
-    """(t [µs] int64, x, y int64, on bool) of one event message."""
+    """(t [ROS ns] int64, x, y int64, on bool) of one event message."""
     if msgtype == EVENT_ARRAY:
         events = msg.events
-        t = np.fromiter((_stamp_us(e.ts) for e in events), dtype=np.int64, count=len(events))
+        t = np.fromiter((_stamp_ns(e.ts) for e in events), dtype=np.int64, count=len(events))
         x = np.fromiter((e.x for e in events), dtype=np.int64, count=len(events))
         y = np.fromiter((e.y for e in events), dtype=np.int64, count=len(events))
         on = np.fromiter((e.polarity for e in events), dtype=bool, count=len(events))
@@ -191,14 +209,14 @@ def _decode(msg, msgtype: str, decoder, path: Path, index: int) -> tuple[np.ndar
         raise input_error(
             str(path), f"message {index}: events", "complete EVT 3.0 words", str(error)
         ) from None
-    t = msg.time_base // NANOSECONDS_PER_MICROSECOND + batch.t.astype(np.int64)
+    t = msg.time_base + batch.t.astype(np.int64) * NANOSECONDS_PER_MICROSECOND
     return t, batch.x.astype(np.int64), batch.y.astype(np.int64), batch.p.astype(bool)
 
 
 def ros1_event_array(raw: bytes) -> tuple[np.ndarray, ...] | None:
-    """(t [µs] int64, x, y int64, on bool) of a ROS 1 serialized ``dvs_msgs/EventArray`` read with numpy (the
-    header's seq, stamp and frame_id, height, width, the event count, then packed 13-byte events), or None
-    where the bytes do not have that layout (then the message is deserialized by ``rosbags``)."""
+    """(t [ROS ns] int64, x, y int64, on bool) of a ROS 1 serialized ``dvs_msgs/EventArray`` read with numpy
+    (the header's seq, stamp and frame_id, height, width, the event count, then packed 13-byte events), or
+    None where the bytes do not have that layout (then the message is deserialized by ``rosbags``)."""
     if len(raw) < ROS1_HEADER_BYTES:
         return None
     (frame_id_bytes,) = struct.unpack_from("<I", raw, ROS1_HEADER_BYTES - 4)
@@ -210,16 +228,14 @@ def ros1_event_array(raw: bytes) -> tuple[np.ndarray, ...] | None:
     if len(raw) != offset + count * ROS1_EVENT.itemsize:
         return None
     events = np.frombuffer(raw, dtype=ROS1_EVENT, count=count, offset=offset)
-    t = (
-        events["sec"].astype(np.int64) * 1_000_000
-        + events["nsec"].astype(np.int64) // NANOSECONDS_PER_MICROSECOND
-    )
+    t = events["sec"].astype(np.int64) * NANOSECONDS_PER_SECOND + events["nsec"].astype(np.int64)
     return t, events["x"].astype(np.int64), events["y"].astype(np.int64), events["polarity"] != 0
 
 
 def _event_batches(path: Path, topic: str, msgtype: str, width: int, height: int):
-    """(message index, (t, x, y, on)) of every message of the event topic, in bag order; ROS 1 EventArray
-    messages through :func:`ros1_event_array` (about 55 times faster than deserializing each event)."""
+    """(message index, (t [ROS ns], x, y, on)) of every message of the event topic, in bag order; ROS 1
+    EventArray messages through :func:`ros1_event_array` (about 55 times faster than deserializing each
+    event)."""
     decoder = evt3.Decoder(sensor_width=width, sensor_height=height)
     fast = msgtype == EVENT_ARRAY and is_ros1_bag(path)
     with open_bag(path) as reader:
@@ -238,10 +254,10 @@ def _event_batches(path: Path, topic: str, msgtype: str, width: int, height: int
             yield index, batch
 
 
-def event_topic(path: Path, topic: str | None) -> EventTopic:
-    """The event topic (``dataset.events_topic``) and its sensor size from the first message."""
+def event_topic(path: Path, topic: str | None, key: str = "dataset.events_topic") -> EventTopic:
+    """The event topic (``key``: the config key naming it) and its sensor size from the first message."""
     with open_bag(path) as reader:
-        [connection, *_] = _connections(reader, path, topic, EVENT_TYPES, "events_topic", True)
+        [connection, *_] = _connections(reader, path, topic, EVENT_TYPES, key, True)
         for _, _, msg in _messages(reader, path, [connection], f"topic {connection.topic}"):
             return EventTopic(connection.topic, connection.msgtype, int(msg.width), int(msg.height))
     raise input_error(str(path), connection.topic, "at least one event message", "none")
@@ -249,21 +265,32 @@ def event_topic(path: Path, topic: str | None) -> EventTopic:
 
 @dataclass(frozen=True)
 class BagScan:
-    """One pass over the event topic: ``n_events``, first and last timestamps [µs], ``messages``."""
+    """One pass over the event topic: ``n_events``, first and last timestamps [ROS ns], ``messages``."""
 
     n_events: int
-    t_first_us: int
-    t_last_us: int
+    t_first_ns: int
+    t_last_ns: int
     messages: int
 
+    @property
+    def t_first_us(self) -> int:
+        return self.t_first_ns // NANOSECONDS_PER_MICROSECOND
 
-def scan_events(path: Path, topic: EventTopic, max_gap_us: int) -> BagScan:
-    """Count the events and check times and pixels (errors name the bag, topic and message index)."""
+    @property
+    def t_last_us(self) -> int:
+        return self.t_last_ns // NANOSECONDS_PER_MICROSECOND
+
+
+def scan_events(path: Path, topic: EventTopic, max_gap_us: int | None) -> BagScan:
+    """Count the events and check times (no step above ``max_gap_us``; None: no limit) and pixels (errors
+    name the bag, topic and message index)."""
     n, first, last, messages = 0, None, None, 0
-    for index, (t, x, y, _) in _event_batches(path, topic.topic, topic.msgtype, topic.width, topic.height):
+    first_ns = last_ns = 0
+    for index, (t_ns, x, y, _) in _event_batches(path, topic.topic, topic.msgtype, topic.width, topic.height):
         messages = index + 1
-        if not len(t):
+        if not len(t_ns):
             continue
+        t = t_ns // NANOSECONDS_PER_MICROSECOND
         check_event_times(f"{path}: {topic.topic} message {index}", t, last, n, max_gap_us)
         for name, values, size in (("x", x, topic.width), ("y", y, topic.height)):
             bad = (values < 0) | (values >= size)
@@ -272,16 +299,19 @@ def scan_events(path: Path, topic: EventTopic, max_gap_us: int) -> BagScan:
                 expected = f"pixels on the {topic.width} x {topic.height} sensor"
                 found = f"{int(values[i])} at event {n + i} (message {index})"
                 raise input_error(str(path), f"{topic.topic}: {name}", expected, found)
-        first = int(t[0]) if first is None else first
-        last, n = int(t[-1]), n + len(t)
+        if first is None:
+            first, first_ns = int(t[0]), int(t_ns[0])
+        last, last_ns, n = int(t[-1]), int(t_ns[-1]), n + len(t)
     if n == 0:
         raise input_error(str(path), topic.topic, "at least one event", "none")
-    return BagScan(n, first, last, messages)
+    return BagScan(n, first_ns, last_ns, messages)
 
 
-def iter_events(path: Path, topic: EventTopic, chunk_events: int, t0_us: int) -> Iterator[EventChunk]:
-    """The events as :class:`EventChunk` values of at least ``chunk_events`` events (whole messages; the
-    last one smaller), t = (t − ``t0_us``) · 1e-6 s, p = ±1."""
+def _grouped_batches(
+    path: Path, topic: EventTopic, chunk_events: int
+) -> Iterator[list[tuple[np.ndarray, ...]]]:
+    """The decoded event batches (t [ROS ns], x, y, on) in groups of at least ``chunk_events`` events
+    (whole messages; the last group smaller)."""
     pending: list[tuple[np.ndarray, ...]] = []
     held = 0
     for _, batch in _event_batches(path, topic.topic, topic.msgtype, topic.width, topic.height):
@@ -289,10 +319,35 @@ def iter_events(path: Path, topic: EventTopic, chunk_events: int, t0_us: int) ->
             pending.append(batch)
             held += len(batch[0])
         if held >= chunk_events:
-            yield chunk_from_batches(pending, t0_us)
+            yield pending
             pending, held = [], 0
     if pending:
-        yield chunk_from_batches(pending, t0_us)
+        yield pending
+
+
+def iter_events(path: Path, topic: EventTopic, chunk_events: int, t0_us: int) -> Iterator[EventChunk]:
+    """The events as :class:`EventChunk` values of at least ``chunk_events`` events (whole messages; the
+    last one smaller), t = (t [µs, ROS ns floored] − ``t0_us``) · 1e-6 s, p = ±1."""
+    for batches in _grouped_batches(path, topic, chunk_events):
+        in_us = [(t // NANOSECONDS_PER_MICROSECOND, *rest) for t, *rest in batches]
+        yield chunk_from_batches(in_us, t0_us)
+
+
+def iter_ros_time_events(
+    path: Path, topic: EventTopic, chunk_events: int, t_start: float = -np.inf, t_end: float = np.inf
+) -> Iterator[EventChunk]:
+    """The events with ``t_start <= t < t_end`` as :class:`EventChunk` values of absolute ROS seconds
+    (:func:`ros_seconds`), p = ±1, in chunks of whole messages of at least ``chunk_events`` events before
+    the span is applied; reading stops at the first event at or after ``t_end``."""
+    for batches in _grouped_batches(path, topic, chunk_events):
+        t_ns, x, y, on = (np.concatenate(column) for column in zip(*batches, strict=True))
+        t = ros_seconds(t_ns)
+        keep = (t >= t_start) & (t < t_end)
+        if np.any(keep):
+            p = np.where(on[keep], 1, -1).astype(np.int8)
+            yield EventChunk(t=t[keep], x=x[keep].astype(np.int64), y=y[keep].astype(np.int64), p=p)
+        if t[-1] >= t_end:
+            return
 
 
 def camera_info(path: Path, topic: str | None) -> CameraModel | None:
@@ -300,7 +355,7 @@ def camera_info(path: Path, topic: str | None) -> CameraModel | None:
     if topic is None:
         return None
     with open_bag(path) as reader:
-        connections = _connections(reader, path, topic, (CAMERA_INFO,), "camera_info_topic", False)
+        connections = _connections(reader, path, topic, (CAMERA_INFO,), "dataset.camera_info_topic", False)
         for index, _, msg in _messages(reader, path, connections, f"topic {topic}"):
             model = DISTORTION_MODELS.get(msg.distortion_model)
             if model is None:
@@ -333,31 +388,60 @@ def camera_info(path: Path, topic: str | None) -> CameraModel | None:
     )
 
 
+def has_topic(path: Path, topic: str) -> bool:
+    """Whether the bag ``path`` has messages of ``topic``."""
+    with open_bag(path) as reader:
+        return any(c.topic == topic and c.msgcount for c in reader.connections)
+
+
+def check_topic(path: Path, topic: str, msgtype: str, key: str) -> None:
+    """An error naming the bag, ``key`` (the config key naming the topic) and the bag's topics of
+    ``msgtype`` unless ``topic`` is one of them."""
+    with open_bag(path) as reader:
+        _connections(reader, path, topic, (msgtype,), key, False)
+
+
+def pose_stamped(path: Path, topic: str, key: str = "dataset.pose_topic") -> tuple[np.ndarray, np.ndarray]:
+    """The poses of a ``geometry_msgs/PoseStamped`` topic: header stamps (M,) [ROS ns] int64 and the
+    transforms (M, 4, 4) float64 they hold (position [m], unit quaternion x, y, z, w; Hamilton)."""
+    stamps, rows = [], []
+    with open_bag(path) as reader:
+        connections = _connections(reader, path, topic, (POSE_STAMPED,), key, False)
+        for _, _, msg in _messages(reader, path, connections, f"topic {topic}"):
+            q, p = msg.pose.orientation, msg.pose.position
+            stamps.append(_stamp_ns(msg.header.stamp))
+            rows.append([float(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)])
+    if not stamps:
+        raise input_error(str(path), f"{key} {topic}", "at least one PoseStamped message", "none")
+    values = np.asarray(rows)
+    matrices = np.tile(np.eye(4), (len(stamps), 1, 1))
+    matrices[:, :3, :3] = quaternion_matrix(values[:, 3:])
+    matrices[:, :3, 3] = values[:, :3]
+    return np.asarray(stamps, dtype=np.int64), matrices
+
+
 def poses(path: Path, topic: str, t0_us: int) -> tuple[np.ndarray, np.ndarray]:
     """GT camera-to-world poses of a ``geometry_msgs/PoseStamped`` topic: times (M,) [s since t0] and
     matrices (M, 4, 4)."""
-    times, matrices = [], []
+    stamps, matrices = pose_stamped(path, topic)
+    return (stamps // NANOSECONDS_PER_MICROSECOND - t0_us) / MICROSECONDS_PER_SECOND, matrices
+
+
+def depth_images(
+    path: Path, topic: str, raw_height: int, raw_width: int, key: str = "dataset.depth_topic"
+) -> Iterator[tuple[int, np.ndarray]]:
+    """(header stamp [ROS ns], depth (raw_height, raw_width) float32 [m] as stored) of every message of a
+    ``sensor_msgs/Image`` ``32FC1`` topic; another encoding or size is an error naming the message."""
     with open_bag(path) as reader:
-        connections = _connections(reader, path, topic, (POSE_STAMPED,), "pose_topic", False)
-        for _, _, msg in _messages(reader, path, connections, f"topic {topic}"):
-            q, p = msg.pose.orientation, msg.pose.position
-            x, y, z, w = (float(v) for v in (q.x, q.y, q.z, q.w))
-            norm = np.sqrt(x * x + y * y + z * z + w * w)
-            x, y, z, w = x / norm, y / norm, z / norm, w / norm
-            T = np.eye(4)
-            T[:3, :3] = [
-                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-            ]
-            T[:3, 3] = [float(p.x), float(p.y), float(p.z)]
-            times.append((_stamp_us(msg.header.stamp) - t0_us) / MICROSECONDS_PER_SECOND)
-            matrices.append(T)
-    if not times:
-        raise input_error(
-            str(path), f"dataset.pose_topic {topic}", "at least one PoseStamped message", "none"
-        )
-    return np.asarray(times), np.stack(matrices)
+        connections = _connections(reader, path, topic, (IMAGE,), key, False)
+        for index, _, msg in _messages(reader, path, connections, f"topic {topic}"):
+            if msg.encoding != "32FC1" or (msg.height, msg.width) != (raw_height, raw_width):
+                expected = f"32FC1 depth images of the {raw_width} x {raw_height} sensor"
+                found = f"{msg.encoding} {msg.width} x {msg.height}"
+                raise input_error(str(path), f"{topic} message {index}", expected, found)
+            dtype = ">f4" if msg.is_bigendian else "<f4"
+            image = np.frombuffer(bytes(msg.data), dtype=dtype).reshape(msg.height, msg.step // 4)
+            yield _stamp_ns(msg.header.stamp), image[:, :raw_width].astype(np.float32)
 
 
 def iter_depth(
@@ -367,18 +451,20 @@ def iter_depth(
     crop, cam = sensor.crop, sensor.camera
     rows = crop.top + subsample * np.arange(cam.height) + subsample // 2
     cols = crop.left + subsample * np.arange(cam.width) + subsample // 2
-    with open_bag(path) as reader:
-        connections = _connections(reader, path, topic, (IMAGE,), "depth_topic", False)
-        for index, _, msg in _messages(reader, path, connections, f"topic {topic}"):
-            if msg.encoding != "32FC1" or (msg.height, msg.width) != (cam.raw_height, cam.raw_width):
-                expected = f"32FC1 depth images of the {cam.raw_width} x {cam.raw_height} sensor"
-                found = f"{msg.encoding} {msg.width} x {msg.height}"
-                raise input_error(str(path), f"{topic} message {index}", expected, found)
-            dtype = ">f4" if msg.is_bigendian else "<f4"
-            image = np.frombuffer(bytes(msg.data), dtype=dtype).reshape(msg.height, msg.step // 4)
-            depth = image[np.ix_(rows, cols)].astype(np.float32)
-            depth[~(depth > 0) | ~np.isfinite(depth)] = 0.0
-            yield DepthFrame(t=(_stamp_us(msg.header.stamp) - t0_us) / MICROSECONDS_PER_SECOND, depth=depth)
+    for stamp, image in depth_images(path, topic, cam.raw_height, cam.raw_width):
+        depth = image[np.ix_(rows, cols)]
+        depth[~(depth > 0) | ~np.isfinite(depth)] = 0.0
+        t = (stamp // NANOSECONDS_PER_MICROSECOND - t0_us) / MICROSECONDS_PER_SECOND
+        yield DepthFrame(t=t, depth=depth)
+
+
+def check_topic_names(cfg: dict, key: str, names: tuple[str, ...]) -> dict:
+    """``dataset.<key>``, a mapping holding a topic name (a string) for each of ``names``."""
+    topics = cfg.get(key)
+    if not isinstance(topics, dict) or not all(isinstance(topics.get(n), str) for n in names):
+        expected = f"a mapping of ROS topic names with keys {list(names)}"
+        raise input_error(f"dataset.{key}", key, expected, repr(topics))
+    return topics
 
 
 def validate(cfg: dict) -> None:

@@ -10,6 +10,15 @@ Layout (the ``*_davis_with_gt`` archives and the ``*_calib_davis`` calibration, 
   ``intrinsics: [fu, fv, pu, pv]``, ``resolution: [346, 260]``, ``T_cam_imu`` 4 x 4); a folder holding
   exactly one ``camchain*.yaml`` also works.
 
+Or the sequence's published ROS bag ``<root>/<seq>.bag`` (``dataset.format: bag``; null: the one of the
+folder and the bag that is there), beside the same calibration: events on ``/dvs/events``
+(``dvs_msgs/EventArray``), the Leica pose GT on ``/groundtruth/pose`` (``geometry_msgs/PoseStamped``, taken
+as the same body pose as ``groundtruth.txt``), the topics of ``dataset.bag_topics``; times in ROS seconds
+(:func:`~evdepth.data.sources.rosbag.ros_seconds`: for these 2018 times the correctly rounded value of the
+exact decimal, i.e. what a nanosecond-exact ``events.txt`` parses to). The ``*_davis`` bags without GT are
+the ``*_with_gt`` bags less every topic whose name holds ``groundtruth`` (uzh-rpg/uzh_fpv_open
+scripts/batch_degroundtruth.py).
+
 The paper's protocol (``conf/dataset/uzh_fpv.yaml``), ``dataset.preprocess``:
 
 - ``raw_crop_subsample`` (the authors' ``get_uzh_fpv.py``): the raw events inside ``crop``
@@ -39,15 +48,28 @@ from pathlib import Path
 import numpy as np
 
 from evdepth.checks import check_choice, check_int, check_number
+from evdepth.data.sources import rosbag
 from evdepth.data.sources.kalibr import read_kalibr_camera
+from evdepth.data.sources.poses import quaternion_matrix
 from evdepth.data.sources.recording import CropBox, EventChunk, Recording, RectifiedCamera, crop_and_subsample
-from evdepth.data.sources.sequence_lists import SPLITS, check_folder, dataset_root, sequence_lists
+from evdepth.data.sources.sequence_lists import (
+    SPLITS,
+    dataset_root,
+    missing_sequence_error,
+    present_sequences,
+    sequence_lists,
+)
 from evdepth.data.sources.text_files import finite_numbers, read_yaml
 from evdepth.errors import input_error
 from evdepth.geometry.distortion import DistortedCamera, rectification_maps
 
 EVENTS_FILE = "events.txt"
 GROUNDTRUTH_FILE = "groundtruth.txt"
+#: ``dataset.format``: a sequence folder of text files, or the sequence's ROS bag ``<seq>.bag``.
+FORMATS = ("text", "bag")
+BAG_SUFFIX = ".bag"
+#: The keys of ``dataset.bag_topics``.
+BAG_TOPIC_KEYS = ("events", "pose")
 CAMERA = "cam0"
 #: Bytes read from the end of events.txt to find its last event.
 _TAIL_BYTES = 4096
@@ -149,20 +171,6 @@ def _check_events(
     if np.any(bad):
         i = int(np.argmax(bad))
         raise input_error(str(path), "p", "polarity 0 or 1", f"{float(p[i])} at event {first_event + i}")
-
-
-def quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (M, 3, 3) of unit quaternions ``q`` (M, 4) in (qx, qy, qz, qw) order (Hamilton)."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    x, y, z, w = q.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=1,
-    )
 
 
 def read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -335,6 +343,107 @@ def start_offset(cfg: dict, name: str) -> float:
     return float((cfg.get("start_offsets") or {}).get(name, cfg["start_offset"]))
 
 
+def sequence_format(root: Path, name: str, cfg: dict) -> str:
+    """``dataset.format``, or for null the one of the folder ``<root>/<name>`` (text) and the file
+    ``<root>/<name>.bag`` (bag) that is there (an error naming both where both are)."""
+    if cfg.get("format") is not None:
+        return cfg["format"]
+    found = [
+        f
+        for f, there in zip(FORMATS, ((root / name).is_dir(), _bag_path(root, name).is_file()), strict=True)
+        if there
+    ]
+    if len(found) == 1:
+        return found[0]
+    expected = f"one of the folder {root / name} and the bag {_bag_path(root, name)}"
+    if not found:
+        raise input_error(str(root), name, expected, "none")
+    raise input_error(
+        str(root), "dataset.format", f"{expected}, or dataset.format={'|'.join(FORMATS)}", "both"
+    )
+
+
+def _bag_path(root: Path, name: str) -> Path:
+    return root / f"{name}{BAG_SUFFIX}"
+
+
+def _present_sequences(root: Path, formats: tuple[str, ...]) -> list[str]:
+    found = present_sequences(root) if "text" in formats else []
+    if "bag" in formats:
+        found += present_sequences(root, f"*{BAG_SUFFIX}", BAG_SUFFIX)
+    return sorted(set(found))
+
+
+@dataclass(frozen=True)
+class _Camera:
+    """A sequence's output camera, raw pixel selection and ``cam0`` extrinsics (read from the camchain)."""
+
+    camera: RectifiedCamera
+    selection: PixelSelection | None
+    T_cam_imu: np.ndarray
+    timeshift: float
+
+
+def _read_camera(calibration: Path, cfg: dict) -> _Camera:
+    camera, selection = rectified_camera(calibration, cfg)
+    return _Camera(camera, selection, *read_cam_imu(calibration))
+
+
+def _recording(
+    name: str,
+    calibration: Path,
+    cfg: dict,
+    cam: _Camera,
+    times: tuple[float, float],
+    raw_events,
+    gt: tuple[np.ndarray, np.ndarray] | None,
+    sources: dict,
+) -> Recording:
+    """The :class:`Recording` of a sequence whose raw events run from ``times[0]`` to ``times[1]`` [s]
+    (``raw_events()`` streams them), with T_world_imu GT ``gt`` (times, (M, 4, 4)) or None; ``sources``
+    names the events and GT in errors and the provenance (``events_source``, ``events``, ``groundtruth``,
+    ``format``, ``input_files``)."""
+    t_first, t_last = times
+    offset = start_offset(cfg, name)
+    t_start = t_first + offset
+    if t_start >= t_last:
+        expected = f"events beyond the start offset {offset} s after the first event ({t_first} s)"
+        raise input_error(sources["events_source"], "t", expected, f"the last event at {t_last} s")
+    # Filled while the converter reads the events, before it writes the provenance.
+    left_out = {"events_outside_crop": 0, "events_on_skipped_pixels": 0}
+
+    def events() -> Iterator[EventChunk]:
+        return select_events(raw_events(), cam.selection, left_out)
+
+    return Recording(
+        name=name,
+        camera=cam.camera,
+        t_start=t_start,
+        # Just past the last event, so that the half-open span holds it.
+        t_end=float(np.nextafter(t_last, np.inf)),
+        events=events,
+        poses=None if gt is None else (gt[0], gt[1] @ np.linalg.inv(cam.T_cam_imu)),
+        events_source=sources["events_source"],
+        input_files=sources.get("input_files", ()),
+        provenance={
+            "source": "uzh_fpv",
+            "format": sources["format"],
+            "sequence": name,
+            "events": sources["events"],
+            "groundtruth": sources["groundtruth"] if gt is not None else None,
+            "calibration": str(calibration),
+            "preprocess": cfg.get("preprocess", RECTIFY_CROP_POOL),
+            "crop": list(cfg["crop"]),
+            "subsample": cfg["subsample"],
+            "start_offset": offset,
+            "t_first_event": t_first,
+            "timeshift_cam_imu": cam.timeshift,
+            "left_out_by_preprocess": left_out,
+            "poses": "T_world_imu @ inv(T_cam_imu), ground-truth timestamps as stored",
+        },
+    )
+
+
 def sequence_recording(folder: Path, calibration: Path, cfg: dict, split: str = "train") -> Recording:
     """The :class:`Recording` of one UZH-FPV sequence folder, from its start offset (:func:`start_offset`)
     after its first event to its last event, with camera-to-world GT poses where ``groundtruth.txt`` is
@@ -343,52 +452,61 @@ def sequence_recording(folder: Path, calibration: Path, cfg: dict, split: str = 
     events_path = folder / EVENTS_FILE
     if not events_path.is_file():
         raise input_error(str(events_path), EVENTS_FILE, "an existing UZH-FPV event file", "no such file")
-    camera, selection = rectified_camera(calibration, cfg)
-    T_cam_imu, timeshift = read_cam_imu(calibration)
+    cam = _read_camera(calibration, cfg)
     gt_path = folder / GROUNDTRUTH_FILE
-    poses = None
+    gt = None
     if gt_path.is_file() or split in (cfg.get("require_gt") or []):
-        gt_times, T_world_imu = read_groundtruth(gt_path)
-        poses = (gt_times, T_world_imu @ np.linalg.inv(T_cam_imu))
-    t_first, t_last = _first_and_last_time(events_path)
-    offset = start_offset(cfg, folder.name)
-    t_start = t_first + offset
-    if t_start >= t_last:
-        expected = f"events beyond the start offset {offset} s after the first event ({t_first} s)"
-        raise input_error(str(events_path), "t", expected, f"the last event at {t_last} s")
+        gt = read_groundtruth(gt_path)
     chunk_lines = cfg["chunk_lines"]
-    # Filled while the converter reads the events, before it writes the provenance.
-    left_out = {"events_outside_crop": 0, "events_on_skipped_pixels": 0}
 
-    def events() -> Iterator[EventChunk]:
-        raw_chunks = iter_events(events_path, chunk_lines, cfg["raw_height"], cfg["raw_width"])
-        return select_events(raw_chunks, selection, left_out)
+    def raw_events() -> Iterator[EventChunk]:
+        return iter_events(events_path, chunk_lines, cfg["raw_height"], cfg["raw_width"])
 
-    return Recording(
-        name=folder.name,
-        camera=camera,
-        t_start=t_start,
-        # Just past the last event, so that the half-open span holds it.
-        t_end=float(np.nextafter(t_last, np.inf)),
-        events=events,
-        poses=poses,
-        events_source=str(events_path),
-        provenance={
-            "source": "uzh_fpv",
-            "sequence": folder.name,
-            "events": str(events_path),
-            "groundtruth": str(gt_path) if poses is not None else None,
-            "calibration": str(calibration),
-            "preprocess": cfg.get("preprocess", RECTIFY_CROP_POOL),
-            "crop": list(cfg["crop"]),
-            "subsample": cfg["subsample"],
-            "start_offset": offset,
-            "t_first_event": t_first,
-            "timeshift_cam_imu": timeshift,
-            "left_out_by_preprocess": left_out,
-            "poses": "T_world_imu @ inv(T_cam_imu), ground-truth timestamps as stored",
-        },
+    sources = {"format": "text", "events_source": str(events_path), "events": str(events_path)}
+    return _recording(
+        folder.name,
+        calibration,
+        cfg,
+        cam,
+        _first_and_last_time(events_path),
+        raw_events,
+        gt,
+        {**sources, "groundtruth": str(gt_path)},
     )
+
+
+def bag_sequence_recording(bag: Path, calibration: Path, cfg: dict, split: str = "train") -> Recording:
+    """The :class:`Recording` of one UZH-FPV sequence's ROS bag, as :func:`sequence_recording` (GT poses
+    from ``dataset.bag_topics.pose`` where the bag has that topic; it must for ``dataset.require_gt``)."""
+    bag = Path(bag)
+    topics = rosbag.check_topic_names(cfg, "bag_topics", BAG_TOPIC_KEYS)
+    cam = _read_camera(calibration, cfg)
+    topic = rosbag.event_topic(bag, topics["events"], "dataset.bag_topics.events")
+    if (topic.height, topic.width) != (cfg["raw_height"], cfg["raw_width"]):
+        expected = (
+            f"the {cfg['raw_width']} x {cfg['raw_height']} sensor (dataset.raw_width, dataset.raw_height)"
+        )
+        raise input_error(str(bag), topic.topic, expected, f"{topic.width} x {topic.height}")
+    gt = None
+    if rosbag.has_topic(bag, topics["pose"]) or split in (cfg.get("require_gt") or []):
+        stamps, T_world_imu = rosbag.pose_stamped(bag, topics["pose"], "dataset.bag_topics.pose")
+        gt = (rosbag.ros_seconds(stamps), T_world_imu)
+    scan = rosbag.scan_events(bag, topic, None)
+    chunk_events = cfg["chunk_lines"]
+
+    def raw_events() -> Iterator[EventChunk]:
+        return rosbag.iter_ros_time_events(bag, topic, chunk_events)
+
+    name = bag.name[: -len(BAG_SUFFIX)] if bag.name.endswith(BAG_SUFFIX) else bag.name
+    sources = {
+        "format": "bag",
+        "events_source": f"{bag}: {topic.topic}",
+        "events": f"{bag}: {topic.topic}",
+        "groundtruth": f"{bag}: {topics['pose']}",
+        "input_files": (str(bag), str(calibration)),
+    }
+    times = (float(rosbag.ros_seconds(scan.t_first_ns)), float(rosbag.ros_seconds(scan.t_last_ns)))
+    return _recording(name, calibration, cfg, cam, times, raw_events, gt, sources)
 
 
 def validate(cfg: dict) -> None:
@@ -407,6 +525,7 @@ def validate(cfg: dict) -> None:
     for name, value in offsets.items():
         check_number(f"dataset.start_offsets.{name}", name, value, low=0)
     check_choice("dataset.preprocess", "preprocess", cfg.get("preprocess", RECTIFY_CROP_POOL), PREPROCESSES)
+    check_choice("dataset.format", "format", cfg.get("format"), (None, *FORMATS))
     require_gt = cfg.get("require_gt") or []
     if not isinstance(require_gt, list) or not set(require_gt) <= set(SPLITS):
         expected = f"a list of splits among {list(SPLITS)}"
@@ -415,17 +534,30 @@ def validate(cfg: dict) -> None:
         raise input_error(
             "dataset.calibration", "calibration", "a path under root", repr(cfg.get("calibration"))
         )
+    formats = FORMATS if cfg.get("format") is None else (cfg["format"],)
     for split, names in sequence_lists(cfg).items():
         for name in names:
-            check_folder(root / name, split, name)
+            there = ("text" in formats and (root / name).is_dir()) or (
+                "bag" in formats and _bag_path(root, name).is_file()
+            )
+            if not there:
+                raise missing_sequence_error(split, name, root, _present_sequences(root, formats))
+            if sequence_format(root, name, cfg) == "bag":
+                rosbag.check_topic_names(cfg, "bag_topics", BAG_TOPIC_KEYS)
 
 
 def recordings(cfg: dict) -> list[tuple[str, Recording]]:
     """(split, :class:`Recording`) of every sequence listed in ``dataset.sequences``."""
     validate(cfg)
-    calibration = calibration_file(Path(cfg["root"]), cfg["calibration"])
+    root = Path(cfg["root"])
+    calibration = calibration_file(root, cfg["calibration"])
     return [
-        (split, sequence_recording(Path(cfg["root"]) / name, calibration, cfg, split))
+        (
+            split,
+            bag_sequence_recording(_bag_path(root, name), calibration, cfg, split)
+            if sequence_format(root, name, cfg) == "bag"
+            else sequence_recording(root / name, calibration, cfg, split),
+        )
         for split, names in sequence_lists(cfg).items()
         for name in names
     ]
