@@ -319,3 +319,31 @@ def test_events_of_strings_or_records_are_named(tmp_path, dtype) -> None:
         EvdepthInputError, match=r"outdoor_day1_data\.hdf5: field 'davis/left/events'.*numbers"
     ):
         mvsec.recordings(mvsec_config(tmp_path))
+
+
+def test_the_format_is_what_the_folder_holds_and_both_need_a_choice(tmp_path) -> None:
+    """``dataset.format: null`` reads the one of <seq>_data.hdf5 / <seq>_data.bag that is there; with both,
+    one line names them and the key that chooses; a chosen format whose file is missing names the sequence."""
+    folder = tmp_path / "outdoor_day"
+    folder.mkdir()
+    (folder / "outdoor_day1_data.bag").write_bytes(b"")
+    topics = {
+        "events": "/davis/left/events",
+        "depth": "/davis/left/depth_image_rect",
+        "pose": "/davis/left/pose",
+    }
+    cfg = mvsec_config(tmp_path, format=None, bag_topics=topics)
+    mvsec.validate(cfg)  # the bag alone: no choice needed ...
+    assert mvsec.sequence_format(tmp_path, "outdoor_day1", cfg) == "bag"
+    with pytest.raises(EvdepthInputError, match=r"no sequence 'outdoor_day1'.*sequences in .*: none"):
+        mvsec.validate(mvsec_config(tmp_path, format="hdf5"))
+    (folder / "outdoor_day1_data.hdf5").write_bytes(b"")
+    with pytest.raises(
+        EvdepthInputError,
+        match=r"field 'dataset\.format': expected one of outdoor_day1_data\.hdf5 or outdoor_day1_data\.bag, "
+        r"or dataset\.format=hdf5\|bag naming the one to read, found both files",
+    ):
+        mvsec.validate(cfg)
+    assert mvsec.sequence_format(tmp_path, "outdoor_day1", mvsec_config(tmp_path, format="hdf5")) == "hdf5"
+    with pytest.raises(EvdepthInputError, match=r"dataset\.format.*one of \[None, 'hdf5', 'bag'\].*'h5'"):
+        mvsec.validate(mvsec_config(tmp_path, format="h5"))

@@ -205,6 +205,18 @@ def test_a_camera_info_with_a_projection_rectifies_onto_it(tmp_path):
     np.testing.assert_allclose(rec.camera.raw_to_rect[100, 200], expected, atol=1e-3)
 
 
+def test_ros_seconds_are_the_correctly_rounded_decimal_from_2_to_the_29_seconds_on():
+    """``ros_seconds`` is rospy's ``to_sec()``; from 2^29 s on it equals the exact decimal ``secs.nsecs``
+    correctly rounded (Python's int division and float parsing both round correctly)."""
+    rng = np.random.default_rng(3)
+    ns = rng.integers(2**29 * 10**9, 2**32 * 10**9, 20_000, dtype=np.int64)
+    ns[:4] = [2**29 * 10**9, 1_540_000_000_123_456_789, 1_504_645_177_400_000_000, 2**32 * 10**9 - 1]
+    seconds = rosbag.ros_seconds(ns)
+    assert seconds.tolist() == [int(n) / 10**9 for n in ns]
+    assert seconds.tolist() == [float(f"{n // 10**9}.{n % 10**9:09d}") for n in ns]
+    assert seconds.tolist() == [float(n // 10**9) + float(n % 10**9) / 1e9 for n in ns]  # genpy to_sec
+
+
 def test_the_ros1_fast_path_declines_bytes_of_another_layout():
     assert rosbag.ros1_event_array(b"short") is None
     header = (0).to_bytes(4, "little") * 3 + (2).to_bytes(4, "little") + b"id" + bytes(8)

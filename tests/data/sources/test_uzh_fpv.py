@@ -292,3 +292,19 @@ def test_the_authors_preprocessing_converts_with_its_left_out_events_in_the_prov
         assert left_out == {"events_outside_crop": 2, "events_on_skipped_pixels": 2}
         np.testing.assert_array_equal(sf.read_sequence().events.t, [10.5, 10.9])
         assert sf.raw_remap.interpolation == "nearest" and (sf.height, sf.width) == (4, 6)
+
+
+def test_the_format_is_what_the_root_holds_and_both_need_a_choice(tiny_root):
+    """A sequence folder (text) or ``<sequence>.bag``; with both, one line names them and ``dataset.format``;
+    a missing sequence lists the folders and bags there."""
+    assert uzh_fpv.sequence_format(tiny_root, "flight_a", config(tiny_root, format=None)) == "text"
+    (tiny_root / "flight_a.bag").write_bytes(b"")
+    with pytest.raises(
+        EvdepthInputError, match=r"field 'dataset\.format'.*flight_a\.bag, or dataset\.format=text\|bag"
+    ):
+        uzh_fpv.validate(config(tiny_root, format=None))
+    (tiny_root / "flight_b.bag").write_bytes(b"")
+    with pytest.raises(EvdepthInputError, match=r"no sequence 'flight_c'.*: calib, flight_a, flight_b"):
+        uzh_fpv.validate(config(tiny_root, sequences={"train": ["flight_c"]}, format=None))
+    with pytest.raises(EvdepthInputError, match=r"no sequence 'flight_b'.*: calib, flight_a\)"):
+        uzh_fpv.validate(config(tiny_root, sequences={"train": ["flight_b"]}, format="text"))
