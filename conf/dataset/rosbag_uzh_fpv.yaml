@@ -1,5 +1,6 @@
 # A UZH-FPV drone racing bag (the DAVIS 346 of the "davis" recordings): its topic layout as a preset of
 # dataset=rosbag. evdepth-data dataset=rosbag_uzh_fpv dataset.path=<indoor_forward_3_davis_with_gt.bag>
+# The paper's recipe reads the same bags through dataset=uzh_fpv (dataset.root holding them, with the calib).
 defaults:
   - rosbag
   - _self_
