@@ -5,18 +5,24 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 from mlflow.tracking import MlflowClient
 from train_helpers import TINY_STREAM
 
+from evdepth.components import build_backend, build_net
+from evdepth.data.format import SequenceFile
 from evdepth.data.stream import EventStream
 from evdepth.errors import EvdepthInputError
-from evdepth.train.checkpoints import latest_checkpoint, read_run_record
+from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
+from evdepth.train.checkpoints import latest_checkpoint, load_net_weights, read_run_record
 from evdepth.train.components import dataset_files
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.online import OnlineSchedule
 from evdepth.train.runner import train
+from evdepth.train.stages import online_files
 
 
 def _weights(path) -> dict[str, torch.Tensor]:
@@ -243,3 +249,38 @@ def test_interrupted_pretrain_online_resumes_its_stages(tiny, store, tmp_path, m
     }
     assert "plots/transfer_curves.png" in {a.path for a in client.list_artifacts(parent_id, "plots")}
     assert (run_dir / "transfer_curves.png").is_file()
+
+
+def test_the_online_curve_scores_with_the_datasets_empty_bin_threshold(tiny, tmp_path):
+    """The held-out curve evaluates with ``dataset.min_events_per_bin`` (it used evaluate_sequences' default
+    of 10): its first point is the evaluation of the window-0 checkpoint at the dataset's threshold."""
+    overrides = ("schedule=online", "logger=none", *TINY_STREAM)
+    cfg = tiny(*overrides)
+    _, heldout = online_files(cfg, cfg.dataset)
+    with SequenceFile(heldout[0], check="index") as sf:
+        counts = np.sort(np.diff(sf.bins.offsets)[: cfg.schedule.heldout.max_bins])
+    threshold = int(counts[len(counts) // 2])  # about half the evaluated bins count as empty
+    assert threshold > MIN_EVENTS_PER_BIN
+    cfg = tiny(*overrides, f"dataset.min_events_per_bin={threshold}")
+    stage = train(cfg, tmp_path / "run").stages[0]
+    net = build_net(cfg.model)
+    load_net_weights(net, stage.checkpoint.parent / "window_000000.ckpt")
+    _, heldout = online_files(cfg, cfg.dataset)
+
+    def cm_loss(min_events: int) -> float:
+        return evaluate_sequences(
+            net,
+            heldout,
+            build_backend(cfg.backend),
+            window=cfg.schedule.window,
+            base=cfg.backend.base,
+            max_bins=cfg.schedule.heldout.max_bins,
+            min_events=min_events,
+            device=torch.device("cpu"),
+            image_every=None,
+            progress=False,
+        ).metrics["cm_loss"]
+
+    first = stage.curve[0]
+    assert first.step == 0 and first.cm_loss == pytest.approx(cm_loss(threshold), rel=1e-6)
+    assert first.cm_loss != pytest.approx(cm_loss(MIN_EVENTS_PER_BIN), rel=1e-3)

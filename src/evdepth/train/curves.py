@@ -25,6 +25,7 @@ import lightning as L
 from evdepth.atomic import atomic_path
 from evdepth.eval.evaluate import evaluate_sequences
 from evdepth.eval.metrics import DEFAULT_CUTOFFS, cutoff_name
+from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.viz import save_figure
 
 #: The MAE of the curve: dense, over the pixels with GT depth up to the largest cutoff (docs/design.md §8).
@@ -114,6 +115,7 @@ class HeldOutCurve(L.Callback):
         ckpt_dir: where the curve's checkpoints ``window_XXXXXX.ckpt`` go.
         max_bins: bins evaluated per held-out file (None: all).
         on_point: called with each new point (e.g. to log it to MLflow).
+        min_events: the held-out dataset's empty-bin threshold (``dataset.min_events_per_bin``).
     """
 
     def __init__(
@@ -123,8 +125,10 @@ class HeldOutCurve(L.Callback):
         ckpt_dir: str | os.PathLike,
         max_bins: int | None = None,
         on_point=None,
+        min_events: int = MIN_EVENTS_PER_BIN,
     ) -> None:
         self.files = [str(f) for f in files]
+        self.min_events = int(min_events)
         self.every = int(every)
         self.ckpt_dir = Path(ckpt_dir)
         self.max_bins = max_bins
@@ -159,6 +163,7 @@ class HeldOutCurve(L.Callback):
             window=module.learning.window,
             base=module.learning.base,
             max_bins=self.max_bins,
+            min_events=self.min_events,
             device=module.device,
             image_every=None,
             progress=False,
@@ -198,9 +203,16 @@ class OfflineCurve(HeldOutCurve):
     batch of L / T windows), evaluated on held-out files, no checkpoints of its own."""
 
     def __init__(
-        self, files: Sequence[str | os.PathLike], every: int, max_bins: int | None = None, on_point=None
+        self,
+        files: Sequence[str | os.PathLike],
+        every: int,
+        max_bins: int | None = None,
+        on_point=None,
+        min_events: int = MIN_EVENTS_PER_BIN,
     ) -> None:
-        super().__init__(files, every, ckpt_dir=".", max_bins=max_bins, on_point=on_point)
+        super().__init__(
+            files, every, ckpt_dir=".", max_bins=max_bins, on_point=on_point, min_events=min_events
+        )
 
     def learning_steps(self, trainer: L.Trainer, module: L.LightningModule) -> int:
         return int(trainer.global_step)

@@ -344,7 +344,8 @@ def _offline_curve(cfg: DictConfig, dataset_cfg: DictConfig, run: TrainingRun | 
         dataset_cfg, cfg.cache_root, cc.split, cc.sequences, "evaluate.curve", cfg.data.generate_workers
     )
     on_point = None if run is None else functools.partial(_log_curve_point, run)
-    return OfflineCurve(files, cc.every, cc.max_bins, on_point=on_point)
+    min_events = dataset_cfg.get("min_events_per_bin", MIN_EVENTS_PER_BIN)
+    return OfflineCurve(files, cc.every, cc.max_bins, on_point=on_point, min_events=min_events)
 
 
 def _save_curve(points: list[CurvePoint], run_dir: Path, name: str, run: TrainingRun | None) -> None:
@@ -415,7 +416,14 @@ def online_stage(
         stream.check_layout(checkpoint["online"]["stream"] or {}, str(resume))
     module.stream = stream
     on_point = None if run is None else functools.partial(_log_curve_point, run)
-    curve = HeldOutCurve(heldout_files, sc.heldout.every, ckpt_dir, sc.heldout.max_bins, on_point=on_point)
+    curve = HeldOutCurve(
+        heldout_files,
+        sc.heldout.every,
+        ckpt_dir,
+        sc.heldout.max_bins,
+        on_point=on_point,
+        min_events=min_events,
+    )
     if checkpoint is not None and curve.state_key in checkpoint.get("callbacks", {}):
         curve.load_state_dict(checkpoint["callbacks"][curve.state_key])
     trainer = _trainer(
