@@ -251,6 +251,7 @@ def test_interrupted_pretrain_online_resumes_its_stages(tiny, store, tmp_path, m
     assert (run_dir / "transfer_curves.png").is_file()
 
 
+@pytest.mark.slow  # an online run and two held-out evaluations: about 25 s on 2 cores
 def test_the_online_curve_scores_with_the_datasets_empty_bin_threshold(tiny, tmp_path):
     """The held-out curve evaluates with ``dataset.min_events_per_bin`` (it used evaluate_sequences' default
     of 10): its first point is the evaluation of the window-0 checkpoint at the dataset's threshold."""

@@ -18,8 +18,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from bag_writer import T0_NS, BagWriter
 from evt_words import encode_evt3, header
-from source_helpers import mvsec_config, shared_data_file, write_mvsec
+from source_helpers import (
+    DAVIS346_H,
+    DAVIS346_K,
+    DAVIS346_W,
+    RAW_H,
+    RAW_W,
+    mvsec_config,
+    shared_data_file,
+    write_mvsec,
+    write_uzh_camchain,
+)
 
 from evdepth.apps import data as data_app
 from evdepth.apps.cli import INPUT_ERROR_STATUS
@@ -76,6 +87,42 @@ def _mvsec(folder: Path, events: np.ndarray) -> list[str]:
         *sizes,
         "dataset.sequences.train=[]",
         "dataset.sequences.test=[outdoor_day1]",
+    ]
+
+
+def _events_bag(path: Path, topic: str, width: int, height: int) -> None:
+    """A bag of one EventArray message of 3 events on ``topic`` (a ``width`` x ``height`` sensor)."""
+    with BagWriter(path, width=width, height=height) as bag:
+        bag.event_array(topic, T0_NS + np.arange(3) * 1000, [1, 2, 3], [1, 1, 2], [1, 0, 1])
+
+
+def _mvsec_bags(folder: Path, with_hdf5: bool = False) -> list[str]:
+    """The tiny MVSEC layout of :func:`_mvsec` with the sequence as bags whose gt bag has poses only."""
+    overrides = _mvsec(folder, np.array([[3, 2, 100.0, 1], [5, 5, 100.5, -1]]))
+    scene = folder / "outdoor_day"
+    if not with_hdf5:
+        (scene / "outdoor_day1_data.hdf5").unlink()
+    _events_bag(scene / "outdoor_day1_data.bag", "/davis/left/events", RAW_W, RAW_H)
+    with BagWriter(scene / "outdoor_day1_gt.bag", width=RAW_W, height=RAW_H) as bag:
+        bag.pose("/davis/left/pose", T0_NS, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    return [o for o in overrides if o != "dataset.require_gt=false"]
+
+
+def _uzh_fpv_bag(folder: Path) -> list[str]:
+    """A UZH-FPV root with the calibration and a validation flight's bag of events only (no GT topic)."""
+    K = DAVIS346_K
+    write_uzh_camchain(
+        folder / "calib" / "camchain-imucam-indoor_forward_calib_davis.yaml",
+        (K[0, 0], K[1, 1], K[0, 2], K[1, 2]),
+        (DAVIS346_W, DAVIS346_H),
+        np.eye(4),
+    )
+    _events_bag(folder / "indoor_forward_10_davis_with_gt.bag", "/dvs/events", DAVIS346_W, DAVIS346_H)
+    return [
+        "dataset=uzh_fpv",
+        f"dataset.root={folder}",
+        "dataset.calibration=calib",
+        "dataset.sequences={train: [], val: [indoor_forward_10_davis_with_gt], test: []}",
     ]
 
 
@@ -147,6 +194,23 @@ CASES = [
             "dataset.sequences.test=[]",
         ],
         r"outdoor_day9",
+    ),
+    BadRecording(
+        "mvsec: a gt bag without the depth topic",
+        _mvsec_bags,
+        r"outdoor_day1_gt\.bag: field 'dataset\.bag_topics\.depth': expected one of the bag's topics of type "
+        r"sensor_msgs/msg/Image: \[\], found '/davis/left/depth_image_rect'",
+    ),
+    BadRecording(
+        "mvsec: a sequence both as HDF5 and as bags",
+        lambda d: _mvsec_bags(d, with_hdf5=True),
+        r"field 'dataset\.format': expected one of outdoor_day1_data\.hdf5 or outdoor_day1_data\.bag",
+    ),
+    BadRecording(
+        "uzh_fpv: a validation bag without the GT pose topic",
+        _uzh_fpv_bag,
+        r"indoor_forward_10_davis_with_gt\.bag: field 'dataset\.bag_topics\.pose'.*"
+        r"geometry_msgs/msg/PoseStamped: \[\], found '/groundtruth/pose'",
     ),
     BadRecording(
         "dsec: a root that does not exist",
