@@ -384,6 +384,18 @@ class _Camera:
     timeshift: float
 
 
+@dataclass(frozen=True)
+class _Sources:
+    """Where a sequence's data come from: ``format`` (text or bag), ``events`` (the file, or bag and topic,
+    named in errors and the provenance), ``groundtruth`` (likewise, where the sequence has GT) and the
+    ``input_files`` of the cache key (empty: the files the provenance names)."""
+
+    format: str
+    events: str
+    groundtruth: str
+    input_files: tuple[str, ...] = ()
+
+
 def _read_camera(calibration: Path, cfg: dict) -> _Camera:
     camera, selection = rectified_camera(calibration, cfg)
     return _Camera(camera, selection, *read_cam_imu(calibration))
@@ -397,18 +409,16 @@ def _recording(
     times: tuple[float, float],
     raw_events,
     gt: tuple[np.ndarray, np.ndarray] | None,
-    sources: dict,
+    sources: _Sources,
 ) -> Recording:
     """The :class:`Recording` of a sequence whose raw events run from ``times[0]`` to ``times[1]`` [s]
-    (``raw_events()`` streams them), with T_world_imu GT ``gt`` (times, (M, 4, 4)) or None; ``sources``
-    names the events and GT in errors and the provenance (``events_source``, ``events``, ``groundtruth``,
-    ``format``, ``input_files``)."""
+    (``raw_events()`` streams them), with T_world_imu GT ``gt`` (times, (M, 4, 4)) or None."""
     t_first, t_last = times
     offset = start_offset(cfg, name)
     t_start = t_first + offset
     if t_start >= t_last:
         expected = f"events beyond the start offset {offset} s after the first event ({t_first} s)"
-        raise input_error(sources["events_source"], "t", expected, f"the last event at {t_last} s")
+        raise input_error(sources.events, "t", expected, f"the last event at {t_last} s")
     # Filled while the converter reads the events, before it writes the provenance.
     left_out = {"events_outside_crop": 0, "events_on_skipped_pixels": 0}
 
@@ -423,14 +433,14 @@ def _recording(
         t_end=float(np.nextafter(t_last, np.inf)),
         events=events,
         poses=None if gt is None else (gt[0], gt[1] @ np.linalg.inv(cam.T_cam_imu)),
-        events_source=sources["events_source"],
-        input_files=sources.get("input_files", ()),
+        events_source=sources.events,
+        input_files=sources.input_files,
         provenance={
             "source": "uzh_fpv",
-            "format": sources["format"],
+            "format": sources.format,
             "sequence": name,
-            "events": sources["events"],
-            "groundtruth": sources["groundtruth"] if gt is not None else None,
+            "events": sources.events,
+            "groundtruth": sources.groundtruth if gt is not None else None,
             "calibration": str(calibration),
             "preprocess": cfg.get("preprocess", RECTIFY_CROP_POOL),
             "crop": list(cfg["crop"]),
@@ -462,17 +472,9 @@ def sequence_recording(folder: Path, calibration: Path, cfg: dict, split: str = 
     def raw_events() -> Iterator[EventChunk]:
         return iter_events(events_path, chunk_lines, cfg["raw_height"], cfg["raw_width"])
 
-    sources = {"format": "text", "events_source": str(events_path), "events": str(events_path)}
-    return _recording(
-        folder.name,
-        calibration,
-        cfg,
-        cam,
-        _first_and_last_time(events_path),
-        raw_events,
-        gt,
-        {**sources, "groundtruth": str(gt_path)},
-    )
+    times = _first_and_last_time(events_path)
+    sources = _Sources("text", str(events_path), str(gt_path))
+    return _recording(folder.name, calibration, cfg, cam, times, raw_events, gt, sources)
 
 
 def bag_sequence_recording(bag: Path, calibration: Path, cfg: dict, split: str = "train") -> Recording:
@@ -498,13 +500,9 @@ def bag_sequence_recording(bag: Path, calibration: Path, cfg: dict, split: str =
         return rosbag.iter_ros_time_events(bag, topic, chunk_events)
 
     name = bag.name[: -len(BAG_SUFFIX)] if bag.name.endswith(BAG_SUFFIX) else bag.name
-    sources = {
-        "format": "bag",
-        "events_source": f"{bag}: {topic.topic}",
-        "events": f"{bag}: {topic.topic}",
-        "groundtruth": f"{bag}: {topics['pose']}",
-        "input_files": (str(bag), str(calibration)),
-    }
+    sources = _Sources(
+        "bag", f"{bag}: {topic.topic}", f"{bag}: {topics['pose']}", (str(bag), str(calibration))
+    )
     times = (float(rosbag.ros_seconds(scan.t_first_ns)), float(rosbag.ros_seconds(scan.t_last_ns)))
     return _recording(name, calibration, cfg, cam, times, raw_events, gt, sources)
 
