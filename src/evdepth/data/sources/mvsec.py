@@ -45,7 +45,8 @@ from __future__ import annotations
 
 import logging
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -341,8 +342,19 @@ def _empty_span_error(sequence: str, t_first: float, t_last: float, span) -> Exc
     )
 
 
-def _hdf5_events(data_path: Path, sequence: str, cfg: dict):
-    """(t_first, t_start, t_end, events) of a ``<seq>_data.hdf5``: the span's rows, found by binary search."""
+@dataclass(frozen=True)
+class SpanEvents:
+    """A sequence's events to convert: the first event's time ``t_first`` [s], the span [``t_start``,
+    ``t_end``) [s] and ``events()``, a fresh iterator of its :class:`EventChunk` values."""
+
+    t_first: float
+    t_start: float
+    t_end: float
+    events: Callable[[], Iterator[EventChunk]]
+
+
+def _hdf5_events(data_path: Path, sequence: str, cfg: dict) -> SpanEvents:
+    """The span's events of a ``<seq>_data.hdf5``: its rows, the first found by binary search."""
     with _open_h5(data_path) as f:
         ds = _dataset(f, data_path, EVENTS_KEY, 2, (_EVENT_COLUMNS,))
         if ds.shape[0] == 0:
@@ -365,11 +377,11 @@ def _hdf5_events(data_path: Path, sequence: str, cfg: dict):
     def events() -> Iterator[EventChunk]:
         return iter_events(data_path, start, stop, chunk)
 
-    return t_first, t_start, t_end, events
+    return SpanEvents(t_first, t_start, t_end, events)
 
 
-def _bag_events(data_path: Path, sequence: str, cfg: dict):
-    """(t_first, t_start, t_end, events) of a ``<seq>_data.bag``: one pass counts and checks the events
+def _bag_events(data_path: Path, sequence: str, cfg: dict) -> SpanEvents:
+    """The span's events of a ``<seq>_data.bag``: one pass counts and checks the events
     (:func:`~evdepth.data.sources.rosbag.scan_events`), the events stream the span's messages."""
     key = "dataset.bag_topics.events"
     topic = rosbag.event_topic(data_path, cfg["bag_topics"]["events"], key)
@@ -386,7 +398,7 @@ def _bag_events(data_path: Path, sequence: str, cfg: dict):
     def events() -> Iterator[EventChunk]:
         return rosbag.iter_ros_time_events(data_path, topic, chunk, t_start, t_end)
 
-    return t_first, t_start, t_end, events
+    return SpanEvents(t_first, t_start, t_end, events)
 
 
 def _bag_ground_truth(gt_path: Path, cfg: dict, crop: CropBox, R_rect: np.ndarray):
@@ -408,7 +420,7 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
     fmt = sequence_format(root, sequence, cfg)
     data_path = _find(root, sequence, f"{sequence}{DATA_SUFFIXES[fmt]}", "MVSEC data file")
     read_events = _hdf5_events if fmt == "hdf5" else _bag_events
-    t_first, t_start, t_end, events = read_events(data_path, sequence, cfg)
+    span_events = read_events(data_path, sequence, cfg)
     span = (cfg.get("spans") or {}).get(sequence)
     gt_path = None
     try:
@@ -431,9 +443,9 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
     return Recording(
         name=sequence,
         camera=camera,
-        t_start=t_start,
-        t_end=t_end,
-        events=events,
+        t_start=span_events.t_start,
+        t_end=span_events.t_end,
+        events=span_events.events,
         depth=depth,
         poses=poses,
         events_source=str(data_path),
@@ -449,7 +461,7 @@ def sequence_recording(root: Path, sequence: str, cfg: dict) -> Recording:
             "crop": list(cfg["crop"]),
             "gt_rows": cfg.get("gt_rows"),
             "span_after_first_event": None if span is None else [float(span[0]), float(span[1])],
-            "t_first_event": t_first,
+            "t_first_event": span_events.t_first,
             "pose_convention": cfg["pose_convention"],
         },
     )
