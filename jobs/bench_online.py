@@ -3,10 +3,12 @@ phases, and offline windows/s, per CM backend and network variant.
 
 Online (docs/design.md §7, §12): batch 1, the net runs forward on every bin of a real synthetic sequence, and
 after every window of T bins the window loss (CM + λ·geo), its backward, a gradient clip and an Adam step
-follow, then the state is detached — exactly the online schedule's step (evdepth.train.online), timed per
-window and split into the phases ``forward`` (the T network forwards), ``cm_loss`` (flow maps from depth and
-pose, the CM op and the CM loss), ``geo_loss`` (geometric consistency), ``backward`` and ``optimizer``
-(gradient clip and Adam step). Offline: B slices stepped in lockstep, one learning step per window.
+follow, then the state is detached — the schedules' own step (:func:`evdepth.train.step.learning_step`,
+with the default learning settings of :class:`~evdepth.train.step.LearningConfig`: λ, the clip), timed per
+window by its phase timer and split into the phases ``forward`` (the T network forwards), ``cm_loss``
+(flow maps from depth and pose, the CM op and the CM loss), ``geo_loss`` (geometric consistency),
+``backward`` and ``optimizer`` (gradient clip, Adam step, detach). Offline: B slices stepped in lockstep, one
+learning step per window.
 
 Every (backend, variant, batch) of one resolution is timed **interleaved**, one window each in turn, so that
 a load on the machine affects all alike. Variants of the network (:data:`VARIANTS`) are A/B candidates of the
@@ -47,17 +49,16 @@ from evdepth.bench.timing import SplitTimer
 from evdepth.data.cache import ensure_dataset
 from evdepth.data.stream import EventStream
 from evdepth.events.batch import EventBatch
-from evdepth.geometry import window_geometric_consistency
-from evdepth.loss import cm_loss
-from evdepth.loss.window import warp_window, window_flows
 from evdepth.model import DepthPoseNet
+from evdepth.train.step import LearningConfig, learning_step
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DATASET = REPO / "conf" / "dataset" / "synthetic.yaml"
 #: The phases of one learning step, in order (the stacked bars).
 PHASES = ("forward", "cm_loss", "geo_loss", "backward", "optimizer")
-GEO_WEIGHT = 0.05
-GRAD_CLIP = 1.0
+#: How the step's phases (:data:`evdepth.train.step.STEP_PHASES`) make this benchmark's: its flow maps count
+#: to the CM loss.
+STEP_PARTS = {"net_forward": "forward", "flow": "cm_loss"}
 
 
 #: Network variants of the learning step (A/B candidates), as ``DepthPoseNet`` keyword arguments: ``per_bin``
@@ -97,9 +98,13 @@ class Contender:
     )
     fused_adam: bool = True  # the schedules' default (schedule.fused_adam); False: PyTorch's default Adam
     own_loss: bool = True  # the backend's own CM loss (the kernel's compiled one); False: the shared loss
-    timer: SplitTimer = field(default_factory=SplitTimer)
+    timer: SplitTimer = field(default_factory=lambda: SplitTimer(parts=STEP_PARTS))
 
     def __post_init__(self) -> None:
+        # The learning settings: the schedules' defaults (λ, the clip) but for what this run sets.
+        self.learning = LearningConfig(
+            lr=self.lr, window=self.window, base=self.base, fused_adam=self.fused_adam
+        )
         torch.manual_seed(self.seed)
         self.net = DepthPoseNet(**VARIANTS[self.variant])
         self.backend = get_backend(self.backend_name)
@@ -114,7 +119,7 @@ class Contender:
 
     def step(self) -> tuple[float, float]:
         """Read one window per stream and run one learning step, timed phase by phase; returns its (CM,
-        geometric) loss values."""
+        geometric) loss values (before the step)."""
         items = [next(s) for s in self.streams]
         frames = torch.cat([it.batch.frames for it in items])
         K = torch.cat([it.batch.K for it in items])
@@ -137,33 +142,24 @@ class Contender:
                 self.net.reset()
         if self.flops is None:
             self.flops = network_flops(self.net, frames)
-        losses = learning_step(self, frames, K, events)
+        terms = learning_step(
+            self.net,
+            self.opt,
+            self.backend,
+            self.learning,
+            frames,
+            K,
+            events,
+            own_cm_loss=self.own_loss,
+            backward=self._backward,
+            timer=self.timer,
+        )
         self.windows_done += 1
-        return losses
+        return float(terms.cm.detach()), float(terms.geo.detach())
 
-
-def learning_step(
-    c: Contender, frames: torch.Tensor, K: torch.Tensor, events: EventBatch
-) -> tuple[float, float]:
-    """One window: the T forwards, then the loss of :func:`evdepth.loss.window.window_loss` (CM + λ·geo, no
-    guard) computed in its two parts, backward, clip, Adam step, detach; each phase timed by ``c.timer``.
-    Returns the (CM, geometric) loss values of the window (before the step)."""
-    timer = c.timer
-    with timer.measure("forward"):
-        depth, pose = c.net.forward_window(frames)
-    with timer.measure("cm_loss"):
-        images = warp_window(window_flows(depth, pose, K), events, c.backend, c.base)
-        cm = cm_loss(*images, backend=c.backend if c.own_loss else None)
-    with timer.measure("geo_loss"):
-        geo = window_geometric_consistency(depth, pose, K.to(depth.dtype)).loss
-    with timer.measure("backward"):
-        c.opt.zero_grad(set_to_none=True)
-        ((cm + GEO_WEIGHT * geo) * c.loss_scale).backward()
-    with timer.measure("optimizer"):
-        torch.nn.utils.clip_grad_norm_(c.net.parameters(), GRAD_CLIP)
-        c.opt.step()
-        c.net.detach()
-    return float(cm.detach()), float(geo.detach())
+    def _backward(self, loss: torch.Tensor) -> None:
+        """The step's backward pass, of the loss times :attr:`loss_scale` (1: exactly the schedules')."""
+        (loss * self.loss_scale).backward()
 
 
 def row_of(

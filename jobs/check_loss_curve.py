@@ -2,7 +2,8 @@
 steps with the default network path equals that of the unmodified reference path within float tolerance.
 
 Both runs start from the same weights (seed), read the same stream and take the online schedule's step
-(:func:`bench_online.learning_step`: T forwards, CM + λ·geo loss, backward, clip, Adam); the reference is
+(:func:`evdepth.train.step.learning_step`, through ``bench_online.Contender``: T forwards, CM + λ·geo loss,
+backward, clip, Adam, with the schedules' default loss settings); the reference is
 ``--reference`` (default ``per_bin``: T single-bin forwards in NCHW, ``DepthPoseNet(batch_over_time=False,
 channels_last=False)``) with PyTorch's default Adam and the shared CM loss of ``loss/cm.py``, the candidate
 ``--candidate`` (default ``default``, the default path) with the schedules' default Adam
@@ -38,7 +39,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import torch  # noqa: E402
-from bench_online import DEFAULT_DATASET, GEO_WEIGHT, REPO, VARIANTS, Contender, dataset_files  # noqa: E402
+from bench_online import DEFAULT_DATASET, REPO, VARIANTS, Contender, dataset_files  # noqa: E402
 
 #: The rounding-level controls: the reference with its loss scaled by 1 ± 2**-20, and run on one thread more.
 CONTROLS = ("control", "control_minus", "control_threads")
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             # The same code summed in another order: oneDNN's and OpenMP's reductions split by thread count.
             torch.set_num_threads(args.threads + 1 if name == "control_threads" else args.threads)
             cm, geo = run.step()
-            totals[name] = cm + GEO_WEIGHT * geo
+            totals[name] = cm + run.learning.geo_weight * geo
         ref = totals["reference"]
         row = {"step": step} | {f"{name}_total": value for name, value in totals.items()}
         for name in CONTROLS + ("candidate",):

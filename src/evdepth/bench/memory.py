@@ -23,7 +23,8 @@ import ctypes
 import gc
 import re
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -76,34 +77,41 @@ def memory_method(device: torch.device | str) -> str:
     return CUDA_METHOD if torch.device(device).type == "cuda" else cpu_memory_method()
 
 
-def peak_memory_increase_mb(
-    run: Callable[[], object], device: torch.device | str, poll_interval_s: float = 1e-3
-) -> float | None:
-    """Run ``run()`` once and return its peak memory increase in MiB (None for method ``none``).
+@dataclass
+class PeakMemory:
+    """The peak memory increase [MiB] of a block measured by :func:`peak_memory`; set when the block ends
+    (None for method ``none``)."""
 
-    The result of ``run`` is kept alive until the peak is read, so it counts towards the peak.
+    mb: float | None = None
+
+
+@contextlib.contextmanager
+def peak_memory(device: torch.device | str, poll_interval_s: float = 1e-3) -> Iterator[PeakMemory]:
+    """Measure the peak memory increase of the ``with`` block on ``device`` (module docstring).
+
+    What the block creates and still holds at its end counts towards the peak (it is read before the
+    block's names go out of scope).
     """
     device = torch.device(device)
+    result = PeakMemory()
     gc.collect()
     if device.type == "cuda":
         torch.cuda.synchronize(device)
         before = torch.cuda.memory_allocated(device)
         torch.cuda.reset_peak_memory_stats(device)
-        result = run()
+        yield result
         torch.cuda.synchronize(device)
-        peak = torch.cuda.max_memory_allocated(device)
-        del result
-        return max(0.0, (peak - before) / _MIB)
-
+        result.mb = max(0.0, (torch.cuda.max_memory_allocated(device) - before) / _MIB)
+        return
     method = cpu_memory_method()
     if method == NO_METHOD:
-        run()
-        return None
+        yield result
+        return
     _malloc_trim()
     before = _status_kib("VmRSS")
     if method == CPU_HWM_METHOD:
         _CLEAR_REFS.write_text("5")
-        result = run()
+        yield result
         peak = _status_kib("VmHWM")
     else:
         peak = before
@@ -118,10 +126,37 @@ def peak_memory_increase_mb(
         poller = threading.Thread(target=poll, daemon=True)
         poller.start()
         try:
-            result = run()
+            yield result
             peak = max(peak, _status_kib("VmRSS"))
         finally:
             stop.set()
             poller.join()
+    result.mb = max(0, peak - before) / 1024.0
+
+
+def peak_memory_increase_mb(
+    run: Callable[[], object], device: torch.device | str, poll_interval_s: float = 1e-3
+) -> float | None:
+    """Run ``run()`` once and return its peak memory increase in MiB (None for method ``none``).
+
+    The result of ``run`` is kept alive until the peak is read, so it counts towards the peak.
+    """
+    with peak_memory(device, poll_interval_s) as peak:
+        result = run()
     del result
-    return max(0, peak - before) / 1024.0
+    return peak.mb
+
+
+class MemoryPhases:
+    """A phase timer (:mod:`evdepth.phase_timer`) that measures each phase's peak memory increase instead
+    of its time: ``peaks[phase]`` [MiB] (the last block measured under that name)."""
+
+    def __init__(self, device: torch.device | str) -> None:
+        self.device = device
+        self.peaks: dict[str, float | None] = {}
+
+    @contextlib.contextmanager
+    def measure(self, part: str) -> Iterator[None]:
+        with peak_memory(self.device) as peak:
+            yield
+        self.peaks[part] = peak.mb

@@ -30,11 +30,12 @@ from evdepth.bench.inputs import synthetic_cm_inputs
 from evdepth.bench.machine import available_cpus, device_name, kernel_build_isa, machine_description
 from evdepth.bench.memory import NO_METHOD, memory_method, peak_memory_increase_mb
 from evdepth.bench.phases import phases_for
-from evdepth.bench.pipeline import learning_step_memory, learning_step_parts, time_learning_steps
+from evdepth.bench.pipeline import learning_step_memory, pipeline_step, time_learning_steps
 from evdepth.bench.records import Measurement
 from evdepth.bench.timing import synchronizer, time_phase
 from evdepth.checks import check_int
 from evdepth.errors import input_error
+from evdepth.phase_timer import NO_TIMER
 
 STUDIES: tuple[str, ...] = ("cm", "pipeline")
 DEVICES: tuple[str, ...] = ("cpu", "cuda")
@@ -216,16 +217,10 @@ def measure_case(case: BenchCase, config: StudyConfig) -> list[Measurement]:
             rows.append(_row(case, config, phase.name, stats, peaks[phase.name], method, threads))
         return rows
     if case.study == "pipeline":
-        warm_parts, warm_start = learning_step_parts(
-            case.backend, WARMUP_EVENTS_PER_BIN, case.device, config.pipeline
-        )
-        state = warm_start()
-        for _, fn in warm_parts:
-            fn(state)
-        del state, warm_parts, warm_start
-        parts, start = learning_step_parts(case.backend, case.events_per_bin, case.device, config.pipeline)
-        peaks = learning_step_memory(parts, start, case.device)
-        stats = time_learning_steps(parts, start, config.timing_for(case.backend), case.device)
+        pipeline_step(case.backend, WARMUP_EVENTS_PER_BIN, case.device, config.pipeline)(NO_TIMER)
+        step = pipeline_step(case.backend, case.events_per_bin, case.device, config.pipeline)
+        peaks = learning_step_memory(step, case.device)
+        stats = time_learning_steps(step, config.timing_for(case.backend), case.device)
         return [_row(case, config, name, s, peaks[name], method, threads) for name, s in stats.items()]
     raise input_error("bench", "study", f"one of {list(STUDIES)}", repr(case.study))
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -179,21 +179,36 @@ class SplitTimer:
 
     For calls whose parts depend on each other or whose inputs change from call to call (a window read,
     then its frames; one batch after another): ``with timer.measure("read"): ...`` inside the caller's own
-    loop, then :meth:`stats` per part and :meth:`total` per call. ``sync`` is :func:`stopwatch`'s.
+    loop, then :meth:`stats` per part and :meth:`total` per call. ``sync`` is :func:`stopwatch`'s. It is a
+    phase timer of the learning step (:mod:`evdepth.phase_timer`).
+
+    ``parts`` groups a caller's phases into coarser parts: ``{phase: part}`` (a phase not named is its own
+    part); consecutive phases of the same part are timed as one sample of it (e.g. ``{"flow": "cm_loss"}``:
+    the step's flow maps and CM loss as one ``cm_loss`` sample per step).
     """
 
-    def __init__(self, sync: Callable[[], None] = _no_sync) -> None:
+    def __init__(self, sync: Callable[[], None] = _no_sync, parts: Mapping[str, str] | None = None) -> None:
         self._sync = sync
+        self._parts = dict(parts or {})
+        self._last: str | None = None  # the part measured last (grouped phases extend its sample)
         self._wall_ms: dict[str, list[float]] = {}
         self._cpu_ms: dict[str, list[float]] = {}
 
     @contextlib.contextmanager
     def measure(self, part: str) -> Iterator[None]:
-        """Time the ``with`` block as one sample of ``part``."""
+        """Time the ``with`` block as one sample of ``part`` (or of its group, see the class docstring)."""
+        grouped = part in self._parts or self._last in self._parts.values()
+        part = self._parts.get(part, part)
         with stopwatch(self._sync) as watch:
             yield
-        self._wall_ms.setdefault(part, []).append(watch.wall_s * 1e3)
-        self._cpu_ms.setdefault(part, []).append(watch.cpu_s * 1e3)
+        wall, cpu = self._wall_ms.setdefault(part, []), self._cpu_ms.setdefault(part, [])
+        if grouped and self._last == part:
+            wall[-1] += watch.wall_s * 1e3
+            cpu[-1] += watch.cpu_s * 1e3
+        else:
+            wall.append(watch.wall_s * 1e3)
+            cpu.append(watch.cpu_s * 1e3)
+        self._last = part
 
     def stats(self, skip: int = 0) -> dict[str, TimingStats]:
         """Statistics of every part (in the order first measured), without each part's first ``skip``

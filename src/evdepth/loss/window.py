@@ -29,6 +29,7 @@ from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
 from evdepth.geometry import flow_from_depth_pose, window_geometric_consistency
 from evdepth.loss.cm import cm_loss, rsat
+from evdepth.phase_timer import NO_TIMER, PhaseTimer
 
 #: λ of docs/design.md §4: the weight of the geometric consistency term.
 DEFAULT_GEO_WEIGHT = 0.05
@@ -84,6 +85,8 @@ def window_loss(
     guard_rotation: float = DEFAULT_GUARD_ROTATION,
     guard_translation: float = DEFAULT_GUARD_TRANSLATION,
     geo_direction: str = "later_to_earlier",
+    own_cm_loss: bool = True,
+    timer: PhaseTimer = NO_TIMER,
 ) -> WindowLoss:
     """``L_CM + geo_weight · L_geo + guard_weight · L_guard`` over B windows of T bins.
 
@@ -99,6 +102,10 @@ def window_loss(
         guard_rotation, guard_translation: the guard's bounds, see :func:`motion_bound_penalty`.
         geo_direction: which depth map of a pair L_geo projects into the other's view
             (:data:`~evdepth.geometry.consistency.GEO_DIRECTIONS`).
+        own_cm_loss: the backend's own CM loss where it has one (``CMBackend.own_cm_loss``, the default);
+            False: the shared loss of :mod:`evdepth.loss.cm` (the reference of ``jobs/check_loss_curve.py``).
+        timer: times the phases ``flow`` (flow maps), ``cm_loss`` (warp, splat and CM loss), ``geo_loss`` and
+            ``guard`` (each only where it is computed; :mod:`evdepth.phase_timer`).
     """
     if (events.B, events.T) != tuple(depths.shape[:2]):
         raise input_error(
@@ -107,15 +114,20 @@ def window_loss(
             f"B={depths.shape[0]}, T={depths.shape[1]} like depths",
             f"B={events.B}, T={events.T}",
         )
-    flows = window_flows(depths, poses, K)
-    iwe, iwt = warp_window(flows, events, backend, base)
-    cm = cm_loss(iwe, iwt, backend=backend)
+    with timer.measure("flow"):
+        flows = window_flows(depths, poses, K)
+    with timer.measure("cm_loss"):
+        iwe, iwt = warp_window(flows, events, backend, base)
+        cm = cm_loss(iwe, iwt, backend=backend if own_cm_loss else None)
     if geo_weight and depths.shape[1] >= 2:
-        geo = window_geometric_consistency(depths, poses, K.to(depths.dtype), direction=geo_direction).loss
+        with timer.measure("geo_loss"):
+            Kd = K.to(depths.dtype)
+            geo = window_geometric_consistency(depths, poses, Kd, direction=geo_direction).loss
     else:
         geo = depths.new_zeros(())
     if guard_weight:
-        guard = motion_bound_penalty(depths, poses, guard_rotation, guard_translation)
+        with timer.measure("guard"):
+            guard = motion_bound_penalty(depths, poses, guard_rotation, guard_translation)
     else:
         guard = depths.new_zeros(())
     total = cm + geo_weight * geo + guard_weight * guard

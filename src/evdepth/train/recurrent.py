@@ -3,7 +3,9 @@
 docs/design.md §6: the network keeps its hidden state across bins; after every loss window of T bins there
 is one backward pass and one optimiser step, then the state is detached (not reset); it is reset at
 the start of every new sequence. Schedules use Lightning's manual optimisation
-(``automatic_optimization = False``) so that one training batch can hold several TBPTT steps.
+(``automatic_optimization = False``) so that one training batch can hold several TBPTT steps. The step
+itself and the schedule settings (:class:`~evdepth.train.step.LearningConfig`) live in
+:mod:`evdepth.train.step`.
 
 Under data parallelism (DDP) every rank must take part in every gradient all-reduce, so the ranks
 agree on each learning step first (:meth:`RecurrentSchedule.learning_step`).
@@ -17,7 +19,6 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import InitVar, dataclass
 from typing import Any
 
 import lightning as L
@@ -26,80 +27,11 @@ import torch
 from torch import Tensor, nn
 
 from evdepth.backends import CMBackend
-from evdepth.checks import check_choice, check_int, check_number, check_positive
 from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
-from evdepth.geometry.consistency import GEO_DIRECTIONS
-from evdepth.loss.supervised import scale_invariant_depth_loss
-from evdepth.loss.window import (
-    DEFAULT_GUARD_ROTATION,
-    DEFAULT_GUARD_TRANSLATION,
-    WindowLoss,
-    window_loss,
-)
+from evdepth.loss.window import WindowLoss
+from evdepth.train.step import LearningConfig, forward_window, learning_loss, optimizer_step
 from evdepth.viz import depth_rgb, events_rgb
-
-
-@dataclass
-class LearningConfig:
-    """Optimisation settings of a schedule (the ``schedule`` config group).
-
-    Attributes:
-        lr: Adam learning rate.
-        grad_clip: gradient-norm clip per learning step (None or 0: no clipping).
-        geo_weight: λ of ``L_CM + λ·L_geo``.
-        window: T, bins per loss window (one learning step per window).
-        base: half-width in bins of the CM references an event contributes to.
-        guard_weight: μ of the warp-out guard (``schedule.guard.weight``; 0: the paper's loss).
-        guard_rotation, guard_translation: the guard's bounds per bin (``schedule.guard.max_rotation`` [rad],
-            ``schedule.guard.max_translation`` [share of the depth], :func:`motion_bound_penalty`).
-        geo_direction: which depth map of a consecutive pair L_geo projects into the other's view
-            (``schedule.geo_direction``, :data:`~evdepth.geometry.consistency.GEO_DIRECTIONS`).
-        variant: what the network learns from (``schedule.variant``, offline only for the two diagnostics):
-            ``"self_supervised"`` (the CM loss, the default), ``"supervised_depth"`` (the supervised ceiling:
-            the scale-invariant log error to GT depth, :func:`scale_invariant_depth_loss`; the CM terms are
-            still computed and logged) or ``"gt_pose"`` (the poses of the CM loss are the GT relative poses,
-            so only depth is learned from events).
-        fused_adam: Adam's fused kernel (``schedule.fused_adam``; ``torch.optim.Adam(fused=True)``, on CPU and
-            CUDA): one update over all parameters instead of a loop of per-tensor ops, the same update up to
-            float rounding (docs/design.md §12); False: PyTorch's default implementation.
-        sources: the config key of each field, named by the errors (default ``schedule.<field>``; e.g. the
-            pretrain stage's lr is ``schedule.pretrain.lr``). Not stored.
-    """
-
-    lr: float = 1e-4
-    grad_clip: float | None = 1.0
-    geo_weight: float = 0.05
-    window: int = 10
-    base: int = 5
-    guard_weight: float = 0.0
-    guard_rotation: float = DEFAULT_GUARD_ROTATION
-    guard_translation: float = DEFAULT_GUARD_TRANSLATION
-    geo_direction: str = "later_to_earlier"
-    variant: str = "self_supervised"
-    fused_adam: bool = True
-    sources: InitVar[Mapping[str, str] | None] = None
-
-    def __post_init__(self, sources: Mapping[str, str] | None) -> None:
-        def key(name: str) -> str:
-            return (sources or {}).get(name, f"schedule.{name}")
-
-        check_number(key("lr"), "lr", self.lr, low=0)
-        check_number(key("grad_clip"), "grad_clip", self.grad_clip, low=0, allow_none=True)
-        check_number(key("geo_weight"), "geo_weight", self.geo_weight, low=0)
-        check_number("schedule.guard.weight", "weight", self.guard_weight, low=0)
-        check_positive("schedule.guard.max_rotation", "max_rotation", self.guard_rotation)
-        check_positive("schedule.guard.max_translation", "max_translation", self.guard_translation)
-        for name in ("window", "base"):
-            check_int(key(name), name, getattr(self, name), low=1)
-        check_choice(key("variant"), "variant", self.variant, VARIANTS)
-        check_choice(key("geo_direction"), "geo_direction", self.geo_direction, GEO_DIRECTIONS)
-        if not isinstance(self.fused_adam, bool):
-            raise input_error(key("fused_adam"), "fused_adam", "true or false", repr(self.fused_adam))
-
-
-#: What a schedule can learn from (:attr:`LearningConfig.variant`).
-VARIANTS = ("self_supervised", "supervised_depth", "gt_pose")
 
 
 class NonFiniteError(RuntimeError):
@@ -161,19 +93,9 @@ class RecurrentSchedule(L.LightningModule):
         return torch.optim.Adam(self.net.parameters(), lr=self.learning.lr, fused=self.learning.fused_adam)
 
     def forward_window(self, frames: Tensor) -> tuple[Tensor, Tensor]:
-        """Step the net through the T bins of ``frames`` (B, T, 2, H, W).
-
-        Returns depths (B, T, 1, H, W) and poses (B, T, 6). A net with its own ``forward_window`` (the
-        time-batched window of ``DepthPoseNet``, docs/design.md §12) runs that instead of T calls.
-        """
-        if hasattr(self.net, "forward_window"):
-            return self.net.forward_window(frames)
-        depths, poses = [], []
-        for k in range(frames.shape[1]):
-            depth, pose = self.net(frames[:, k])
-            depths.append(depth)
-            poses.append(pose)
-        return torch.stack(depths, dim=1), torch.stack(poses, dim=1)
+        """Step the net through the T bins of ``frames`` (B, T, 2, H, W): depths (B, T, 1, H, W), poses
+        (B, T, 6) (:func:`~evdepth.train.step.forward_window`)."""
+        return forward_window(self.net, frames)
 
     def window_loss(
         self,
@@ -184,35 +106,10 @@ class RecurrentSchedule(L.LightningModule):
         gt_depths: Tensor | None = None,
         gt_poses: Tensor | None = None,
     ) -> WindowLoss:
-        """The window's loss terms for :attr:`LearningConfig.variant`.
-
-        ``gt_depths`` (B, T, H, W) [m] at the window's end edges and ``gt_poses`` (B, T, 6) are the window's
-        GT, needed by the ``supervised_depth`` and ``gt_pose`` variants (a clear error without them).
-        """
-        variant = self.learning.variant
-        needed = {"supervised_depth": gt_depths, "gt_pose": gt_poses}
-        if variant in needed and needed[variant] is None:
-            raise input_error(
-                "schedule.variant", "variant", "GT depth and relative poses in the batches", variant
-            )
-        if variant == "gt_pose":
-            poses = gt_poses.to(poses.dtype)
-        terms = window_loss(
-            depths,
-            poses,
-            K,
-            events,
-            self.backend,
-            base=self.learning.base,
-            geo_weight=self.learning.geo_weight,
-            guard_weight=self.learning.guard_weight,
-            guard_rotation=self.learning.guard_rotation,
-            guard_translation=self.learning.guard_translation,
-            geo_direction=self.learning.geo_direction,
-        )
-        if variant == "supervised_depth":
-            terms.total = scale_invariant_depth_loss(depths, gt_depths.to(depths.dtype))
-        return terms
+        """The window's loss terms for :attr:`LearningConfig.variant`
+        (:func:`~evdepth.train.step.learning_loss`; ``gt_depths`` (B, T, H, W) [m] and ``gt_poses``
+        (B, T, 6): the window's GT, for the diagnostics)."""
+        return learning_loss(depths, poses, K, events, self.backend, self.learning, gt_depths, gt_poses)
 
     def check_finite(self, values: Mapping[str, Tensor], where: str) -> None:
         """Stop the run with a :class:`NonFiniteError` if a tensor of ``values`` holds NaN or inf.
@@ -247,7 +144,8 @@ class RecurrentSchedule(L.LightningModule):
     def learning_step(
         self, loss: Tensor, outputs: Sequence[Tensor] = (), where: str = "in a learning step"
     ) -> bool:
-        """One TBPTT step: backward, gradient clip, Adam step, then detach the recurrent state.
+        """One TBPTT step: backward, gradient clip, Adam step, then detach the recurrent state
+        (:func:`~evdepth.train.step.optimizer_step` with Lightning's backward and clip).
 
         Args:
             loss: the window's scalar loss.
@@ -280,15 +178,19 @@ class RecurrentSchedule(L.LightningModule):
                     )
                 loss = sum(o.sum() for o in connected) * 0.0
             opt = self.optimizers()
-            opt.zero_grad(set_to_none=True)
-            self.manual_backward(loss)
-            self._check_gradients(where)
-            if self.learning.grad_clip:
-                self.clip_gradients(
-                    opt, gradient_clip_val=self.learning.grad_clip, gradient_clip_algorithm="norm"
-                )
-            opt.step()
-        self.net.detach()
+            optimizer_step(
+                self.net,
+                opt,
+                loss,
+                self.learning.grad_clip,
+                backward=self.manual_backward,
+                clip=lambda bound: self.clip_gradients(
+                    opt, gradient_clip_val=bound, gradient_clip_algorithm="norm"
+                ),
+                check_gradients=lambda: self._check_gradients(where),
+            )
+        else:
+            self.net.detach()
         return step
 
     @torch.no_grad()
