@@ -67,6 +67,22 @@ def test_missing_and_unexpected_keys(tmp_path):
         load_weights(DepthPoseNet(), tmp_path / "extra.pt")
 
 
+def test_a_checkpoint_read_already_is_checked_as_the_file(tmp_path):
+    """Callers that read a checkpoint first (the resume checks, the flight's size check) pass its content:
+    the same checks run, the errors still name the file, and the file is not read again."""
+    torch.manual_seed(3)
+    trained = DepthPoseNet()
+    _lightning_checkpoint(trained, tmp_path / "last.ckpt")
+    content = torch.load(tmp_path / "last.ckpt", weights_only=True)
+    (tmp_path / "last.ckpt").unlink()
+    net = DepthPoseNet()
+    assert load_weights(net, tmp_path / "last.ckpt", checkpoint=content).global_step == 7
+    assert _same_weights(net, trained)
+    small = {"state_dict": {f"net.{k}": v for k, v in DepthPoseNet(hidden_channels=32).state_dict().items()}}
+    with pytest.raises(EvdepthInputError, match=r"small\.ckpt.*'memory\."):
+        load_weights(DepthPoseNet(), tmp_path / "small.ckpt", checkpoint=small)
+
+
 def test_bad_files(tmp_path):
     with pytest.raises(EvdepthInputError, match="no such file"):
         read_state_dict(tmp_path / "nope.ckpt")
@@ -125,10 +141,11 @@ def _nan_weights(path, layout: str) -> str:
 
 @pytest.mark.parametrize("layout", ["lightning", "plain"])
 def test_every_loader_refuses_non_finite_weights_naming_the_tensor(tmp_path, layout):
-    """evdepth-eval / evdepth-infer (load_weights), evdepth-fly (load_checkpoint_for) and training's
-    pre-trained start (load_net_weights): a NaN network is refused, never evaluated or flown."""
+    """evdepth-eval / evdepth-infer and training's pre-trained start (load_weights), evdepth-fly
+    (load_checkpoint_for) and training's resume check (load_weights of the checkpoint it has read): a NaN
+    network is refused, never evaluated, flown or trained on."""
     from evdepth.fly.modes import load_checkpoint_for
-    from evdepth.train.checkpoints import load_net_weights
+    from evdepth.train.checkpoints import load_checkpoint
 
     path = tmp_path / "nan.ckpt"
     key = _nan_weights(path, layout)
@@ -137,7 +154,7 @@ def test_every_loader_refuses_non_finite_weights_naming_the_tensor(tmp_path, lay
         lambda: load_checkpoint_for(DepthPoseNet(), path, 64, 80),
     ]
     if layout == "lightning":
-        loaders.append(lambda: load_net_weights(DepthPoseNet(), path))
+        loaders.append(lambda: load_weights(DepthPoseNet(), path, checkpoint=load_checkpoint(path)))
     for load in loaders:
         with pytest.raises(EvdepthInputError, match=rf"nan\.ckpt.*{key}.*finite weights.*NaN or inf"):
             load()

@@ -1,4 +1,8 @@
-"""Load network weights for evaluation from a Lightning checkpoint or a plain state_dict file.
+"""The one loader of network weights: from a Lightning checkpoint or a plain state_dict file.
+
+Every reader of weights goes through :func:`load_weights` (or :func:`read_state_dict` and
+:func:`apply_weights`): evaluation, inference, the flight study, and training's start from a pre-trained
+checkpoint and its resume checks (:mod:`evdepth.train.stages`, :mod:`evdepth.train.online`).
 
 A Lightning checkpoint of ``evdepth-train`` is a dict whose ``state_dict`` holds the network under the
 prefix ``net.`` (the schedule's ``self.net``); a plain file is the network's own ``state_dict()`` (keys
@@ -105,8 +109,13 @@ def refuse_non_finite_weights(source: str, weights: Mapping[str, object]) -> Non
         raise input_error(source, key, "finite weights", f"{bad} of {size} values are NaN or inf")
 
 
-def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> StoredWeights:
+def read_state_dict(
+    path: str | os.PathLike, prefix: str = NET_PREFIX, checkpoint: object | None = None
+) -> StoredWeights:
     """The network weights stored in ``path`` (CPU tensors, keys without ``prefix``).
+
+    ``checkpoint``: what the file holds, when the caller has read it already (:func:`load_torch_file`, e.g.
+    to check a resume): it is checked as the file's content and the file is not read again.
 
     Raises:
         EvdepthInputError: missing or unreadable file, a pickle that needs more than tensors and plain values
@@ -115,11 +124,13 @@ def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> Stored
     """
     path = Path(path).expanduser()
     source = str(path)
-    if not path.is_file():
-        raise input_error(
-            source, "ckpt", "an existing checkpoint file (.ckpt or state_dict .pt)", "no such file"
-        )
-    obj = load_torch_file(path)
+    if checkpoint is None:
+        if not path.is_file():
+            raise input_error(
+                source, "ckpt", "an existing checkpoint file (.ckpt or state_dict .pt)", "no such file"
+            )
+        checkpoint = load_torch_file(path)
+    obj = checkpoint
     if isinstance(obj, Mapping) and isinstance(obj.get("state_dict"), Mapping):
         state = obj["state_dict"]
         weights = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
@@ -151,14 +162,18 @@ def read_state_dict(path: str | os.PathLike, prefix: str = NET_PREFIX) -> Stored
     return StoredWeights(weights)
 
 
-def load_weights(net: nn.Module, path: str | os.PathLike, prefix: str = NET_PREFIX) -> StoredWeights:
+def load_weights(
+    net: nn.Module, path: str | os.PathLike, prefix: str = NET_PREFIX, checkpoint: object | None = None
+) -> StoredWeights:
     """Load the weights of ``path`` into ``net`` (in place), checking keys and shapes; returns what was read.
+
+    ``checkpoint``: the file's content if already read (see :func:`read_state_dict`).
 
     Raises:
         EvdepthInputError: see :func:`read_state_dict`; a key missing from the file or not in the network,
-            or a tensor whose shape differs (the message names the key and both shapes).
+            or a tensor whose shape differs (the message names the file, the key and both shapes).
     """
-    stored = read_state_dict(path, prefix)
+    stored = read_state_dict(path, prefix, checkpoint)
     apply_weights(net, stored, str(Path(path).expanduser()))
     return stored
 

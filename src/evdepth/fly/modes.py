@@ -88,7 +88,8 @@ def load_checkpoint_for(net: nn.Module, ckpt: str | os.PathLike | None, height: 
             "is a folder" if path.is_dir() else "is not a regular file" if path.exists() else "does not exist"
         )
         raise input_error("ckpt", "ckpt", "an existing checkpoint file", f"'{path}' {found}")
-    size = checkpoint_size(load_torch_file(path))
+    stored = load_torch_file(path)
+    size = checkpoint_size(stored)
     if size is not None and size != (height, width):
         raise input_error(
             str(path),
@@ -96,7 +97,7 @@ def load_checkpoint_for(net: nn.Module, ckpt: str | os.PathLike | None, height: 
             f"a checkpoint trained at the flight camera's {height} x {width} px",
             f"a checkpoint for {size[0]} x {size[1]} px input",
         )
-    load_weights(net, path)
+    load_weights(net, path, checkpoint=stored)
     return path
 
 

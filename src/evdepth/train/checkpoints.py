@@ -31,7 +31,7 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 from evdepth.atomic import atomic_path
 from evdepth.disk_space import SPACE_MARGIN, free_bytes
 from evdepth.errors import input_error
-from evdepth.eval.weights import first_non_finite, load_torch_file, refuse_non_finite_weights
+from evdepth.eval.weights import first_non_finite, load_torch_file
 from evdepth.train.recurrent import NonFiniteError
 
 RUN_FILE = "run.json"
@@ -200,25 +200,6 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
             type(ckpt).__name__ if not isinstance(ckpt, dict) else sorted(ckpt)[:8],
         )
     return ckpt
-
-
-def load_net_weights(net: torch.nn.Module, path: str | os.PathLike, prefix: str = "net.") -> None:
-    """Load the network weights of a schedule checkpoint (keys ``net.*``) into ``net``.
-
-    Raises a clear error naming the file if the checkpoint's network does not match ``net`` or a weight holds
-    NaN or inf.
-    """
-    state = load_checkpoint(path)["state_dict"]
-    weights = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
-    if not weights:
-        raise input_error(str(path), "state_dict", f"network weights under '{prefix}*'", sorted(state)[:8])
-    refuse_non_finite_weights(str(path), weights)
-    try:
-        net.load_state_dict(weights)
-    except RuntimeError as e:
-        raise input_error(
-            str(path), "state_dict", f"weights matching {type(net).__name__}", str(e).splitlines()[0] + " ..."
-        ) from e
 
 
 def check_schedule_of(path: str | os.PathLike, ckpt: dict[str, Any], expected: str, option: str) -> None:

@@ -30,7 +30,8 @@ from torch import nn
 from evdepth.backends import CMBackend
 from evdepth.data.stream import EventStream, StreamWindow
 from evdepth.errors import input_error
-from evdepth.train.checkpoints import check_schedule_of, load_net_weights
+from evdepth.eval.weights import load_weights
+from evdepth.train.checkpoints import check_schedule_of
 from evdepth.train.recurrent import (
     LearningConfig,
     RecurrentSchedule,
@@ -118,7 +119,7 @@ class OnlineSchedule(RecurrentSchedule):
             raise input_error(
                 str(path), "online", "the online schedule's state (windows seen, stream, hidden)", "none"
             )
-        load_net_weights(self.net, path)
+        load_weights(self.net, path, checkpoint=checkpoint)
         states = checkpoint.get("optimizer_states") or []
         self._optimizer_state = states[0] if states else None
         self.load_state(checkpoint["online"])

@@ -38,6 +38,7 @@ from evdepth.data.stream import EventStream, first_item
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
 from evdepth.eval.protocol import OFFLINE_SCHEDULE, run_protocol
+from evdepth.eval.weights import load_weights
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import (
@@ -47,7 +48,6 @@ from evdepth.train.checkpoints import (
     check_run_of,
     check_schedule_of,
     load_checkpoint,
-    load_net_weights,
     read_run_record,
     write_run_record,
 )
@@ -148,7 +148,7 @@ def check_resume_compatible(cfg: DictConfig, ckpt: Path, kind: str) -> dict[str,
     check_schedule_of(ckpt, loaded, SCHEDULE_MODULES[kind], kind)
     check_run_of(ckpt, loaded, read_run_record(ckpt.parent))
     changes = check_config_of(ckpt, loaded, job_config(cfg), cfg.get("resume_allow") or ())
-    load_net_weights(build_net(cfg.model), ckpt)
+    load_weights(build_net(cfg.model), ckpt, checkpoint=loaded)
     return changes
 
 
@@ -402,7 +402,7 @@ def online_stage(
         checkpoint = load_checkpoint(resume)
         module.resume_from(checkpoint, resume)
     elif init_checkpoint is not None:
-        load_net_weights(net, init_checkpoint)
+        load_weights(net, init_checkpoint)
     stream = EventStream(
         stream_files,
         learning.window,
