@@ -9,15 +9,10 @@ import os
 import numpy as np
 import pytest
 
-from evdepth.data.cache import (
-    dataset_key,
-    ensure_dataset,
-    load_dataset,
-    sequence_seed,
-    source_digest,
-    validate_dataset_config,
-)
+from evdepth.data.cache import ensure_dataset, validate_dataset_config
 from evdepth.data.format import SequenceFile
+from evdepth.data.generated import dataset_key, sequence_seed
+from evdepth.data.store import load_dataset, source_digest
 from evdepth.errors import EvdepthInputError
 from evdepth.events.binning import bin_events
 from evdepth.events.sequence import Sequence
@@ -83,10 +78,10 @@ def test_key_covers_generation_not_usage():
 
 
 def test_key_follows_the_generator_code(monkeypatch):
-    from evdepth.data import cache
+    from evdepth.data import generated
 
     base = dataset_key(config())
-    monkeypatch.setattr(cache, "source_digest", lambda package: "edited simulator")
+    monkeypatch.setattr(generated, "source_digest", lambda package: "edited simulator")
     assert dataset_key(config()) != base
 
 
@@ -140,7 +135,7 @@ def test_the_next_run_removes_the_temp_files_of_killed_writers_and_says_so(tmp_p
     # The temporary file of a writer still running (another job on the same cache) is left alone.
     live = cached.root / "train" / f".seq_0004.h5.{os.getppid()}.0123456789ab.tmp"
     live.write_bytes(b"being written")
-    with caplog.at_level(logging.WARNING, logger="evdepth.data.cache"):
+    with caplog.at_level(logging.WARNING, logger="evdepth.data.store"):
         again = ensure_dataset(config(), tmp_path, num_workers=0, generator=toy_generator, progress=False)
     assert again.generated == 0 and not orphan.exists() and live.exists()
     assert f"{cached.root}: removed 1 temporary file(s) of killed writers (0.0 MB)" in caplog.text

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from evdepth.data import cache
+from evdepth.data import generated
 from evdepth.data.datamodule import ClipDataset, EventDataModule, collate_clips
 from evdepth.data.format import write_sequence
 from evdepth.errors import EvdepthInputError
@@ -138,7 +138,7 @@ def test_datamodule_config_errors(files):
 def test_datamodule_from_dataset_config(tmp_path, monkeypatch):
     from test_data_cache import config, toy_generator
 
-    monkeypatch.setitem(cache.GENERATORS, "synthetic", toy_generator)
+    monkeypatch.setitem(generated.GENERATORS, "synthetic", toy_generator)
     cfg = config(splits={"train": 2, "val": 1, "test": 1}, sequence_duration=0.2)
     dm = EventDataModule(
         dataset=cfg,

@@ -107,7 +107,7 @@ def test_bad_input_errors(tmp_path, data_dir, ckpt):
 def test_mlflow_run_round_trip(tmp_path, data_dir, ckpt, monkeypatch):
     from mlflow.tracking import MlflowClient
 
-    from evdepth.train.checkpoints import RunRecord, write_run_record
+    from evdepth.tracking.run_record import RunRecord, write_run_record
 
     uri = f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)

@@ -9,7 +9,7 @@ import torch
 from mlflow.tracking import MlflowClient
 
 from evdepth.errors import EvdepthInputError
-from evdepth.train.checkpoints import read_run_record
+from evdepth.tracking.run_record import read_run_record
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.runner import train
 

@@ -12,7 +12,8 @@ from train_helpers import TINY_STREAM
 
 from evdepth.data.stream import EventStream
 from evdepth.errors import EvdepthInputError
-from evdepth.train.checkpoints import latest_checkpoint, read_run_record
+from evdepth.tracking.run_record import read_run_record
+from evdepth.train.checkpoints import latest_checkpoint
 from evdepth.train.components import dataset_files
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.online import OnlineSchedule

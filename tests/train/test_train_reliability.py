@@ -26,7 +26,8 @@ from train_helpers import TINY_DATASET, TINY_RUN, compose_train, run_cli
 
 import evdepth.conf
 from evdepth.errors import EvdepthInputError
-from evdepth.train.checkpoints import RUN_FILE, AtomicCheckpointIO, read_run_record, write_run_record
+from evdepth.tracking.run_record import RUN_FILE, read_run_record, write_run_record
+from evdepth.train.checkpoints import AtomicCheckpointIO
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.recurrent import NonFiniteError
 from evdepth.train.runner import train

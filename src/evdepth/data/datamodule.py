@@ -27,10 +27,11 @@ import torch
 from torch.utils.data import DataLoader, Dataset, get_worker_info
 
 from evdepth.checks import check_int
-from evdepth.data.cache import default_cache_root, ensure_dataset, plain_config, validate_dataset_config
+from evdepth.data.cache import ensure_dataset, validate_dataset_config
 from evdepth.data.clips import read_clip
 from evdepth.data.format import SequenceFile
 from evdepth.data.processes import worker_context
+from evdepth.data.store import default_cache_root, plain_config
 from evdepth.errors import input_error
 from evdepth.events.augment import AugmentConfig, augment
 from evdepth.events.batch import EventBatch, collate_events

@@ -12,8 +12,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from evdepth.data.cache import ensure_dataset, plain_config
+from evdepth.data.cache import ensure_dataset
 from evdepth.data.sources import reader_module
+from evdepth.data.store import plain_config
 from evdepth.errors import EvdepthInputError, input_error
 
 log = logging.getLogger(__name__)

@@ -23,8 +23,8 @@ from omegaconf import DictConfig, OmegaConf
 from evdepth.checks import check_int, check_number
 from evdepth.errors import input_error
 from evdepth.tracking.mlflow_store import configure_http, git_revision
+from evdepth.tracking.run_record import RUN_FILE, describe_changes, read_run_record
 from evdepth.tracking.training_run import OutagePolicy, TrainingRun
-from evdepth.train.checkpoints import RUN_FILE, describe_changes, read_run_record
 
 
 def logs_to_mlflow(cfg: DictConfig) -> bool:

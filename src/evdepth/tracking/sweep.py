@@ -20,7 +20,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from evdepth.atomic import atomic_path
-from evdepth.train.checkpoints import RunRecord
+from evdepth.tracking.run_record import RunRecord
 
 PARENT_FILE = "parent_run.json"
 

@@ -44,7 +44,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from evdepth.errors import input_error
 from evdepth.tracking.mlflow_store import flatten_params, open_experiment, resolve_tracking_uri
-from evdepth.train.checkpoints import RunRecord
+from evdepth.tracking.run_record import RunRecord
 from evdepth.viz import save_png
 
 # MLflow accepts at most this many params / metrics per log_batch call.

@@ -1,8 +1,9 @@
 """Checkpoints: safe atomic writes and reads, the MLflow run id stored next to them, what to resume from.
 
 A run's checkpoint folder holds Lightning checkpoints (``step_000100.ckpt`` offline,
-``window_000050.ckpt`` online, ``last.ckpt``) and ``run.json`` — the MLflow tracking URI, experiment
-and run id of the run that wrote them — so that a killed run resumes into the same MLflow run. Every
+``window_000050.ckpt`` online, ``last.ckpt``) and ``run.json`` (:mod:`evdepth.tracking.run_record`) — the
+MLflow tracking URI, experiment and run id of the run that wrote them — so that a killed run resumes into
+the same MLflow run. Every
 file is written to a temporary file in the same folder and moved into place with ``os.replace``: a
 reader never sees half a checkpoint. A checkpoint whose network weights are not all finite is never
 written (:class:`AtomicCheckpointIO`), and every checkpoint is read with ``weights_only=True``
@@ -17,11 +18,9 @@ user allows (:func:`config_changes`).
 from __future__ import annotations
 
 import errno
-import json
 import os
 import re
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,9 +31,9 @@ from evdepth.atomic import atomic_path
 from evdepth.disk_space import SPACE_MARGIN, free_bytes
 from evdepth.errors import input_error
 from evdepth.eval.weights import first_non_finite, load_torch_file
+from evdepth.tracking.run_record import RUN_FILE, RunRecord, describe_changes
 from evdepth.train.recurrent import NonFiniteError
 
-RUN_FILE = "run.json"
 LAST = "last.ckpt"
 
 
@@ -106,39 +105,6 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         # Lightning's resume (``ckpt_path``) reads through here: always the safe reader, whatever Lightning
         # asks for; tensors come to the CPU and Lightning moves them to the device.
         return load_checkpoint(path)
-
-
-@dataclass
-class RunRecord:
-    """Where a run logs: enough to reopen the same MLflow run when resuming.
-
-    ``schedule`` names the schedule of a multi-stage parent run (``pretrain_online``); None otherwise.
-    """
-
-    tracking_uri: str
-    experiment_id: str
-    run_id: str
-    parent_run_id: str | None = None
-    schedule: str | None = None
-
-
-def write_run_record(ckpt_dir: str | os.PathLike, record: RunRecord) -> Path:
-    """Write ``run.json`` into ``ckpt_dir`` atomically; returns its path."""
-    path = Path(ckpt_dir) / RUN_FILE
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(asdict(record), indent=2))
-    return path
-
-
-def read_run_record(ckpt_dir: str | os.PathLike) -> RunRecord | None:
-    """The ``run.json`` of ``ckpt_dir``, or None if there is none."""
-    path = Path(ckpt_dir) / RUN_FILE
-    if not path.is_file():
-        return None
-    try:
-        return RunRecord(**json.loads(path.read_text()))
-    except (json.JSONDecodeError, TypeError) as e:
-        raise input_error(str(path), "run record", "JSON with tracking_uri, experiment_id, run_id", e) from e
 
 
 _STEP_IN_NAME = re.compile(r"_(\d+)$")
@@ -265,11 +231,6 @@ def config_changes(
         for key in sorted(old.keys() | new.keys())
         if not _is_under(key, free) and old.get(key, absent) != new.get(key, absent)
     }
-
-
-def describe_changes(changes: Mapping[str, tuple[Any, Any]]) -> str:
-    """``"schedule.lr: 0.0001 -> 0.001; ..."`` for :func:`config_changes` output."""
-    return "; ".join(f"{key}: {old!r} -> {new!r}" for key, (old, new) in changes.items())
 
 
 def check_config_of(

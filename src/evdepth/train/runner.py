@@ -36,9 +36,10 @@ from evdepth.data.cache import split_is_empty
 from evdepth.errors import input_error
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.run_lifecycle import default_run_name, finishing, reopen_run, start_run
+from evdepth.tracking.run_record import RUN_FILE, read_run_record
 from evdepth.tracking.sweep import sweep_parent
 from evdepth.tracking.training_run import TrainingRun
-from evdepth.train.checkpoints import RUN_FILE, read_run_record, resolve_resume
+from evdepth.train.checkpoints import resolve_resume
 from evdepth.train.components import learning_config
 from evdepth.train.recurrent import LearningConfig
 from evdepth.train.stages import (

@@ -40,6 +40,7 @@ from evdepth.eval.evaluate import EvalResult, evaluate_sequences
 from evdepth.eval.protocol import OFFLINE_SCHEDULE, run_protocol
 from evdepth.eval.weights import load_weights
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
+from evdepth.tracking.run_record import read_run_record, write_run_record
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import (
     LAST,
@@ -48,8 +49,6 @@ from evdepth.train.checkpoints import (
     check_run_of,
     check_schedule_of,
     load_checkpoint,
-    read_run_record,
-    write_run_record,
 )
 from evdepth.train.components import dataset_files
 from evdepth.train.curves import CurvePoint, HeldOutCurve, OfflineCurve, plot_curves, write_curve_csv

@@ -34,8 +34,9 @@ from evdepth.tracking.run_lifecycle import (
     reopen_run,
     start_run,
 )
+from evdepth.tracking.run_record import RUN_FILE, read_run_record, write_run_record
 from evdepth.tracking.training_run import TrainingRun
-from evdepth.train.checkpoints import RUN_FILE, latest_checkpoint, read_run_record, write_run_record
+from evdepth.train.checkpoints import latest_checkpoint
 from evdepth.train.components import learning_config
 from evdepth.train.curves import plot_curves, write_curve_csv
 from evdepth.train.recurrent import LearningConfig

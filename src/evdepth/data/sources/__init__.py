@@ -4,8 +4,8 @@ Each reader module of :data:`SOURCES` (imported lazily, so a missing optional de
 own kind) defines ``recordings(cfg: dict) -> list[tuple[str, Recording]]``: the (split, recording) pairs of
 a resolved ``dataset`` config given as a plain dict, and optionally ``validate(cfg: dict) -> None`` (a clear
 error for a bad config before any file is read). :func:`~evdepth.data.sources.convert.convert_recording`
-streams a :class:`~evdepth.data.sources.recording.Recording` into one sequence file; the dataset cache
-(:mod:`evdepth.data.cache`) does that once per recording (docs/design.md §9.4).
+streams a :class:`~evdepth.data.sources.recording.Recording` into one sequence file; the dataset store's
+converter (:mod:`evdepth.data.converted`) does that once per recording (docs/design.md §9.4).
 """
 
 from __future__ import annotations

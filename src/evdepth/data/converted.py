@@ -1,37 +1,45 @@
-"""Convert a real dataset once into the dataset cache and reuse it (``ensure_dataset`` for source kinds).
+"""The producer of converted datasets (the real-data sources), for the dataset store (data/store.py).
 
-Layout as for the synthetic world: ``<cache_root>/<name>-<key>/{train,val,test}/seq_XXXX.h5`` plus
-``manifest.json``; sequence ``i`` of a split is the ``i``-th recording of that split in the reader's order
-(``dataset.sequences``). ``key`` = 12 hex digits of the SHA-256 of the canonical JSON of the dataset config
-(without :data:`~evdepth.data.cache.READ_TIME_KEYS`), the format and evdepth versions, a digest of the
-reader and converter code (the package :mod:`evdepth.data.sources` and :mod:`evdepth.geometry.distortion`)
-and every recording's input files with their sizes and modification times, so a changed reader, config
-or input file converts again. Reuse checks every file's recorded size; a missing or damaged file (or one
-failing the index check) is converted again, the others are kept. Conversions run in ``spawn`` worker
-processes, each of which asks the reader for its recording again (recordings hold open callables, which
-do not pickle).
+A real dataset is converted once into the store and reused: sequence ``i`` of a split is the ``i``-th
+recording of that split in the reader's order (``dataset.sequences``). Its key
+(:func:`~evdepth.data.store.store_key`) adds to the config a digest of the reader and converter code (the
+package :mod:`evdepth.data.sources` and :mod:`evdepth.geometry.distortion`) and every recording's input files
+with their sizes and modification times, so a changed reader, config or input file converts again. Reuse
+checks every file's recorded size; a missing or damaged file (or one failing the index check) is converted
+again, the others are kept. Conversions run in ``spawn`` worker processes
+(:func:`~evdepth.data.store.run_workers`), each of which asks the reader for its recording again
+(recordings hold open callables, which do not pickle).
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import logging
-import multiprocessing
 import os
-import signal
 from pathlib import Path
 
 from tqdm import tqdm
 
 import evdepth
-from evdepth.atomic import atomic_path, remove_temp_files
-from evdepth.data import cache
-from evdepth.data.format import FORMAT_VERSION
-from evdepth.data.processes import worker_context
 from evdepth.data.sources import reader_module
 from evdepth.data.sources.convert import DEFAULT_COUNT_REMAP, DEFAULT_GT_TIMING, convert_recording
 from evdepth.data.sources.recording import Recording
+from evdepth.data.store import (
+    MANIFEST,
+    SPLITS,
+    CachedDataset,
+    check_writable,
+    dataset_root,
+    existing_entry,
+    manifest_files,
+    read_manifest,
+    remove_dead_writers,
+    run_workers,
+    sequence_path,
+    source_digest,
+    store_key,
+    write_manifest,
+)
 from evdepth.errors import input_error
 
 log = logging.getLogger(__name__)
@@ -42,7 +50,7 @@ CODE_MODULE_FILES = ("geometry/distortion.py",)
 
 def code_digest() -> str:
     """16 hex digits of the sources of the readers, the converter and the distortion model."""
-    digest = hashlib.sha256(cache.source_digest(CODE_PACKAGE).encode())
+    digest = hashlib.sha256(source_digest(CODE_PACKAGE).encode())
     package_root = Path(evdepth.__file__).parent
     for name in CODE_MODULE_FILES:
         digest.update(name.encode() + b"\0" + (package_root / name).read_bytes())
@@ -63,25 +71,17 @@ def _input_stats(rec: Recording) -> list[list]:
 
 
 def converted_key(cfg: dict, recordings: list[tuple[str, Recording]]) -> str:
-    """The cache key of a source dataset (module docstring)."""
-    content = {k: v for k, v in cfg.items() if k not in cache.READ_TIME_KEYS}
-    doc = {
-        "dataset": content,
-        "format_version": FORMAT_VERSION,
-        "evdepth_version": evdepth.__version__,
-        "reader_code": code_digest(),
-        "inputs": [[split, rec.name, _input_stats(rec)] for split, rec in recordings],
-    }
-    canonical = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(canonical.encode()).hexdigest()[:12]
+    """The store key of a source dataset (module docstring)."""
+    inputs = [[split, rec.name, _input_stats(rec)] for split, rec in recordings]
+    return store_key(cfg, reader_code=code_digest(), inputs=inputs)
 
 
 def split_bin_cap(cfg: dict, split: str) -> int | None:
     """The bin cap of ``split``'s conversions: ``bin_cap`` if ``split`` is one of ``bin_cap_splits`` (absent:
     every split), else None (uniform bins)."""
-    splits = cfg.get("bin_cap_splits", list(cache.SPLITS))
-    if not isinstance(splits, list | tuple) or not set(splits) <= set(cache.SPLITS):
-        expected = f"a list of splits among {list(cache.SPLITS)}"
+    splits = cfg.get("bin_cap_splits", list(SPLITS))
+    if not isinstance(splits, list | tuple) or not set(splits) <= set(SPLITS):
+        expected = f"a list of splits among {list(SPLITS)}"
         raise input_error("dataset.bin_cap_splits", "bin_cap_splits", expected, repr(splits))
     return cfg["bin_cap"] if split in splits else None
 
@@ -119,50 +119,42 @@ def _convert_task(args: tuple) -> tuple[int, dict]:
     return _convert_one(*args)
 
 
-def _worker_init() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def ensure_converted(
     cfg: dict, cache_root: str | os.PathLike | None, num_workers: int, progress: bool
-) -> cache.CachedDataset:
-    """The cached conversion of the validated source config ``cfg``, converting what is missing."""
+) -> CachedDataset:
+    """The converted dataset of the validated source config ``cfg`` in the store, converting what is
+    missing."""
     recordings = reader_module(cfg["kind"]).recordings(cfg)
-    for split in cache.SPLITS:
+    for split in SPLITS:
         split_bin_cap(cfg, split)  # a bad bin_cap_splits fails before any conversion
     key = converted_key(cfg, recordings)
-    root = Path(cache_root if cache_root is not None else cache.default_cache_root()).expanduser().resolve()
-    root = root / f"{cfg['name']}-{key}"
-    cache.remove_dead_writers(root)
+    root = dataset_root(cache_root, cfg["name"], key)
+    remove_dead_writers(root)
     places: list[tuple[str, int]] = []  # (split, index within the split) of each recording
-    counts = dict.fromkeys(cache.SPLITS, 0)
+    counts = dict.fromkeys(SPLITS, 0)
     for split, _ in recordings:
         places.append((split, counts[split]))
         counts[split] += 1
-    manifest_path = root / cache.MANIFEST
-    manifest = cache.read_manifest(manifest_path)
+    manifest = read_manifest(root / MANIFEST)
     listed = manifest.get("recordings", {}) if manifest and manifest.get("key") == key else {}
     entries: dict[int, dict] = {}
     todo = []
     for position, (split, index) in enumerate(places):
-        path = cache.sequence_path(root, split, index)
+        path = sequence_path(root, split, index)
         known = listed.get(str(position))
-        found = cache.existing_entry(path, known)
+        found = existing_entry(path, known)
         if found is None or known is None:
             todo.append((position, path))
         else:
             entries[position] = known
     if todo:
-        cache.check_writable(root)
+        check_writable(root)
     bar = tqdm(total=len(todo), desc=f"converting {root.name}", unit="rec", disable=not progress or not todo)
 
     def record(result: tuple[int, dict]) -> None:
         position, summary = result
         split, index = places[position]
-        entries[position] = {
-            "file": str(cache.sequence_path(root, split, index).relative_to(root)),
-            **summary,
-        }
+        entries[position] = {"file": str(sequence_path(root, split, index).relative_to(root)), **summary}
         log.info(
             "%s: %d of %d events written, %d rectify outside the image (counted, not in the file), %.1f s",
             summary["recording"],
@@ -178,35 +170,10 @@ def ensure_converted(
             for position, path in todo:
                 record((position, _convert(cfg, *recordings[position], str(path))))
         else:
-            pool = worker_context("spawn").Pool(
-                processes=min(num_workers, len(todo)), initializer=_worker_init
-            )
-            try:
-                for result in pool.imap_unordered(_convert_task, [(cfg, i, str(p)) for i, p in todo]):
-                    record(result)
-                pool.close()
-            except BaseException:
-                # Kill the workers, then remove the temporary files of the conversions they were writing.
-                workers = {p.pid for p in multiprocessing.active_children()}
-                pool.terminate()
-                pool.join()
-                remove_temp_files(root, workers)
-                raise
-            finally:
-                pool.join()
+            run_workers(_convert_task, [(cfg, i, str(p)) for i, p in todo], num_workers, root, record)
     finally:
         bar.close()
-    splits = {s: [entries[i] for i, (split, _) in enumerate(places) if split == s] for s in cache.SPLITS}
-    manifest = {
-        "name": cfg["name"],
-        "key": key,
-        "format_version": FORMAT_VERSION,
-        "evdepth_version": evdepth.__version__,
-        "config": cfg,
-        "recordings": {str(i): e for i, e in entries.items()},
-        "splits": splits,
-    }
-    with atomic_path(manifest_path) as tmp:
-        tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True))
-    files = {s: [root / e["file"] for e in splits[s]] for s in cache.SPLITS}
-    return cache.CachedDataset(root, key, files, manifest, generated=len(todo))
+    splits = {s: [entries[i] for i, (split, _) in enumerate(places) if split == s] for s in SPLITS}
+    recorded = {str(i): e for i, e in entries.items()}
+    manifest = write_manifest(root, cfg, key, splits, recordings=recorded)
+    return CachedDataset(root, key, manifest_files(root, manifest), manifest, generated=len(todo))
