@@ -16,8 +16,10 @@ from evdepth.data.format import SequenceFile
 from evdepth.data.stream import EventStream
 from evdepth.errors import EvdepthInputError
 from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.weights import load_weights
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
-from evdepth.train.checkpoints import latest_checkpoint, load_net_weights, read_run_record
+from evdepth.tracking.run_record import read_run_record
+from evdepth.train.checkpoints import latest_checkpoint
 from evdepth.train.job_settings import dataset_files
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.online import OnlineSchedule
@@ -265,7 +267,7 @@ def test_the_online_curve_scores_with_the_datasets_empty_bin_threshold(tiny, tmp
     cfg = tiny(*overrides, f"dataset.min_events_per_bin={threshold}")
     stage = train(cfg, tmp_path / "run").stages[0]
     net = build_net(cfg.model)
-    load_net_weights(net, stage.checkpoint.parent / "window_000000.ckpt")
+    load_weights(net, stage.checkpoint.parent / "window_000000.ckpt")
     _, heldout = online_files(cfg, cfg.dataset)
 
     def cm_loss(min_events: int) -> float:
