@@ -269,6 +269,9 @@ def _mode_metrics(result: ModeResult) -> dict[str, float]:
     s = result.summary
     metrics = {
         "fly/interventions": s.interventions,
+        "fly/interventions_obstacle": s.by_obstacle,
+        "fly/interventions_wall": s.at_wall,
+        "fly/interventions_corner": s.at_corner,
         "fly/collisions": s.collisions,
         "fly/autonomous_m": s.autonomous_m,
         "fly/sim_s_per_wall_s": result.sim_s_per_wall_s,

@@ -13,7 +13,7 @@ A heading ψ [rad] is the world yaw, counter-clockwise from +x (a left turn incr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -68,24 +68,40 @@ class Arena:
     start_xy: np.ndarray  # (2,) [m]
     start_heading: float  # rad, world yaw
     height: float  # m, flight height
+    obstacles: list = field(init=False, repr=False)  # the scene's obstacles (Box | Pole), built once
 
-    def clearance(self, xy: np.ndarray) -> np.ndarray:
-        """(M,) distance [m] from points ``xy`` (M, 2) at flight height to the nearest obstacle or wall
-        (0 inside an obstacle or beyond a wall).
+    def __post_init__(self) -> None:
+        self.obstacles = self.scene.obstacles()
 
-        Obstacles lower than the flight height count by their 3-D distance (the drone may pass above).
-        """
+    def wall_clearance(self, xy: np.ndarray) -> np.ndarray:
+        """(M, 2) distance [m] from points ``xy`` (M, 2) to the walls, per axis: column 0 the nearer of the
+        walls x = 0 and x = L, column 1 of y = 0 and y = W (negative beyond a wall)."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        room = self.scene.room
+        return np.column_stack(
+            [np.minimum(xy[:, 0], room[0] - xy[:, 0]), np.minimum(xy[:, 1], room[1] - xy[:, 1])]
+        )
+
+    def obstacle_clearance(self, xy: np.ndarray) -> np.ndarray:
+        """(M,) distance [m] from points ``xy`` (M, 2) at flight height to the nearest obstacle (inf without
+        obstacles; 0 inside one). Obstacles lower than the flight height count by their 3-D distance (the
+        drone may pass above)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
         points = np.column_stack([xy, np.full(len(xy), self.height)])
-        room = self.scene.room
-        nearest = np.minimum.reduce([xy[:, 0], room[0] - xy[:, 0], xy[:, 1], room[1] - xy[:, 1]])
-        for obstacle in self.scene.obstacles():
+        nearest = np.full(len(xy), np.inf)
+        for obstacle in self.obstacles:
             if isinstance(obstacle, Box):
                 gap = distance_to_box(points, obstacle.centre, obstacle.half, obstacle.yaw)
             else:
                 gap = distance_to_pole(points, obstacle)
             nearest = np.minimum(nearest, gap)
         return np.maximum(nearest, 0.0)
+
+    def clearance(self, xy: np.ndarray) -> np.ndarray:
+        """(M,) distance [m] from points ``xy`` (M, 2) at flight height to the nearest obstacle or wall
+        (0 inside an obstacle or beyond a wall; :meth:`obstacle_clearance`, :meth:`wall_clearance`)."""
+        walls = self.wall_clearance(xy).min(axis=1)
+        return np.maximum(np.minimum(walls, self.obstacle_clearance(xy)), 0.0)
 
     def free_distance(self, xy: np.ndarray, headings: np.ndarray, margin: float, reach: float, step: float):
         """(A,) how far [m] (up to ``reach``) the drone can go straight from ``xy`` (2,) along each heading

@@ -28,13 +28,15 @@ ENDED_BY_END = "end_of_flight"
 @dataclass(frozen=True)
 class Segment:
     """An autonomous stretch: ``distance`` [m] flown, from ``t_start`` to ``t_end`` [s], ended by
-    ``ended_by`` (an intervention at ``xy`` (2,) [m], or the end of the flight)."""
+    ``ended_by`` (an intervention at ``xy`` (2,) [m] of class ``cause``, one of
+    :data:`evdepth.fly.pilot.CAUSES`; or the end of the flight, ``cause`` empty)."""
 
     distance: float
     t_start: float
     t_end: float
     ended_by: str
     xy: tuple[float, float]
+    cause: str = ""
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,12 @@ closer than ``distance`` [m] to an obstacle or wall (:meth:`~evdepth.fly.arena.A
    should the straight path over ``horizon`` come within ``escape_margin`` of something, it turns again
    to a new escape heading.
 
+Each intervention is **classified** by what it avoids (:meth:`SafetyPilot.classify`): the first point of
+the drone's position and predicted path inside ``distance`` is an ``obstacle`` intervention if an obstacle is
+that close there, else a ``corner`` one if the second-nearest wall is within ``corner_distance`` of it too,
+else a ``wall`` one. The paper's GT depth needs the pilot "only when flying into a corner": the study counts
+the classes per mode.
+
 It **hands back** once it has held control for at least ``min_bins`` bins, the straight path over
 ``handback_horizon`` [s] keeps ``distance`` clear, and so does the arc the controller's current command would
 fly over ``horizon`` — the take-over test itself, so that the controller is not handed a path the pilot
@@ -41,7 +47,7 @@ class PilotConfig:
 
     ``align_gain`` [1/s]: yaw rate per radian of heading error while turning in place; ``path_step``: time
     between predicted points [s]; ``ray_step`` and ``ray_reach``: sampling and reach of the free-space
-    rays [m].
+    rays [m]; ``corner_distance`` [m]: a wall intervention whose other wall is this close is a corner one.
     """
 
     distance: float = 0.4
@@ -55,27 +61,34 @@ class PilotConfig:
     path_step: float = 0.1
     ray_step: float = 0.05
     ray_reach: float = 4.0
+    corner_distance: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("distance", "horizon", "turn_rate", "align_gain", "escape_margin", "handback_horizon"):
             check_positive(f"pilot.{name}", name, getattr(self, name))
-        for name in ("heading_step_deg", "path_step", "ray_step", "ray_reach"):
+        for name in ("heading_step_deg", "path_step", "ray_step", "ray_reach", "corner_distance"):
             check_positive(f"pilot.{name}", name, getattr(self, name))
         check_int("pilot.min_bins", "min_bins", self.min_bins, low=1)
         if self.heading_step_deg > 180:
             raise input_error("pilot.heading_step_deg", "heading_step_deg", "<= 180", self.heading_step_deg)
 
 
+#: The classes of an intervention (module docstring); the last two are the paper's "flying into a corner".
+CAUSE_OBSTACLE, CAUSE_WALL, CAUSE_CORNER = "obstacle", "wall", "corner"
+CAUSES = (CAUSE_OBSTACLE, CAUSE_WALL, CAUSE_CORNER)
+
+
 @dataclass(frozen=True)
 class PilotDecision:
     """``command``: the pilot's world yaw-rate command [rad/s] while in control, else None; ``speed``: the
     forward speed [m/s] it flies (None: the drone's cruise speed); ``took_over``: this step started an
-    intervention; ``handed_back``: this step ended one."""
+    intervention, of class ``cause`` (one of :data:`CAUSES`); ``handed_back``: this step ended one."""
 
     command: float | None
     speed: float | None = None
     took_over: bool = False
     handed_back: bool = False
+    cause: str | None = None
 
 
 def _wrap(angle: float) -> float:
@@ -98,15 +111,31 @@ class SafetyPilot:
         self.offsets = offsets[np.argsort(np.abs(offsets), kind="stable")]
         self.tolerance = 0.5 * math.radians(cfg.heading_step_deg)
 
+    def _path(self, state: DroneState, horizon: float, straight: bool) -> np.ndarray:
+        """(M + 1, 2) the drone's position, then its predicted path over ``horizon`` (at zero yaw rate if
+        ``straight``)."""
+        probe = DroneState(state.xy, state.heading, 0.0) if straight else state
+        path = predicted_path(probe, horizon, self.cfg.path_step, self.speed)
+        return np.vstack([state.xy[None, :], path])
+
     def in_danger(
         self, state: DroneState, horizon: float, straight: bool, margin: float | None = None
     ) -> bool:
         """Whether the drone, or its predicted path over ``horizon`` (at zero yaw rate if ``straight``),
         comes closer than ``margin`` (default ``distance``) to an obstacle or wall."""
-        probe = DroneState(state.xy, state.heading, 0.0) if straight else state
-        path = predicted_path(probe, horizon, self.cfg.path_step, self.speed)
-        points = np.vstack([state.xy[None, :], path])
+        points = self._path(state, horizon, straight)
         return bool(self.arena.clearance(points).min() < (self.cfg.distance if margin is None else margin))
+
+    def classify(self, state: DroneState) -> str:
+        """The class (:data:`CAUSES`) of an intervention taken over in ``state`` (module docstring): what
+        the first point of the take-over test's path inside ``distance`` comes close to."""
+        points = self._path(state, self.cfg.horizon, straight=False)
+        inside = np.flatnonzero(self.arena.clearance(points) < self.cfg.distance)
+        point = points[inside[0] if inside.size else 0][None, :]
+        if self.arena.obstacle_clearance(point)[0] < self.cfg.distance:
+            return CAUSE_OBSTACLE
+        walls = np.sort(self.arena.wall_clearance(point)[0])
+        return CAUSE_CORNER if walls[1] < self.cfg.corner_distance else CAUSE_WALL
 
     def escape_heading(self, state: DroneState) -> float:
         """The world heading [rad] of most free space keeping ``escape_margin`` (module docstring)."""
@@ -137,7 +166,7 @@ class SafetyPilot:
                 return PilotDecision(None)
             self.active, self.turning, self.bins_in_control = True, True, 0
             self.target = self.escape_heading(state)
-            return replace(self._turn(state), took_over=True)
+            return replace(self._turn(state), took_over=True, cause=self.classify(state))
         self.bins_in_control += 1
         if not self.turning:
             commanded = DroneState(state.xy, state.heading, controller_command)

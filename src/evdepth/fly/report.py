@@ -28,11 +28,23 @@ from matplotlib.patches import Circle, Polygon, Rectangle
 from evdepth.atomic import write_csv_rows
 from evdepth.fly.arena import Arena
 from evdepth.fly.flight import ENDED_BY_INTERVENTION, FlightRecord
+from evdepth.fly.pilot import CAUSE_CORNER, CAUSE_OBSTACLE, CAUSE_WALL
 from evdepth.sim.placement import Box
 from evdepth.viz import save_figure
 
 #: Columns of ``interventions.csv``.
-SEGMENT_FIELDS = ("mode", "flight", "segment", "ended_by", "distance_m", "t_start_s", "t_end_s", "x_m", "y_m")
+SEGMENT_FIELDS = (
+    "mode",
+    "flight",
+    "segment",
+    "ended_by",
+    "cause",
+    "distance_m",
+    "t_start_s",
+    "t_end_s",
+    "x_m",
+    "y_m",
+)
 MODE_LABELS = {"gt": "GT", "pt": "PT", "pt_ol": "PT+OL", "tfs": "TFS"}
 AUTONOMOUS_COLOUR, PILOTED_COLOUR = "tab:blue", "tab:red"
 #: ``depth_abs_rel_end`` averages the depth checks from this fraction of a flight's bins on.
@@ -47,11 +59,15 @@ class ModeSummary:
     mode ``gt``): ``depth_abs_rel`` median-scaled per frame, ``depth_abs_rel_flown`` at the flight's fixed
     depth scale, ``depth_abs_rel_end`` median-scaled over the last quarter of each flight (online
     learning shows as ``depth_abs_rel_end`` < ``depth_abs_rel``), ``depth_abs_rel_constant`` of a constant
-    prediction on the same frames (the baseline)."""
+    prediction on the same frames (the baseline). ``by_obstacle``, ``at_wall``, ``at_corner``: the
+    interventions of each class (:data:`evdepth.fly.pilot.CAUSES`)."""
 
     mode: str
     flights: int
     interventions: int
+    by_obstacle: int
+    at_wall: int
+    at_corner: int
     collisions: int
     median_m: float | None
     q1_m: float | None
@@ -79,6 +95,7 @@ def segment_rows(records: Sequence[FlightRecord]) -> list[dict]:
                     "flight": record.seed,
                     "segment": k,
                     "ended_by": s.ended_by,
+                    "cause": s.cause,
                     "distance_m": round(s.distance, 6),
                     "t_start_s": round(s.t_start, 6),
                     "t_end_s": round(s.t_end, 6),
@@ -97,6 +114,7 @@ def write_segments(path: str | os.PathLike, records: Sequence[FlightRecord]) -> 
 def summarise(mode: str, records: Sequence[FlightRecord]) -> ModeSummary:
     """The :class:`ModeSummary` of ``mode``'s flights ``records``."""
     distances = np.array([s.distance for r in records for s in r.interventions])
+    causes = [s.cause for r in records for s in r.interventions]
     autonomous = float(sum(r.autonomous_distance for r in records))
     quartiles = np.percentile(distances, [25, 50, 75]) if distances.size else [None] * 3
     checks = [c for r in records for c in r.depth_checks]
@@ -109,6 +127,9 @@ def summarise(mode: str, records: Sequence[FlightRecord]) -> ModeSummary:
         mode=mode,
         flights=len(records),
         interventions=int(distances.size),
+        by_obstacle=causes.count(CAUSE_OBSTACLE),
+        at_wall=causes.count(CAUSE_WALL),
+        at_corner=causes.count(CAUSE_CORNER),
         collisions=int(sum(r.collisions for r in records)),
         median_m=None if quartiles[1] is None else float(quartiles[1]),
         q1_m=None if quartiles[0] is None else float(quartiles[0]),
@@ -132,13 +153,15 @@ def format_table(summaries: Sequence[ModeSummary]) -> str:
         return "-" if v is None else f"{v:.2f}"
 
     lines = [
-        f"{'mode':<7} {'flights':>7} {'interv.':>7} {'collis.':>7} {'median m':>9} {'IQR m':>13} "
+        f"{'mode':<7} {'flights':>7} {'interv.':>7} {'obst/wall/corner':>16} {'collis.':>7} "
+        f"{'median m':>9} {'IQR m':>13} "
         f"{'m/interv.':>10} {'AbsRel':>7} {'AbsRel end':>10}"
     ]
     for s in summaries:
         iqr = f"{two_decimals(s.q1_m)}-{two_decimals(s.q3_m)}"
         lines.append(
-            f"{MODE_LABELS.get(s.mode, s.mode):<7} {s.flights:>7} {s.interventions:>7} {s.collisions:>7} "
+            f"{MODE_LABELS.get(s.mode, s.mode):<7} {s.flights:>7} {s.interventions:>7} "
+            f"{f'{s.by_obstacle}/{s.at_wall}/{s.at_corner}':>16} {s.collisions:>7} "
             f"{two_decimals(s.median_m):>9} {iqr:>13} {s.per_intervention_m:>10.2f} "
             f"{two_decimals(s.depth_abs_rel):>7} {two_decimals(s.depth_abs_rel_end):>10}"
         )
@@ -172,7 +195,7 @@ def plot_top_view(path: str | os.PathLike, arena: Arena, record: FlightRecord, d
     ax = fig.add_subplot(1, 1, 1)
     room = arena.scene.room
     ax.add_patch(Rectangle((0, 0), room[0], room[1], fill=False, color="k"))
-    for obstacle in arena.scene.obstacles():
+    for obstacle in arena.obstacles:
         if isinstance(obstacle, Box):
             c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
             corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * obstacle.half[:2]

@@ -7,7 +7,8 @@ so that a recurrent network has seen events before it steers; those bins count f
 1. the drone flies bin j under the yaw-rate command decided at the end of bin j − 1 (0 in bin 0), through
    the first-order response of :mod:`evdepth.fly.dynamics`, at constant speed and height;
 2. the event camera renders the view along that actually flown path and emits the bin's events
-   (:class:`~evdepth.fly.event_camera.EventCamera`, the project's ESIM rule);
+   (:class:`~evdepth.fly.event_camera.EventCamera`, the project's ESIM rule; not run when steering by GT
+   without recording the flight, where nothing reads them);
 3. the GT z-depth at the bin's end edge is rendered where needed (mode ``gt`` steers by it, a recorded
    flight keeps it, a depth check compares with it);
 4. the depth source gives the depth at the end of bin j: GT, or the network on the bin's count frame
@@ -119,7 +120,10 @@ def fly(
     h, w = arena.renderer.height, arena.renderer.width
     state = DroneState(arena.start_xy.copy(), arena.start_heading, 0.0)
     pose = camera_pose(state, height, drone.pitch_deg)
-    camera = EventCamera(arena.renderer, setup.sim, np.random.default_rng(seed), 0.0, pose)
+    # Steering by GT without recording, nothing reads the events: the camera is not run.
+    camera = None
+    if network is not None or keep_data:
+        camera = EventCamera(arena.renderer, setup.sim, np.random.default_rng(seed), 0.0, pose)
     depth_grid = RayGrid.for_image(arena.K, h, w, 1)
     pilot = SafetyPilot(arena, setup.pilot, drone.speed)
     n = setup.n_bins
@@ -138,12 +142,13 @@ def fly(
     for j in range(n):
         step = Step(state, float(t_edges[j]), world_command, drone, height, speed)
         flown_by_pilot = pilot.active
-        started = time.perf_counter()
-        renders_before = camera.render_seconds
-        events = camera.advance(step.pose, float(t_edges[j + 1]))
-        rendering = camera.render_seconds - renders_before
-        times.render += rendering
-        times.esim += time.perf_counter() - started - rendering
+        if camera is not None:
+            started = time.perf_counter()
+            renders_before = camera.render_seconds
+            events = camera.advance(step.pose, float(t_edges[j + 1]))
+            rendering = camera.render_seconds - renders_before
+            times.render += rendering
+            times.esim += time.perf_counter() - started - rendering
         state = step.state(float(t_edges[j + 1]))
         pose = camera_pose(state, height, drone.pitch_deg)
         xy[j + 1], heading[j + 1] = state.xy, state.heading
@@ -200,6 +205,7 @@ def fly(
                     float(t_edges[j + 1]),
                     ENDED_BY_INTERVENTION,
                     (float(state.xy[0]), float(state.xy[1])),
+                    decision.cause,
                 )
             )
         if decision.handed_back:
