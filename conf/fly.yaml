@@ -56,6 +56,7 @@ drone:
   pitch_deg: 0.0                  # camera tilt, > 0 looks down
 
 pilot:                            # the safety pilot (GT geometry)
+  _target_: evdepth.fly.pilot.PilotConfig
   distance: 0.4                   # m: intervene when the drone would come closer than this ...
   horizon: 2.0                    # s: ... within this time at its current yaw rate
   turn_rate: 1.5                  # rad/s: the most it yaws while turning in place (stopped) to the escape heading
@@ -67,6 +68,7 @@ pilot:                            # the safety pilot (GT geometry)
   path_step: 0.1                  # s between predicted points
   ray_step: 0.05                  # m, free-space ray sampling
   ray_reach: 4.0                  # m, free-space ray reach
+  corner_distance: 1.0            # m: a wall intervention with the other wall this close is a corner one
 
 online:                           # online learning in pt_ol and tfs (docs/design.md §7.2)
   carry_over: true                # the weights learned in flight i fly on in flight i + 1 (one learning drone

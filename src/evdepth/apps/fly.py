@@ -36,7 +36,7 @@ from evdepth.apps.cli import cli_errors, stop_on_sigterm
 from evdepth.atomic import atomic_path, write_csv_rows
 from evdepth.checks import check_int, check_number, check_positive
 from evdepth.components import build_backend, build_net
-from evdepth.errors import input_error
+from evdepth.errors import EvdepthInputError, input_error
 from evdepth.fly.arena import ArenaConfig, build_arena
 from evdepth.fly.controller import ControllerConfig
 from evdepth.fly.dynamics import DroneConfig
@@ -77,6 +77,22 @@ class ModeResult:
     top_views: list[Path] = field(default_factory=list)
 
 
+def instantiate_section(section: DictConfig, key: str, expected: type):
+    """The object of config ``section`` (``_target_`` + arguments; Hydra ``instantiate``), which must be an
+    ``expected``; a bad value is the object's own one-line error, a bad target names ``key``."""
+    try:
+        built = hydra.utils.instantiate(section)
+    except hydra.errors.InstantiationException as e:
+        if isinstance(e.__cause__, EvdepthInputError):
+            raise e.__cause__ from None
+        raise input_error(key, "_target_", f"{expected.__name__} with these arguments", e) from e
+    if not isinstance(built, expected):
+        raise input_error(
+            key, "_target_", f"a {expected.__module__}.{expected.__name__}", type(built).__name__
+        )
+    return built
+
+
 def flight_setup(cfg: DictConfig, n_bins: int, depth_scale: float = 1.0) -> FlightSetup:
     """The settings every flight shares, validated (errors name the config key); ``depth_scale``: the
     network depth's scale to metres (``perception.depth_scale`` once resolved)."""
@@ -86,9 +102,9 @@ def flight_setup(cfg: DictConfig, n_bins: int, depth_scale: float = 1.0) -> Flig
         sim=SimConfig.from_mapping(
             OmegaConf.to_container(cfg.dataset.sim, resolve=True), source="dataset.sim"
         ),
-        controller=ControllerConfig(**cfg.controller),
+        controller=instantiate_section(cfg.controller, "controller", ControllerConfig),
         drone=DroneConfig(**cfg.drone),
-        pilot=PilotConfig(**cfg.pilot),
+        pilot=instantiate_section(cfg.pilot, "pilot", PilotConfig),
         bin_duration=bin_duration,
         n_bins=n_bins,
         min_events=check_int(
