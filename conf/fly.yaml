@@ -89,6 +89,11 @@ record:
 plots:
   top_views: 2                    # Figure 6 top views per mode (its first flights)
   dpi: 120
+bootstrap:                        # paired bootstrap 95 % intervals of PT/TFS, PT+OL/PT, GT/TFS (fly/bootstrap.py)
+  _target_: evdepth.fly.bootstrap.BootstrapConfig
+  resamples: 2000
+  confidence: 0.95
+  seed: 0
 
 logger:
   experiment_name: fly

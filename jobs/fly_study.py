@@ -28,6 +28,10 @@ import time
 from pathlib import Path
 
 GOAL_RATIO = 1.2  # PT+OL / PT median distance between interventions (the issue's goal; the paper ~1.3)
+# Issue 29's goals: ratio -> the least value on the median distance between interventions, its bootstrap
+# 95 % interval above 1 (GT / TFS: the value only); GT's interventions at walls or corners, at least.
+RATIO_GOALS = {"gt/tfs": (3.0, False), "pt/tfs": (1.5, True), "pt_ol/pt": (1.2, True)}
+GT_WALL_SHARE = 0.8
 ORDER = ("gt", "pt_ol", "pt", "tfs")  # the expected ordering of the medians, best first
 
 
@@ -74,6 +78,39 @@ def goal_lines(modes: dict) -> list[str]:
     return lines
 
 
+def ratio_goal_lines(result: dict) -> list[str]:
+    """Issue 29's goals from result.json: the ratios of :data:`RATIO_GOALS` with their paired bootstrap
+    intervals (both statistics shown, the goal on the median distance between interventions) and GT's
+    share of wall and corner interventions."""
+    lines = []
+    ratios = result.get("ratios", {})
+    for key, (least, interval_above_one) in RATIO_GOALS.items():
+        if key not in ratios:
+            lines.append(f"{key}: goal not checked (a mode not flown)")
+            continue
+        for name in ("median_m", "per_intervention_m"):
+            v = ratios[key][name]
+            if v["ratio"] is None or v["low"] is None:
+                lines.append(f"{key} {name}: undefined (no interventions)")
+                continue
+            shown = f"{key} {name} = {v['ratio']:.2f} [{v['low']:.2f}, {v['high']:.2f}]"
+            if name != "median_m":
+                lines.append(shown)
+                continue
+            met = v["ratio"] >= least and (not interval_above_one or v["low"] > 1)
+            need = f">= {least}" + (", interval above 1" if interval_above_one else "")
+            lines.append(f"{shown} (goal {need}): {'met' if met else 'NOT met'}")
+    gt = result["modes"].get("gt")
+    if gt is not None and gt["interventions"]:
+        share = (gt["at_wall"] + gt["at_corner"]) / gt["interventions"]
+        verdict = "met" if share >= GT_WALL_SHARE else "NOT met"
+        lines.append(
+            f"GT interventions at walls or corners: {share:.0%} of {gt['interventions']} "
+            f"(goal >= {GT_WALL_SHARE:.0%}): {verdict}"
+        )
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("outputs/fly_study"))
@@ -102,7 +139,7 @@ def main() -> None:
     subprocess.run(cmd, check=True)
     result = json.loads((fly_dir / "result.json").read_text())
     print(result["table"])
-    print("\n".join(goal_lines(result["modes"])))
+    print("\n".join(goal_lines(result["modes"]) + ratio_goal_lines(result)))
     print(f"outputs: {fly_dir} (interventions.csv, summary.csv, figures/)")
 
 

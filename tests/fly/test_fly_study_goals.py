@@ -46,3 +46,29 @@ def test_a_mode_without_interventions_is_named_not_inf_or_nan():
         goal_lines(modes)[0]
         == "median distance: goals not checked (gt, pt_ol without interventions; tfs not flown)"
     )
+
+
+def _interval(ratio, low, high) -> dict:
+    return {"ratio": ratio, "low": low, "high": high}
+
+
+def test_issue_goals_on_ratios_with_intervals_and_gt_wall_share():
+    from fly_study import ratio_goal_lines
+
+    ratios = {
+        "gt/tfs": {"median_m": _interval(3.5, 2.0, 5.0), "per_intervention_m": _interval(4.0, 2.5, 6.0)},
+        "pt/tfs": {"median_m": _interval(1.6, 0.9, 2.4), "per_intervention_m": _interval(1.7, 1.1, 2.2)},
+        "pt_ol/pt": {
+            "median_m": _interval(1.3, 1.05, 1.6),
+            "per_intervention_m": _interval(None, None, None),
+        },
+    }
+    gt = {"interventions": 10, "at_wall": 6, "at_corner": 3}
+    lines = ratio_goal_lines({"ratios": ratios, "modes": {"gt": gt}})
+    assert "gt/tfs median_m = 3.50 [2.00, 5.00] (goal >= 3.0): met" in lines
+    # 1.6 >= 1.5 but the interval reaches below 1: not met.
+    assert "pt/tfs median_m = 1.60 [0.90, 2.40] (goal >= 1.5, interval above 1): NOT met" in lines
+    assert "pt_ol/pt median_m = 1.30 [1.05, 1.60] (goal >= 1.2, interval above 1): met" in lines
+    assert "pt_ol/pt per_intervention_m: undefined (no interventions)" in lines
+    assert "GT interventions at walls or corners: 90% of 10 (goal >= 80%): met" in lines
+    assert ratio_goal_lines({"ratios": {}, "modes": {}})[0] == "gt/tfs: goal not checked (a mode not flown)"

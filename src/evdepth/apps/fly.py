@@ -38,6 +38,7 @@ from evdepth.checks import check_int, check_number, check_positive
 from evdepth.components import build_backend, build_net
 from evdepth.errors import EvdepthInputError, input_error
 from evdepth.fly.arena import ArenaConfig, build_arena
+from evdepth.fly.bootstrap import BootstrapConfig, RatioInterval, mode_ratios
 from evdepth.fly.controller import ControllerConfig
 from evdepth.fly.dynamics import DroneConfig
 from evdepth.fly.flight import FlightRecord
@@ -45,6 +46,7 @@ from evdepth.fly.modes import MODES, check_modes, load_checkpoint_for, seeded_in
 from evdepth.fly.perception import NetworkDepth
 from evdepth.fly.pilot import PilotConfig
 from evdepth.fly.report import (
+    MODE_LABELS,
     ModeSummary,
     format_table,
     plot_distances,
@@ -64,6 +66,8 @@ FIGURES = "figures"
 FLIGHTS = "flights"
 BOXPLOT = "distance_between_interventions.png"
 CALIBRATE = "calibrate"  # perception.depth_scale: measured on a calibration flight
+#: The mode ratios with bootstrap intervals (numerator, denominator): the issue's goals.
+COMPARISONS = (("pt", "tfs"), ("pt_ol", "pt"), ("gt", "tfs"))
 
 
 @dataclass
@@ -281,6 +285,21 @@ class FlightStudy:
         return ModeResult(summarise(mode, records), records, times, simulated / max(wall, 1e-9), top_views)
 
 
+def format_ratios(ratios: dict[str, dict[str, RatioInterval]]) -> str:
+    """Console lines of the mode ratios with their bootstrap intervals (empty if none)."""
+    lines = []
+    for key, by in ratios.items():
+        a, b = key.split("/")
+        for name, v in by.items():
+            shown = "-" if v.ratio is None else f"{v.ratio:.2f}"
+            interval = "-" if v.low is None else f"[{v.low:.2f}, {v.high:.2f}]"
+            lines.append(
+                f"{MODE_LABELS.get(a, a)} / {MODE_LABELS.get(b, b)} {name}: {shown} "
+                f"{v.confidence:.0%} {interval} ({v.flights} paired flights)"
+            )
+    return "".join(f"\n{line}" for line in lines)
+
+
 def _mode_metrics(result: ModeResult) -> dict[str, float]:
     s = result.summary
     metrics = {
@@ -376,6 +395,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
         summary = write_csv_rows(
             run_dir / SUMMARY_FILE, list(summaries[0].as_row()), [s.as_row() for s in summaries]
         )
+        bootstrap = instantiate_section(cfg.bootstrap, "bootstrap", BootstrapConfig)
+        ratios = mode_ratios({m: r.records for m, r in results.items()}, COMPARISONS, bootstrap)
         boxplot = plot_distances(
             run_dir / FIGURES / BOXPLOT, {m: r.records for m, r in results.items()}, cfg.plots.dpi
         )
@@ -386,7 +407,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
             "times_s": {m: r.times.as_dict() for m, r in results.items()},
             "depth_scale": study.setup.depth_scale,
             "depth_scale_calibrated": calibrated is not None,
-            "table": format_table(summaries),
+            "ratios": {k: {name: v.as_dict() for name, v in by.items()} for k, by in ratios.items()},
+            "table": format_table(summaries) + format_ratios(ratios),
             "config": OmegaConf.to_container(cfg, resolve=True),
         }
         with atomic_path(run_dir / RESULT_FILE) as tmp:
@@ -398,6 +420,15 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
                 )
             for path in (segments, summary, run_dir / RESULT_FILE):
                 parent.log_artifact(path)
+            parent.log_metrics(
+                {
+                    f"ratio/{k.replace('/', '_over_')}/{name}{suffix}": value
+                    for k, by in ratios.items()
+                    for name, v in by.items()
+                    for suffix, value in (("", v.ratio), ("_low", v.low), ("_high", v.high))
+                    if value is not None and math.isfinite(value)
+                }
+            )
             parent.log_artifact(boxplot, FIGURES)
             parent.log_text(document["table"], "table.txt")
     return results
@@ -407,8 +438,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     with cli_errors("evdepth-fly", {NonFiniteError: 1}), stop_on_sigterm():
-        results = run(cfg, run_dir)
-    print(format_table([r.summary for r in results.values()]))
+        run(cfg, run_dir)
+    print(json.loads((run_dir / RESULT_FILE).read_text())["table"])
     print(f"results: {run_dir}")
 
 
