@@ -89,6 +89,14 @@ record:
 plots:
   top_views: 2                    # Figure 6 top views per mode (its first flights)
   dpi: 120
+heldout:                          # the held-out test flight and the checkpoints scored on it (fly/heldout.py):
+  _target_: evdepth.fly.heldout.HeldOutConfig  # Figures 5 (right) and 7, modes pt_ol and tfs
+  enabled: true
+  seed: 2000                      # arena of the test flight (another obstacle placement than the study's seeds)
+  duration: 10.0                  # s, flown once per study by GT depth, recorded
+  every: 50                       # learning steps between checkpoints (steps of the mode, over its flights) ...
+  max_step: 300                   # ... from step 0 up to this one (the paper: 300 steps, about 100 s)
+  figure_bins: 3                  # test bins shown in Figure 7
 bootstrap:                        # paired bootstrap 95 % intervals of PT/TFS, PT+OL/PT, GT/TFS (fly/bootstrap.py)
   _target_: evdepth.fly.bootstrap.BootstrapConfig
   resamples: 2000

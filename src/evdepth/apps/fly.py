@@ -42,6 +42,7 @@ from evdepth.fly.bootstrap import BootstrapConfig, RatioInterval, mode_ratios
 from evdepth.fly.controller import ControllerConfig
 from evdepth.fly.dynamics import DroneConfig
 from evdepth.fly.flight import FlightRecord
+from evdepth.fly.heldout import CheckpointScorer, HeldOutConfig, ScoredCheckpoint, plot_disparity_rows
 from evdepth.fly.modes import MODES, check_modes, load_checkpoint_for, seeded_init
 from evdepth.fly.perception import NetworkDepth
 from evdepth.fly.pilot import PilotConfig
@@ -57,6 +58,7 @@ from evdepth.fly.report import (
 from evdepth.fly.simulator import FlightSetup, PhaseTimes, fly
 from evdepth.sim.config import SimConfig
 from evdepth.train.components import learning_config
+from evdepth.train.curves import plot_curves, write_curve_csv
 from evdepth.train.recurrent import NonFiniteError
 
 SEGMENTS_FILE = "interventions.csv"
@@ -65,6 +67,11 @@ RESULT_FILE = "result.json"
 FIGURES = "figures"
 FLIGHTS = "flights"
 BOXPLOT = "distance_between_interventions.png"
+CHECKPOINTS = "checkpoints"
+HELDOUT_CURVES = "heldout_curves.png"  # Figure 5 (right)
+HELDOUT_DISPARITY = "heldout_disparity.png"  # Figure 7
+#: Figure 7: rows of the first learning mode's checkpoints shown at most (step 0 and the last included).
+DISPARITY_ROWS = 4
 CALIBRATE = "calibrate"  # perception.depth_scale: measured on a calibration flight
 #: The mode ratios with bootstrap intervals (numerator, denominator): the issue's goals.
 COMPARISONS = (("pt", "tfs"), ("pt_ol", "pt"), ("gt", "tfs"))
@@ -79,6 +86,7 @@ class ModeResult:
     times: PhaseTimes
     sim_s_per_wall_s: float
     top_views: list[Path] = field(default_factory=list)
+    heldout: list[ScoredCheckpoint] = field(default_factory=list)
 
 
 def instantiate_section(section: DictConfig, key: str, expected: type):
@@ -186,6 +194,10 @@ class FlightStudy:
         self.arena_cfg = arena_config(cfg)
         self.keep = check_int("record.flights", "flights", cfg.record.flights, low=0, allow_none=True)
         self.top_views = check_int("plots.top_views", "top_views", cfg.plots.top_views, low=0)
+        self.heldout = instantiate_section(cfg.heldout, "heldout", HeldOutConfig)
+        self.test_file: Path | None = None
+        bin_duration_s = self.setup.bin_duration
+        self.heldout_bins = max(1, round(self.heldout.duration / bin_duration_s))
         learning = [m for m in self.modes if MODES[m].learns]
         self.backend = build_backend(cfg.backend) if learning else None
         self.learning = learning_config(cfg.online) if learning else None
@@ -245,10 +257,52 @@ class FlightStudy:
         print(f"evdepth-fly: depth scale {scale:.4g} (calibration flight, arena seed {seed})", flush=True)
         return scale
 
+    def record_test_flight(self) -> Path | None:
+        """Record the held-out test flight (:mod:`evdepth.fly.heldout`) when a learning mode flies and
+        ``heldout.enabled``; its sequence file is ``flights/test/flight_<seed>.h5``."""
+        if not (self.heldout.enabled and any(MODES[m].learns for m in self.modes)):
+            return None
+        seed = self.heldout.seed
+        arena = build_arena(self.setup.sim, self.arena_cfg, height=self.height, width=self.width, seed=seed)
+        setup = replace(self.setup, n_bins=self.heldout_bins)
+        record = fly(arena, setup, None, mode="test", seed=seed, keep_data=True)
+        self.test_file = record.write(
+            self.run_dir / FLIGHTS / "test" / f"flight_{seed:04d}.h5",
+            arena.K,
+            self.height,
+            self.width,
+            {"sim_config": asdict(self.setup.sim), "controller": asdict(self.setup.controller)},
+            compression=self.cfg.record.compression,
+        )
+        print(
+            f"evdepth-fly: test flight (arena seed {seed}, {self.heldout.duration:g} s) recorded", flush=True
+        )
+        return self.test_file
+
     def fly_mode(self, mode: str) -> ModeResult:
         records, times, wall = [], PhaseTimes(), 0.0
         top_views = []
         network = None
+        scorer = None
+        if self.test_file is not None and MODES[mode].learns:
+            scorer = CheckpointScorer(
+                self.test_file,
+                self.backend,
+                self.learning.window,
+                self.learning.base,
+                self.heldout,
+                self.run_dir / CHECKPOINTS / mode,
+            )
+        steps_before = 0  # learning steps of the mode's earlier flights
+        scoring = [0.0]  # wall seconds of checkpoint scoring in the current flight
+
+        def score_if_due() -> None:
+            step = steps_before + network.stats.steps
+            if scorer is not None and scorer.due(step):
+                started = time.perf_counter()
+                scorer.score(network.net, step)
+                scoring[0] += time.perf_counter() - started
+
         for i in range(self.flights):
             seed = self.seed + i
             arena = build_arena(
@@ -259,9 +313,22 @@ class FlightStudy:
             else:
                 network = self.network(mode, seed, arena.K)
             keep = self.keep is None or i < self.keep
+            if i == 0 and scorer is not None:
+                score_if_due()  # step 0: before any learning
+            scoring[0] = 0.0
             started = time.perf_counter()
-            record = fly(arena, self.setup, network, mode=mode, seed=seed, keep_data=keep, times=times)
-            wall += time.perf_counter() - started
+            record = fly(
+                arena,
+                self.setup,
+                network,
+                mode=mode,
+                seed=seed,
+                keep_data=keep,
+                times=times,
+                after_learning=score_if_due if scorer is not None else None,
+            )
+            wall += time.perf_counter() - started - scoring[0]
+            steps_before += record.learning_steps
             if keep:
                 record.write(
                     self.run_dir / FLIGHTS / mode / f"flight_{seed:04d}.h5",
@@ -282,7 +349,14 @@ class FlightStudy:
                 flush=True,
             )
         simulated = self.flights * self.setup.n_bins * self.setup.bin_duration
-        return ModeResult(summarise(mode, records), records, times, simulated / max(wall, 1e-9), top_views)
+        return ModeResult(
+            summarise(mode, records),
+            records,
+            times,
+            simulated / max(wall, 1e-9),
+            top_views,
+            [] if scorer is None else scorer.scored,
+        )
 
 
 def format_ratios(ratios: dict[str, dict[str, RatioInterval]]) -> str:
@@ -323,6 +397,31 @@ def _mode_metrics(result: ModeResult) -> dict[str, float]:
     return metrics
 
 
+def write_heldout(
+    run_dir: Path, test_file: Path | None, results: dict[str, ModeResult], dpi: int
+) -> list[Path]:
+    """The held-out outputs of the learning modes: ``heldout_<mode>.csv`` (their checkpoints' points),
+    Figure 5 right (MAE and RSAT against learning steps, every learning mode) and Figure 7 (the test bins'
+    disparity: the first learning mode at up to :data:`DISPARITY_ROWS` of its checkpoints, step 0 and the
+    last included, then every other learning mode at its last); returns the figures."""
+    scored = {m: r.heldout for m, r in results.items() if r.heldout}
+    if test_file is None or not scored:
+        return []
+    for mode, checkpoints in scored.items():
+        write_curve_csv([c.point for c in checkpoints], run_dir / f"heldout_{mode}.csv", label=mode)
+    curves = {MODE_LABELS.get(m, m): [c.point for c in cs] for m, cs in scored.items()}
+    figures = [plot_curves(curves, run_dir / FIGURES / HELDOUT_CURVES, title="held-out test flight")]
+    first, *others = scored
+    shown = scored[first]
+    picks = sorted({int(round(k)) for k in np.linspace(0, len(shown) - 1, min(DISPARITY_ROWS, len(shown)))})
+    rows = [(f"{MODE_LABELS.get(first, first)}, step {shown[k].point.step}", shown[k].depth) for k in picks]
+    rows += [
+        (f"{MODE_LABELS.get(m, m)}, step {scored[m][-1].point.step}", scored[m][-1].depth) for m in others
+    ]
+    figures.append(plot_disparity_rows(run_dir / FIGURES / HELDOUT_DISPARITY, test_file, rows, dpi))
+    return figures
+
+
 def _start_run(cfg: DictConfig, name: str, parent_id: str | None, tags: dict):
     """A run of the ``fly`` experiment owned by this process (:mod:`evdepth.tracking.run_owner`)."""
     from evdepth.tracking.mlflow_store import configure_http
@@ -339,7 +438,7 @@ def check_fresh_run_dir(run_dir: Path) -> None:
     this one's (pick a new ``hydra.run.dir``, or remove the old outputs)."""
     earlier = [
         name
-        for name in (RESULT_FILE, SEGMENTS_FILE, SUMMARY_FILE, FIGURES, FLIGHTS)
+        for name in (RESULT_FILE, SEGMENTS_FILE, SUMMARY_FILE, FIGURES, FLIGHTS, CHECKPOINTS)
         if (run_dir / name).exists()
     ]
     if earlier:
@@ -360,6 +459,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
         torch.set_num_threads(check_int("threads", "threads", cfg.threads, low=1))
     study = FlightStudy(cfg, run_dir)
     calibrated = study.calibrate()
+    study.record_test_flight()
     parent = None
     if cfg.logger.enabled:
         from evdepth.tracking.run_owner import close_abandoned_runs
@@ -400,12 +500,14 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
         boxplot = plot_distances(
             run_dir / FIGURES / BOXPLOT, {m: r.records for m, r in results.items()}, cfg.plots.dpi
         )
+        heldout_figures = write_heldout(run_dir, study.test_file, results, cfg.plots.dpi)
         document = {
             "modes": {
                 m: r.summary.as_row() | {"sim_s_per_wall_s": r.sim_s_per_wall_s} for m, r in results.items()
             },
             "times_s": {m: r.times.as_dict() for m, r in results.items()},
             "depth_scale": study.setup.depth_scale,
+            "heldout": {m: [asdict(c.point) for c in r.heldout] for m, r in results.items() if r.heldout},
             "depth_scale_calibrated": calibrated is not None,
             "ratios": {k: {name: v.as_dict() for name, v in by.items()} for k, by in ratios.items()},
             "table": format_table(summaries) + format_ratios(ratios),
@@ -430,6 +532,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
                 }
             )
             parent.log_artifact(boxplot, FIGURES)
+            for path in heldout_figures:
+                parent.log_artifact(path, FIGURES)
             parent.log_text(document["table"], "table.txt")
     return results
 

@@ -4,7 +4,8 @@ Built from the project's flight world (:mod:`evdepth.sim.flight`, a ``flight_*``
 ``dataset.sim``): the drone's start is drawn first (uniformly, ``start_margin`` from the walls, any
 heading), then the obstacles are placed by the simulator's own layout, kept ``obstacle_clearance`` clear
 of the first ``start_clear`` metres straight ahead (the only path known before the flight) and anywhere
-else in the arena up to ``obstacle_distance_max`` from it. The renderer and texture are the simulator's.
+else in the arena up to ``obstacle_distance_max`` from it, and ``obstacle_gap`` from each other and from
+the walls (the gaps a drone can fly through). The renderer and texture are the simulator's.
 
 World frame (as :mod:`evdepth.sim`): x, y horizontal, z up [m]; the room is [0, L] x [0, W] x [0, H].
 A heading ψ [rad] is the world yaw, counter-clockwise from +x (a left turn increases it).
@@ -40,12 +41,15 @@ class ArenaConfig:
         start_margin: distance [m] of a drawn start from the walls.
         start_clear: length [m] of the straight segment ahead of the start kept free of obstacles.
         height: flight height above the floor [m] (constant).
+        obstacle_gap: the least gap [m] between two obstacles' footprints (bounding circles on the floor)
+            and between a footprint and a wall, kept by the simulator's placement (0: any layout).
     """
 
     start: tuple[float, float, float] | None = None
     start_margin: float = 1.0
     start_clear: float = 1.5
     height: float = 1.3
+    obstacle_gap: float = 0.0
 
     def __post_init__(self) -> None:
         if self.start is not None:
@@ -56,6 +60,7 @@ class ArenaConfig:
         check_number(f"{_SOURCE}.start_margin", "start_margin", self.start_margin, low=0)
         check_number(f"{_SOURCE}.start_clear", "start_clear", self.start_clear, low=0)
         check_positive(f"{_SOURCE}.height", "height", self.height)
+        check_number(f"{_SOURCE}.obstacle_gap", "obstacle_gap", self.obstacle_gap, low=0)
 
 
 @dataclass
@@ -155,7 +160,7 @@ def build_arena(sim: SimConfig, cfg: ArenaConfig, *, height: int, width: int, se
     ahead = np.arange(0.0, cfg.start_clear + 1e-9, 1.0 / _START_SAMPLES_PER_M)
     path_xy = start_xy + ahead[:, None] * np.array([math.cos(heading), math.sin(heading)])
     path = np.column_stack([path_xy, np.full(len(ahead), cfg.height)])
-    scene = build_scene(sim, path, rng)
+    scene = build_scene(sim, path, rng, cfg.obstacle_gap)
     K = pinhole_intrinsics(height, width, sim.fov_deg)
     texture = MipTexture(make_texture(sim.texture_family, sim, rng))
     arena = Arena(scene, Renderer(scene, texture, K, height, width, sim), K, start_xy, heading, cfg.height)

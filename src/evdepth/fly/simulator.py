@@ -24,6 +24,7 @@ The wall-clock time of each phase is summed in :class:`PhaseTimes` (the speed be
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -106,6 +107,7 @@ def fly(
     seed: int,
     keep_data: bool,
     times: PhaseTimes | None = None,
+    after_learning: Callable[[], None] | None = None,
 ) -> FlightRecord:
     """Fly one flight in ``arena`` (module docstring); ``network`` None steers by GT depth.
 
@@ -114,6 +116,8 @@ def fly(
         seed: seed of the event camera's thresholds and noise (the arena has its own).
         keep_data: keep events, GT depth and poses for writing the flight's sequence file.
         times: phase times to add to (a fresh :class:`PhaseTimes` if None; read it back from the caller's).
+        after_learning: called after every learning step of ``network`` (e.g. to save and score a
+            checkpoint; its time is no phase's).
     """
     times = times if times is not None else PhaseTimes()
     drone, height = setup.drone, arena.height
@@ -183,6 +187,8 @@ def fly(
                 started = time.perf_counter()
                 network.learn(f"in flight {mode}/{seed} at bin {j}")
                 times.learning += time.perf_counter() - started
+                if after_learning is not None:
+                    after_learning()
 
         started = time.perf_counter()
         commands[j] = yaw_rate_command(depth, setup.controller)

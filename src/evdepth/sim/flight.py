@@ -18,17 +18,22 @@ from evdepth.sim.placement import Box, Obstacles, Pole, apart, distance, place, 
 _HINT = "enlarge room_length / room_width or obstacle_distance_max, or shrink the obstacles or the clearance"
 
 
-def flight_obstacles(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator) -> Obstacles:
+def flight_obstacles(
+    cfg: SimConfig, path: np.ndarray, rng: np.random.Generator, gap: float = 0.0
+) -> Obstacles:
     """Boxes, then panels, then poles of one arena; raises EvdepthInputError if too many do not fit.
 
     Args:
         path: (M, 3) world positions the camera visits (dense samples of its trajectory).
+        gap: the least gap [m] between two footprints and between a footprint and a wall (0: footprints do
+            not overlap and stay inside the arena), the gaps a closed-loop drone flies through
+            (:mod:`evdepth.fly.arena`).
     """
     room = np.array([cfg.room_length, cfg.room_width, cfg.room_height])
 
     def standing(half: np.ndarray, yaw: float) -> Box:
         """A box of half extents ``half`` at a random place on the floor, inside the arena."""
-        reach = np.hypot(half[0], half[1])
+        reach = np.hypot(half[0], half[1]) + gap
         xy = rng.uniform(np.minimum(reach, room[:2] / 2), np.maximum(room[:2] - reach, room[:2] / 2))
         return Box(np.array([xy[0], xy[1], half[2]]), half, yaw)
 
@@ -54,13 +59,13 @@ def flight_obstacles(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator)
 
     def draw_pole() -> Pole:
         r = rng.uniform(cfg.pole_radius_min, cfg.pole_radius_max)
-        return Pole(rng.uniform(r, room[:2] - r), r, room[2])
+        return Pole(rng.uniform(r + gap, room[:2] - r - gap), r, room[2])
 
     placed: list[Box | Pole] = []
 
     def fits(obstacle: Box | Pole, kept: list) -> bool:
         return cfg.obstacle_clearance <= distance(path, obstacle) <= cfg.obstacle_distance_max and apart(
-            obstacle, placed + kept
+            obstacle, placed + kept, gap
         )
 
     failures = 0

@@ -82,12 +82,13 @@ def footprint(obstacle: Box | Pole) -> tuple[np.ndarray, float]:
     return obstacle.xy, obstacle.radius
 
 
-def apart(obstacle: Box | Pole, others: list[Box | Pole]) -> bool:
-    """Whether the obstacle's footprint overlaps none of the ``others``' footprints."""
+def apart(obstacle: Box | Pole, others: list[Box | Pole], gap: float = 0.0) -> bool:
+    """Whether the obstacle's footprint keeps ``gap`` [m] from every one of the ``others``' footprints
+    (0: overlaps none)."""
     centre, radius = footprint(obstacle)
     for other in others:
         other_centre, other_radius = footprint(other)
-        if np.hypot(*(centre - other_centre)) < radius + other_radius:
+        if np.hypot(*(centre - other_centre)) < radius + other_radius + gap:
             return False
     return True
 

@@ -155,15 +155,19 @@ def _room_obstacles(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator) 
     return Obstacles(boxes, poles, box_failures + pole_failures)
 
 
-def build_scene(cfg: SimConfig, path: np.ndarray, rng: np.random.Generator) -> Scene:
+def build_scene(
+    cfg: SimConfig, path: np.ndarray, rng: np.random.Generator, obstacle_gap: float = 0.0
+) -> Scene:
     """Random scene of the configured layout whose obstacles keep clear of the camera path.
 
     Args:
         path: (M, 3) world positions the camera visits (dense samples of its trajectory).
+        obstacle_gap: flight layouts: the least gap [m] between obstacles and to the walls
+            (:func:`evdepth.sim.flight.flight_obstacles`).
     """
     room = np.array([cfg.room_length, cfg.room_width, cfg.room_height])
     if cfg.layout == "flight":
-        obstacles = flight.flight_obstacles(cfg, path, rng)
+        obstacles = flight.flight_obstacles(cfg, path, rng, obstacle_gap)
     elif cfg.layout == "street":
         obstacles = street.street_obstacles(cfg, path, rng)
     else:

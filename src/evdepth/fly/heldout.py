@@ -1,0 +1,186 @@
+"""The held-out test flight of a study, and checkpoints of online learning scored on it (Figures 5 right, 7).
+
+The paper saves checkpoints while learning in flight and scores each on "a test sequence recorded in the
+same environment but with different placements for obstacles". Here the test flight is recorded once per
+study (:func:`record_test_flight`): GT depth steers it, in the arena of ``heldout.seed`` (apart from the
+study's seeds: another obstacle placement), for ``heldout.duration`` s, written as a sequence file. During
+the learning modes (``pt_ol``, ``tfs``) :class:`CheckpointScorer` saves the network every ``heldout.every``
+learning steps of the mode (counted over its flights, as the weights carry over), from step 0 (before any
+learning) up to ``heldout.max_step``, and scores each checkpoint on the test flight with the project's
+evaluation (:func:`evdepth.eval.evaluate.evaluate_sequences`, a frozen copy, hidden state from zero): MAE to
+10 m (median-scaled per frame, dense) and RSAT, as a :class:`~evdepth.train.curves.CurvePoint`. It also
+keeps the network's depth at ``heldout.figure_bins`` test bins for Figure 7 (:func:`plot_disparity_rows`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from matplotlib.figure import Figure
+from torch import nn
+
+from evdepth.atomic import atomic_path
+from evdepth.checks import check_int, check_positive
+from evdepth.data.format import SequenceFile
+from evdepth.errors import input_error
+from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.metrics import median_scale
+from evdepth.train.curves import _CURVE_MAE_KEY, CurvePoint
+from evdepth.viz import save_figure
+
+
+@dataclass(frozen=True)
+class HeldOutConfig:
+    """The ``heldout`` block of ``conf/fly.yaml`` (module docstring).
+
+    Attributes:
+        enabled: record the test flight and score checkpoints (learning modes only).
+        seed: arena seed of the test flight.
+        duration: its length [s].
+        every: learning steps between checkpoints; max_step: the last step scored.
+        figure_bins: how many test bins Figure 7 shows (evenly spread over the flight past its first
+            window).
+    """
+
+    enabled: bool = True
+    seed: int = 2000
+    duration: float = 10.0
+    every: int = 50
+    max_step: int = 300
+    figure_bins: int = 3
+
+    def __post_init__(self) -> None:
+        check_int("heldout.seed", "seed", self.seed, low=0)
+        check_positive("heldout.duration", "duration", self.duration)
+        check_int("heldout.every", "every", self.every, low=1)
+        check_int("heldout.max_step", "max_step", self.max_step, low=0)
+        check_int("heldout.figure_bins", "figure_bins", self.figure_bins, low=1)
+
+
+@dataclass
+class ScoredCheckpoint:
+    """One checkpoint's point on the curve and its depth [m, network scale] (H, W) at the figure's bins."""
+
+    point: CurvePoint
+    depth: dict[int, np.ndarray] = field(default_factory=dict)
+
+
+def figure_edges(n_bins: int, window: int, count: int) -> list[int]:
+    """The bin edges (1 … n_bins) Figure 7 shows: ``count`` evenly spread past the first window."""
+    first = min(window, n_bins)
+    return sorted({int(round(e)) for e in np.linspace(first, n_bins, count)})
+
+
+class CheckpointScorer:
+    """Saves and scores one learning mode's checkpoints on the test flight ``file`` (module docstring).
+
+    Args:
+        file: the test flight's sequence file; backend, window, base: the CM settings of RSAT.
+        cfg: the ``heldout`` settings; ckpt_dir: where ``step_XXXXXX.pt`` (state dicts) go.
+    """
+
+    def __init__(
+        self,
+        file: str | os.PathLike,
+        backend: object,
+        window: int,
+        base: int,
+        cfg: HeldOutConfig,
+        ckpt_dir: str | os.PathLike,
+    ) -> None:
+        self.file, self.backend, self.window, self.base, self.cfg = Path(file), backend, window, base, cfg
+        self.ckpt_dir = Path(ckpt_dir)
+        with SequenceFile(self.file) as sf:
+            self.n_bins = sf.n_bins
+        self.edges = figure_edges(self.n_bins, window, cfg.figure_bins)
+        self.scored: list[ScoredCheckpoint] = []
+
+    def due(self, step: int) -> bool:
+        """Whether the checkpoint at ``step`` (learning steps so far) is to be scored."""
+        return step <= self.cfg.max_step and step % self.cfg.every == 0 and step not in self.steps
+
+    @property
+    def steps(self) -> list[int]:
+        return [s.point.step for s in self.scored]
+
+    def score(self, net: nn.Module, step: int) -> ScoredCheckpoint:
+        """Save ``net``'s weights as the checkpoint of ``step`` and score them on the test flight."""
+        path = self.ckpt_dir / f"step_{step:06d}.pt"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            torch.save({k: v.detach().clone() for k, v in net.state_dict().items()}, tmp)
+        depth: dict[int, np.ndarray] = {}
+
+        def keep(_k: int, edge: int, frame: np.ndarray) -> None:
+            if edge in self.edges:
+                depth[edge] = frame.astype(np.float32)
+
+        result = evaluate_sequences(
+            net,
+            [self.file],
+            self.backend,
+            window=self.window,
+            base=self.base,
+            image_every=None,
+            on_depth=keep,
+            progress=False,
+        )
+        if "rsat" not in result.metrics:
+            raise input_error(str(self.file), "events", "a test flight with events in its windows", "none")
+        point = CurvePoint(
+            step=step,
+            abs_rel=result.metrics.get("abs_rel", float("nan")),
+            rsat=result.metrics["rsat"],
+            cm_loss=result.metrics["cm_loss"],
+            baseline_abs_rel=result.baseline.get("abs_rel", float("nan")),
+            checkpoint=str(path),
+            mae=result.metrics.get(_CURVE_MAE_KEY, float("nan")),
+            baseline_mae=result.baseline.get(_CURVE_MAE_KEY, float("nan")),
+        )
+        scored = ScoredCheckpoint(point, depth)
+        self.scored.append(scored)
+        return scored
+
+
+def plot_disparity_rows(
+    path: str | os.PathLike,
+    file: str | os.PathLike,
+    rows: Sequence[tuple[str, dict[int, np.ndarray]]],
+    dpi: int,
+) -> Path:
+    """Figure 7: per titled row (e.g. "PT+OL, step 0"), the network's disparity at the test bins, each frame
+    median-scaled to the GT depth of its edge (so rows compare structure, not scale), below a GT row; one
+    colour map and range [1/m] shared by every panel (0 to the GT's 99th percentile)."""
+    with SequenceFile(file) as sf:
+        edges = sorted(next(iter(rows))[1]) if rows else []
+        gt = {e: sf.read_gt(e, e, ("depth",))["depth"][0].astype(np.float64) for e in edges}
+    gt_disp = {e: np.where(g > 0, 1.0 / np.where(g > 0, g, 1.0), 0.0) for e, g in gt.items()}
+    vmax = float(np.percentile(np.concatenate([d[d > 0] for d in gt_disp.values()]), 99)) if edges else 1.0
+    all_rows = [("GT", gt_disp)]
+    for title, depth in rows:
+        shown = {}
+        for e in edges:
+            valid = (gt[e] > 0) & np.isfinite(depth[e]) & (depth[e] > 0)
+            s = median_scale(depth[e], gt[e], valid) if np.any(valid) else 1.0
+            shown[e] = np.where(depth[e] > 0, 1.0 / np.maximum(s * depth[e], 1e-6), 0.0)
+        all_rows.append((title, shown))
+    fig = Figure(figsize=(2.4 * max(len(edges), 1) + 0.8, 2.0 * len(all_rows)), layout="constrained")
+    axes = fig.subplots(len(all_rows), max(len(edges), 1), squeeze=False)
+    image = None
+    for r, (title, disp) in enumerate(all_rows):
+        for c, e in enumerate(edges):
+            ax = axes[r, c]
+            image = ax.imshow(disp[e], cmap="magma", vmin=0.0, vmax=vmax)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(f"test bin {e}", fontsize=8)
+        axes[r, 0].set_ylabel(title, fontsize=8)
+    if image is not None:
+        fig.colorbar(image, ax=axes, shrink=0.6, label="disparity 1/depth [1/m] (median-scaled)")
+    return save_figure(fig, path, dpi)
