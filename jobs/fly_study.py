@@ -35,14 +35,15 @@ GT_WALL_SHARE = 0.8
 ORDER = ("gt", "pt_ol", "pt", "tfs")  # the expected ordering of the medians, best first
 
 
-def pretrain(out: Path, minutes: int, overrides: list[str]) -> Path:
-    """Pre-train (``experiment=fly_pretrain``) at 128 x 160; returns the final checkpoint."""
+def pretrain(out: Path, minutes: int, overrides: list[str], experiment: str = "fly_pretrain") -> Path:
+    """Pre-train (``experiment``: fly_pretrain, or fly_pretrain_hall in another world) at 128 x 160;
+    returns the final checkpoint."""
     run_dir = out / "pretrain"
     cmd = [
         sys.executable,
         "-m",
         "evdepth.apps.train",
-        "experiment=fly_pretrain",
+        f"experiment={experiment}",
         f"trainer.max_time=00:{minutes // 60:02d}:{minutes % 60:02d}:00",
         f"hydra.run.dir={run_dir}",
         *overrides,
@@ -116,13 +117,21 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("outputs/fly_study"))
     ap.add_argument("--ckpt", type=Path, default=None, help="skip pre-training: fly this checkpoint")
     ap.add_argument("--minutes", type=int, default=30, help="pre-training budget")
+    ap.add_argument(
+        "--pretrain",
+        default="fly_pretrain",
+        choices=("fly_pretrain", "fly_pretrain_hall"),
+        help="pre-training experiment: the arena's own flight world, or the hall (another world)",
+    )
     ap.add_argument("--flights", type=int, default=10, help="flights per mode")
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per flight")
     ap.add_argument("--train-overrides", nargs="*", default=[], help="further evdepth-train overrides")
     ap.add_argument("overrides", nargs="*", help="further evdepth-fly overrides")
     args = ap.parse_args()
     out = args.out.resolve() / f"run_{time.strftime('%Y-%m-%d_%H-%M-%S')}"
-    ckpt = args.ckpt.resolve() if args.ckpt else pretrain(out, args.minutes, args.train_overrides)
+    ckpt = (
+        args.ckpt.resolve() if args.ckpt else pretrain(out, args.minutes, args.train_overrides, args.pretrain)
+    )
     fly_dir = out / "fly"
     cmd = [
         sys.executable,
