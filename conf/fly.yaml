@@ -28,6 +28,15 @@ threads: null                     # torch CPU threads (intra-op; also the kernel
 dataset:
   sim:
     obstacle_distance_max: 30.0   # m: obstacles anywhere in the arena (the layout keeps them clear of the start only)
+    # The arena of the paper's kind (issue 29: "a textured room with a handful of obstacles"): 8 obstacles in the
+    # 14 x 10 m room, all taller than the flight height (seen whole), no thin panels (edge-on they vanish from the
+    # depth bins); with arena.obstacle_gap they leave gaps to fly through. The dataset's 28 obstacles and panels
+    # made GT depth need the pilot every 2.9 m, 92 % of the time at obstacles (docs/design.md §15).
+    n_boxes: 4
+    flight_panels: 0
+    n_poles: 4
+    box_height_min: 2.0           # m
+    box_height_max: 2.5
     max_time_step: 0.02           # s: adaptive render step ceiling of one bin; at 0.5 m/s the image-motion and
                                   # log-intensity limits (max_px_step, max_log_step) set the renders (about 5 per bin)
     renderer: compiled            # the C++ renderer (built on first use, needs a C++ compiler; renderer=numpy without
@@ -46,8 +55,9 @@ arena:
   start: null                     # null: drawn per flight; or [x m, y m, heading deg] for every flight
   start_margin: 1.5               # m from the walls, for a drawn start
   start_clear: 2.0                # m straight ahead of the start kept free of obstacles: more than the warm-up's
-                                  # path plus what the pilot checks ahead (0.25 + 1.0 + 0.4 m at the defaults)
+                                  # path plus what the pilot checks ahead (0.25 + 0.5 + 0.3 m at the defaults)
   height: 1.3                     # m, flight height
+  obstacle_gap: 1.0               # m between obstacles' footprints and from them to the walls (gaps to fly through)
 
 drone:
   speed: 0.5                      # m/s, constant forward speed
@@ -57,8 +67,9 @@ drone:
 
 pilot:                            # the safety pilot (GT geometry)
   _target_: evdepth.fly.pilot.PilotConfig
-  distance: 0.4                   # m: intervene when the drone would come closer than this ...
-  horizon: 2.0                    # s: ... within this time at its current yaw rate
+  distance: 0.3                   # m: intervene when the drone would come closer than this ...
+  horizon: 1.0                    # s: ... within this time at its current yaw rate (a real near-collision: the
+                                  # earlier 0.4 m within 2 s took over from turning drones that were passing)
   turn_rate: 1.5                  # rad/s: the most it yaws while turning in place (stopped) to the escape heading
   align_gain: 3.0                 # 1/s: yaw rate per rad of heading error while turning in place
   escape_margin: 0.3              # m: clearance kept along the escape heading (the heading of most free space)

@@ -44,7 +44,7 @@ def test_corner_approach_is_a_corner_intervention(empty_arena_sim):
 def one_pole(monkeypatch):
     """The flight layout places one pole (radius 0.2 m, floor to ceiling) at (3, 2) in every arena."""
 
-    def layout(cfg, path, rng):
+    def layout(cfg, path, rng, gap=0.0):
         return Obstacles([], [Pole(np.array([3.0, 2.0]), 0.2, cfg.room_height)], 0)
 
     monkeypatch.setattr(evdepth.sim.flight, "flight_obstacles", layout)
@@ -55,8 +55,8 @@ def test_obstacle_approach_is_an_obstacle_intervention(empty_arena_sim, one_pole
     arena, record, first = first_intervention(empty_arena_sim, (1.3, 2.0, 0.0))
     assert arena.obstacle_clearance(np.array([[1.3, 2.0]]))[0] == pytest.approx(1.5)
     assert first.cause == CAUSE_OBSTACLE
-    # Taken over where the 1 m prediction comes within 0.4 m of the pole: after about 1.5 - 1.4 = 0.1 m.
-    assert first.distance == pytest.approx(0.1, abs=0.03)
+    # Taken over where the 0.5 m prediction comes within 0.3 m of the pole: after about 1.5 - 0.8 = 0.7 m.
+    assert first.distance == pytest.approx(0.7, abs=0.03)
     assert record.collisions == 0
     summary = summarise("gt", [record])
     assert summary.by_obstacle >= 1 and summary.by_obstacle + summary.at_wall + summary.at_corner == len(
@@ -65,7 +65,7 @@ def test_obstacle_approach_is_an_obstacle_intervention(empty_arena_sim, one_pole
 
 
 def test_obstacle_beside_the_path_does_not_trigger(empty_arena_sim, one_pole):
-    # Flying +x along y = 1.0: the pole's surface passes 0.8 m to the side (> 0.4 m): the first
+    # Flying +x along y = 1.0: the pole's surface passes 0.8 m to the side (> 0.3 m): the first
     # intervention is the wall ahead, not the pole.
     _, _, first = first_intervention(empty_arena_sim, (1.0, 1.0, 0.0), seconds=12.0)
     assert first.cause in (CAUSE_WALL, CAUSE_CORNER)

@@ -30,8 +30,8 @@ def test_pilot_prevents_head_on_collision(empty_arena_sim):
     assert record.collisions == 0
     assert record.min_clearance >= DroneConfig().radius
     first = record.interventions[0]
-    # It takes over when the 2 s (1 m) prediction comes within 0.4 m: after about (2 - 1.4) / 0.5 = 1.2 s.
-    assert first.distance == pytest.approx(0.6, abs=0.03)
+    # It takes over when the 1 s (0.5 m) prediction comes within 0.3 m: after about 2 - 0.8 = 1.2 m.
+    assert first.distance == pytest.approx(1.2, abs=0.03)
     assert record.piloted.any() and not record.piloted[0]
 
 

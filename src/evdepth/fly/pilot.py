@@ -50,8 +50,8 @@ class PilotConfig:
     rays [m]; ``corner_distance`` [m]: a wall intervention whose other wall is this close is a corner one.
     """
 
-    distance: float = 0.4
-    horizon: float = 2.0
+    distance: float = 0.3
+    horizon: float = 1.0
     turn_rate: float = 1.5
     align_gain: float = 3.0
     escape_margin: float = 0.3
