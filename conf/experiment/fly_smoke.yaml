@@ -17,9 +17,10 @@ dataset:
     room_length: 8.0
     room_width: 6.0
     n_boxes: 3
-    flight_panels: 2
-    n_poles: 4
+    n_poles: 3
     texture_size: 256
+arena:
+  obstacle_gap: 0.5     # m: the small arena holds 6 obstacles this far apart
 perception:
   calibration:
     duration: 1.0

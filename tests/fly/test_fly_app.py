@@ -194,7 +194,7 @@ BAD_SETTINGS = [
     ("arena.start=abc", r"arena\.start.*\[x m, y m, heading deg\]"),
     ("arena.start=[nan,1,0]", r"arena\.start.*x.*finite number.*nan"),
     ("arena.start=[1,2]", r"arena\.start.*\[x m, y m, heading deg\]"),
-    ("drone.speed=1e6", r"drone\.speed.*at most pilot\.distance / dataset\.bin_duration = 20 m/s"),
+    ("drone.speed=1e6", r"drone\.speed.*at most pilot\.distance / dataset\.bin_duration = 15 m/s"),
     ("warmup=5", r"warmup.*less than the flight's duration \(1 s\).*5 s"),
     ("dataset.bin_duration=0", r"dataset\.bin_duration.*positive finite number"),
 ]
