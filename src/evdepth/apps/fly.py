@@ -42,7 +42,13 @@ from evdepth.fly.bootstrap import BootstrapConfig, RatioInterval, mode_ratios
 from evdepth.fly.controller import ControllerConfig
 from evdepth.fly.dynamics import DroneConfig
 from evdepth.fly.flight import FlightRecord
-from evdepth.fly.heldout import CheckpointScorer, HeldOutConfig, ScoredCheckpoint, plot_disparity_rows
+from evdepth.fly.heldout import (
+    CheckpointScorer,
+    HeldOutConfig,
+    ScoredCheckpoint,
+    plot_disparity_rows,
+    plot_heldout_curves,
+)
 from evdepth.fly.modes import MODES, check_modes, load_checkpoint_for, seeded_init
 from evdepth.fly.perception import NetworkDepth
 from evdepth.fly.pilot import PilotConfig
@@ -58,7 +64,7 @@ from evdepth.fly.report import (
 from evdepth.fly.simulator import FlightSetup, PhaseTimes, fly
 from evdepth.sim.config import SimConfig
 from evdepth.train.components import learning_config
-from evdepth.train.curves import plot_curves, write_curve_csv
+from evdepth.train.curves import write_curve_csv
 from evdepth.train.recurrent import NonFiniteError
 
 SEGMENTS_FILE = "interventions.csv"
@@ -410,7 +416,7 @@ def write_heldout(
     for mode, checkpoints in scored.items():
         write_curve_csv([c.point for c in checkpoints], run_dir / f"heldout_{mode}.csv", label=mode)
     curves = {MODE_LABELS.get(m, m): [c.point for c in cs] for m, cs in scored.items()}
-    figures = [plot_curves(curves, run_dir / FIGURES / HELDOUT_CURVES, title="held-out test flight")]
+    figures = [plot_heldout_curves(run_dir / FIGURES / HELDOUT_CURVES, curves, dpi)]
     first, *others = scored
     shown = scored[first]
     picks = sorted({int(round(k)) for k in np.linspace(0, len(shown) - 1, min(DISPARITY_ROWS, len(shown)))})

@@ -8,8 +8,9 @@ the learning modes (``pt_ol``, ``tfs``) :class:`CheckpointScorer` saves the netw
 learning steps of the mode (counted over its flights, as the weights carry over), from step 0 (before any
 learning) up to ``heldout.max_step``, and scores each checkpoint on the test flight with the project's
 evaluation (:func:`evdepth.eval.evaluate.evaluate_sequences`, a frozen copy, hidden state from zero): MAE to
-10 m (median-scaled per frame, dense) and RSAT, as a :class:`~evdepth.train.curves.CurvePoint`. It also
-keeps the network's depth at ``heldout.figure_bins`` test bins for Figure 7 (:func:`plot_disparity_rows`).
+10 m (median-scaled per frame, dense) and RSAT, as a :class:`~evdepth.train.curves.CurvePoint` (its ``mae``
+here to 10 m), plotted by :func:`plot_heldout_curves`. It also keeps the network's depth at
+``heldout.figure_bins`` test bins for Figure 7 (:func:`plot_disparity_rows`).
 """
 
 from __future__ import annotations
@@ -29,9 +30,13 @@ from evdepth.checks import check_int, check_positive
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import evaluate_sequences
-from evdepth.eval.metrics import median_scale
-from evdepth.train.curves import _CURVE_MAE_KEY, CurvePoint
+from evdepth.eval.metrics import cutoff_name, median_scale
+from evdepth.train.curves import CurvePoint
 from evdepth.viz import save_figure
+
+#: The MAE of the test flight's curve: dense, median-scaled, over the GT pixels up to 10 m (the paper's).
+MAE_CUTOFF = 10.0
+_MAE_KEY = f"mae_{cutoff_name(MAE_CUTOFF)}_dense"
 
 
 @dataclass(frozen=True)
@@ -139,12 +144,34 @@ class CheckpointScorer:
             cm_loss=result.metrics["cm_loss"],
             baseline_abs_rel=result.baseline.get("abs_rel", float("nan")),
             checkpoint=str(path),
-            mae=result.metrics.get(_CURVE_MAE_KEY, float("nan")),
-            baseline_mae=result.baseline.get(_CURVE_MAE_KEY, float("nan")),
+            mae=result.metrics.get(_MAE_KEY, float("nan")),
+            baseline_mae=result.baseline.get(_MAE_KEY, float("nan")),
         )
         scored = ScoredCheckpoint(point, depth)
         self.scored.append(scored)
         return scored
+
+
+def plot_heldout_curves(path: str | os.PathLike, curves: dict[str, Sequence[CurvePoint]], dpi: int) -> Path:
+    """Figure 5 (right): MAE to :data:`MAE_CUTOFF` [m] and RSAT of each labelled mode's checkpoints on the
+    test flight against learning steps, the constant depth's MAE dashed."""
+    fig = Figure(figsize=(9.0, 3.4), layout="constrained")
+    mae_ax, rsat_ax = fig.subplots(1, 2)
+    for label, points in curves.items():
+        steps = [p.step for p in points]
+        mae_ax.plot(steps, [p.mae for p in points], marker="o", label=label)
+        rsat_ax.plot(steps, [p.rsat for p in points], marker="o", label=label)
+    baseline = next((pts[0].baseline_mae for pts in curves.values() if pts), None)
+    if baseline is not None:
+        mae_ax.axhline(baseline, color="gray", linestyle="--", label="constant depth")
+    mae_ax.set_ylabel(f"MAE to {MAE_CUTOFF:g} m [m] (median-scaled)")
+    rsat_ax.set_ylabel("RSAT (lower is sharper)")
+    for ax in (mae_ax, rsat_ax):
+        ax.set_xlabel("learning steps in flight")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("checkpoints on the held-out test flight")
+    return save_figure(fig, path, dpi)
 
 
 def plot_disparity_rows(
