@@ -28,17 +28,22 @@ import time
 from pathlib import Path
 
 GOAL_RATIO = 1.2  # PT+OL / PT median distance between interventions (the issue's goal; the paper ~1.3)
+# Issue 29's goals: ratio -> the least value on the median distance between interventions, its bootstrap
+# 95 % interval above 1 (GT / TFS: the value only); GT's interventions at walls or corners, at least.
+RATIO_GOALS = {"gt/tfs": (3.0, False), "pt/tfs": (1.5, True), "pt_ol/pt": (1.2, True)}
+GT_WALL_SHARE = 0.8
 ORDER = ("gt", "pt_ol", "pt", "tfs")  # the expected ordering of the medians, best first
 
 
-def pretrain(out: Path, minutes: int, overrides: list[str]) -> Path:
-    """Pre-train (``experiment=fly_pretrain``) at 128 x 160; returns the final checkpoint."""
+def pretrain(out: Path, minutes: int, overrides: list[str], experiment: str = "fly_pretrain") -> Path:
+    """Pre-train (``experiment``: fly_pretrain, or fly_pretrain_hall in another world) at 128 x 160;
+    returns the final checkpoint."""
     run_dir = out / "pretrain"
     cmd = [
         sys.executable,
         "-m",
         "evdepth.apps.train",
-        "experiment=fly_pretrain",
+        f"experiment={experiment}",
         f"trainer.max_time=00:{minutes // 60:02d}:{minutes % 60:02d}:00",
         f"hydra.run.dir={run_dir}",
         *overrides,
@@ -74,18 +79,59 @@ def goal_lines(modes: dict) -> list[str]:
     return lines
 
 
+def ratio_goal_lines(result: dict) -> list[str]:
+    """Issue 29's goals from result.json: the ratios of :data:`RATIO_GOALS` with their paired bootstrap
+    intervals (both statistics shown, the goal on the median distance between interventions) and GT's
+    share of wall and corner interventions."""
+    lines = []
+    ratios = result.get("ratios", {})
+    for key, (least, interval_above_one) in RATIO_GOALS.items():
+        if key not in ratios:
+            lines.append(f"{key}: goal not checked (a mode not flown)")
+            continue
+        for name in ("median_m", "per_intervention_m"):
+            v = ratios[key][name]
+            if v["ratio"] is None or v["low"] is None:
+                lines.append(f"{key} {name}: undefined (no interventions)")
+                continue
+            shown = f"{key} {name} = {v['ratio']:.2f} [{v['low']:.2f}, {v['high']:.2f}]"
+            if name != "median_m":
+                lines.append(shown)
+                continue
+            met = v["ratio"] >= least and (not interval_above_one or v["low"] > 1)
+            need = f">= {least}" + (", interval above 1" if interval_above_one else "")
+            lines.append(f"{shown} (goal {need}): {'met' if met else 'NOT met'}")
+    gt = result["modes"].get("gt")
+    if gt is not None and gt["interventions"]:
+        share = (gt["at_wall"] + gt["at_corner"]) / gt["interventions"]
+        verdict = "met" if share >= GT_WALL_SHARE else "NOT met"
+        lines.append(
+            f"GT interventions at walls or corners: {share:.0%} of {gt['interventions']} "
+            f"(goal >= {GT_WALL_SHARE:.0%}): {verdict}"
+        )
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("outputs/fly_study"))
     ap.add_argument("--ckpt", type=Path, default=None, help="skip pre-training: fly this checkpoint")
     ap.add_argument("--minutes", type=int, default=30, help="pre-training budget")
+    ap.add_argument(
+        "--pretrain",
+        default="fly_pretrain",
+        choices=("fly_pretrain", "fly_pretrain_hall"),
+        help="pre-training experiment: the arena's own flight world, or the hall (another world)",
+    )
     ap.add_argument("--flights", type=int, default=10, help="flights per mode")
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per flight")
     ap.add_argument("--train-overrides", nargs="*", default=[], help="further evdepth-train overrides")
     ap.add_argument("overrides", nargs="*", help="further evdepth-fly overrides")
     args = ap.parse_args()
     out = args.out.resolve() / f"run_{time.strftime('%Y-%m-%d_%H-%M-%S')}"
-    ckpt = args.ckpt.resolve() if args.ckpt else pretrain(out, args.minutes, args.train_overrides)
+    ckpt = (
+        args.ckpt.resolve() if args.ckpt else pretrain(out, args.minutes, args.train_overrides, args.pretrain)
+    )
     fly_dir = out / "fly"
     cmd = [
         sys.executable,
@@ -102,7 +148,7 @@ def main() -> None:
     subprocess.run(cmd, check=True)
     result = json.loads((fly_dir / "result.json").read_text())
     print(result["table"])
-    print("\n".join(goal_lines(result["modes"])))
+    print("\n".join(goal_lines(result["modes"]) + ratio_goal_lines(result)))
     print(f"outputs: {fly_dir} (interventions.csv, summary.csv, figures/)")
 
 

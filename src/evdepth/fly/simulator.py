@@ -7,7 +7,8 @@ so that a recurrent network has seen events before it steers; those bins count f
 1. the drone flies bin j under the yaw-rate command decided at the end of bin j − 1 (0 in bin 0), through
    the first-order response of :mod:`evdepth.fly.dynamics`, at constant speed and height;
 2. the event camera renders the view along that actually flown path and emits the bin's events
-   (:class:`~evdepth.fly.event_camera.EventCamera`, the project's ESIM rule);
+   (:class:`~evdepth.fly.event_camera.EventCamera`, the project's ESIM rule; not run when steering by GT
+   without recording the flight, where nothing reads them);
 3. the GT z-depth at the bin's end edge is rendered where needed (mode ``gt`` steers by it, a recorded
    flight keeps it, a depth check compares with it);
 4. the depth source gives the depth at the end of bin j: GT, or the network on the bin's count frame
@@ -23,6 +24,7 @@ The wall-clock time of each phase is summed in :class:`PhaseTimes` (the speed be
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -105,6 +107,7 @@ def fly(
     seed: int,
     keep_data: bool,
     times: PhaseTimes | None = None,
+    after_learning: Callable[[], None] | None = None,
 ) -> FlightRecord:
     """Fly one flight in ``arena`` (module docstring); ``network`` None steers by GT depth.
 
@@ -113,13 +116,18 @@ def fly(
         seed: seed of the event camera's thresholds and noise (the arena has its own).
         keep_data: keep events, GT depth and poses for writing the flight's sequence file.
         times: phase times to add to (a fresh :class:`PhaseTimes` if None; read it back from the caller's).
+        after_learning: called after every learning step of ``network`` (e.g. to save and score a
+            checkpoint; its time is no phase's).
     """
     times = times if times is not None else PhaseTimes()
     drone, height = setup.drone, arena.height
     h, w = arena.renderer.height, arena.renderer.width
     state = DroneState(arena.start_xy.copy(), arena.start_heading, 0.0)
     pose = camera_pose(state, height, drone.pitch_deg)
-    camera = EventCamera(arena.renderer, setup.sim, np.random.default_rng(seed), 0.0, pose)
+    # Steering by GT without recording, nothing reads the events: the camera is not run.
+    camera = None
+    if network is not None or keep_data:
+        camera = EventCamera(arena.renderer, setup.sim, np.random.default_rng(seed), 0.0, pose)
     depth_grid = RayGrid.for_image(arena.K, h, w, 1)
     pilot = SafetyPilot(arena, setup.pilot, drone.speed)
     n = setup.n_bins
@@ -138,12 +146,13 @@ def fly(
     for j in range(n):
         step = Step(state, float(t_edges[j]), world_command, drone, height, speed)
         flown_by_pilot = pilot.active
-        started = time.perf_counter()
-        renders_before = camera.render_seconds
-        events = camera.advance(step.pose, float(t_edges[j + 1]))
-        rendering = camera.render_seconds - renders_before
-        times.render += rendering
-        times.esim += time.perf_counter() - started - rendering
+        if camera is not None:
+            started = time.perf_counter()
+            renders_before = camera.render_seconds
+            events = camera.advance(step.pose, float(t_edges[j + 1]))
+            rendering = camera.render_seconds - renders_before
+            times.render += rendering
+            times.esim += time.perf_counter() - started - rendering
         state = step.state(float(t_edges[j + 1]))
         pose = camera_pose(state, height, drone.pitch_deg)
         xy[j + 1], heading[j + 1] = state.xy, state.heading
@@ -178,6 +187,8 @@ def fly(
                 started = time.perf_counter()
                 network.learn(f"in flight {mode}/{seed} at bin {j}")
                 times.learning += time.perf_counter() - started
+                if after_learning is not None:
+                    after_learning()
 
         started = time.perf_counter()
         commands[j] = yaw_rate_command(depth, setup.controller)
@@ -200,6 +211,7 @@ def fly(
                     float(t_edges[j + 1]),
                     ENDED_BY_INTERVENTION,
                     (float(state.xy[0]), float(state.xy[1])),
+                    decision.cause,
                 )
             )
         if decision.handed_back:
