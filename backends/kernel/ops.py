@@ -30,10 +30,10 @@ and read planar.
 The implementation runs the C++ op for CPU tensors and the CUDA op for CUDA tensors, both through the same
 interface (five outputs forward, ``order`` passed back to the backward); each is compiled on first use (see
 :mod:`evdepth.backends.kernel.loader`). :func:`warp_splat` and :func:`cm_loss` are the entry points: in eager
-mode plain autograd Functions that call the extension directly (the custom ops' dispatch costs about 0.1 ms
-per call; NOTES.md, step 36), and while ``torch.compile`` traces, the registered custom ops, whose fake
-kernels give the output shapes; both paths run the same implementations and autograd formulas, so they agree
-bit for bit. The custom ops pass ``torch.library.opcheck``.
+mode plain autograd Functions that call the extension directly (the custom ops' dispatch adds a cost to
+every call; measured in NOTES.md, step 36), and while ``torch.compile`` traces, the registered custom ops,
+whose fake kernels give the output shapes; both paths run the same implementations and autograd formulas,
+so they agree bit for bit. The custom ops pass ``torch.library.opcheck``.
 """
 
 from __future__ import annotations
@@ -150,8 +150,8 @@ def _loss_gradient(ctx, grad_loss, backward) -> tuple:
 
 
 # The eager path: plain autograd Functions that call the implementations directly. The custom ops cost
-# about 0.1 ms more per call (two dispatcher round trips through Python, each boxing every argument),
-# almost 1 ms per training step at 10k events per bin over the four calls (NOTES.md, step 36).
+# more per call (two dispatcher round trips through Python, each boxing every argument), four calls per
+# training step (measured in NOTES.md, step 36).
 
 
 class _EagerWarpSplat(torch.autograd.Function):
@@ -198,8 +198,8 @@ def warp_splat(
 
 def cm_loss(iwe: Tensor, iwt: Tensor, eps: float, mean: bool = False) -> tuple[Tensor, Tensor]:
     """``evdepth::cm_loss`` (module docstring): ``(loss, count)``, the loss per reference (B, T+1) or, with
-    ``mean``, its mean over windows and references (0-dim; one op fewer in the graph than ``.mean()``, each
-    of which costs tens of microseconds between the op's passes over megabytes; NOTES.md, step 37), and the
+    ``mean``, its mean over windows and references (0-dim; one op fewer in the graph than ``.mean()``, whose
+    launch costs time between the op's passes over megabytes; NOTES.md, step 37), and the
     active-pixel count + eps (B, T+1). The eager autograd Function, or, while ``torch.compile`` traces, the
     registered custom op."""
     if torch.compiler.is_compiling():
