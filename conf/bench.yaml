@@ -5,6 +5,8 @@
 #   evdepth-bench bench.backend=[batched,kernel] bench.events_per_bin=[1000,10000]
 #   evdepth-bench -m bench.backend=batched,kernel   # one job per backend, then their comparison (sweep dir)
 defaults:
+  - loss: default        # the learning step's loss (window, base, λ_geo, motion) and the CM study's motion model
+  - schedule: online     # the learning step's optimiser (lr, grad_clip, fused_adam): the online schedule's
   - _self_
 
 bench:
@@ -24,7 +26,7 @@ bench:
   max_flow: 2.0                      # random smooth flows, uniform in [-max_flow, max_flow] px/bin
   flow_grid: 4                       # side of the coarse grid the flows are upsampled from
   seed: 0
-  motion: iterative                  # iterative (docs/design.md §3) or linear
+  motion: ${loss.motion}             # iterative (docs/design.md §3) or linear
   # Largest events per bin a backend runs at, per device. naive: ~1 s per forward + backward at 10 events
   # per bin on one core, ~11 s at 100, ~2 min and several GiB at 1000 (its cost is linear in the events);
   # batched: several GiB of RAM at 100k.
@@ -54,18 +56,18 @@ bench:
     events_per_bin: [10000]
     device: [cpu, cuda]
     batch_size: 1
-    num_bins: 10
+    num_bins: ${loss.window}         # T, bins per learning step
     height: 128
     width: 160
-    base: 5                          # the training base (docs/design.md §4)
+    base: ${loss.base}               # the training base (docs/design.md §4)
     padding_fraction: 0.0            # a stream has no padding events
-    lr: 1.0e-5                       # the online schedule's learning rate
-    fused_adam: true                 # the schedules' Adam implementation (schedule.fused_adam)
-    grad_clip: 1.0
-    geo_weight: 0.05                 # λ of L_CM + λ·L_geo
+    lr: ${schedule.lr}               # the online schedule's learning rate
+    fused_adam: ${schedule.fused_adam}   # the schedules' Adam implementation
+    grad_clip: ${schedule.grad_clip}
+    geo_weight: ${loss.geo_weight}   # λ of L_CM + λ·L_geo
     focal_px: null                   # null = 0.75 * width (the timing does not depend on it)
     seed: 0
-    motion: iterative
+    motion: ${loss.motion}
 
 # CSV files of earlier runs (same schema, e.g. from jobs/gpu_speed_study.py) merged into this run's table
 # and figures; with bench.backend=[] and bench.pipeline.enabled=false nothing new is measured.

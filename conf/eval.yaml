@@ -2,8 +2,8 @@
 # the constant-depth / zero-flow baseline; writes eval.json and PNGs into the Hydra run dir and, when the
 # checkpoint belongs to an MLflow run, logs them back into that run (metrics eval/*, artifacts eval/).
 # A checkpoint of evdepth-train records its run's config: the keys marked [run] below take the run's values
-# (its held-out evaluation's dataset, split, sequences and bins, its loss window schedule.window /
-# schedule.base, its model and backend) unless set on the command line; the printout lists them. A plain
+# (its held-out evaluation's dataset, split, sequences and bins, its loss (the window loss.window /
+# loss.base, the motion model), its model and backend) unless set on the command line; the printout lists them. A plain
 # state dict records nothing: name the data (dataset=<name> or data_path=...).
 #   evdepth-eval ckpt=outputs/.../checkpoints/last.ckpt     # what and how the run evaluated
 #   evdepth-eval run_id=<mlflow run id>                     # downloads the run's checkpoint artifact
@@ -13,6 +13,7 @@ defaults:
   - dataset: synthetic      # [run]
   - model: depth_pose_net   # [run]
   - backend: kernel         # [run] identical results to naive / batched (docs/design.md §3), much faster
+  - loss: default           # [run] the CM loss window (loss.window, loss.base) of CM loss and RSAT, the motion model
   - _self_
 
 ckpt: null            # Lightning checkpoint (net under "net.") or a plain state_dict file
@@ -34,8 +35,6 @@ max_bins: null        # [run] and only the first N bins of each (evaluate.max_bi
 device: auto          # auto (cuda if available), cpu, cuda, cuda:1, ...
 threads: null         # torch CPU threads (intra-op); null keeps torch's default (on a busy shared CPU, 1 can be
                       # much faster than oversubscribed threads)
-window: ${backend.window}   # [run] T, bins per loss window (CM loss, RSAT): the run's schedule.window
-base: ${backend.base}       # [run] half-width of the CM references (bins): the run's schedule.base
 cutoffs: [10.0, 20.0, 30.0]   # MAE depth cutoffs [m]
 max_depth: null       # GT beyond this depth [m] is ignored by every depth metric
 disparity:            # Table 2 (DSEC): score depth as stereo disparity (1PE, 2PE, MAE, RMSE) where f x b is known

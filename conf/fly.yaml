@@ -8,7 +8,8 @@
 defaults:
   - dataset: synthetic_flight     # the camera (height, width, bin_duration) and the arena (sim: flight_* scene)
   - model: depth_pose_net
-  - backend: kernel               # CM backend of online learning (pt_ol, tfs); its window T = bins per step
+  - backend: kernel               # CM backend of online learning (pt_ol, tfs)
+  - loss: default                 # the CM loss of online learning; its window T = bins per learning step
   - controller: default
   - logger: mlflow
   - _self_
@@ -71,15 +72,9 @@ pilot:                            # the safety pilot (GT geometry)
 online:                           # online learning in pt_ol and tfs (docs/design.md §7.2)
   carry_over: true                # the weights learned in flight i fly on in flight i + 1 (one learning drone
                                   # over the study, as in the paper); false: every flight starts from its init
-  lr: 1.0e-5
+  lr: 1.0e-5                      # Adam (the loss and its window: the loss group)
   grad_clip: 1.0
-  geo_weight: 0.05
-  window: ${backend.window}       # a learning step every T bins
-  base: ${backend.base}
-  guard:
-    weight: 1.0
-    max_rotation: 0.1
-    max_translation: 0.25
+  fused_adam: true
 
 record:
   flights: 1                      # flights per mode written as sequence files (null: all; 0: none)

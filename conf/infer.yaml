@@ -11,6 +11,8 @@ defaults:
   - dataset: null      # the recording(s): dataset=<name> (converted / generated once into the cache), or data_path
   - model: depth_pose_net
   - backend: kernel    # warps the events for the IWE (identical images with naive / batched)
+  - loss: default      # loss.window: T, bins per window (the network runs as in evaluation, the IWE warps a
+                       # window to every edge, base T); loss.motion: the IWE's motion model
   - _self_
 
 ckpt: null            # Lightning checkpoint (net under "net.") or a plain state_dict file
@@ -33,7 +35,6 @@ min_events_per_bin: ${oc.select:dataset.min_events_per_bin,10}   # empty-bin thr
 device: auto          # auto (cuda if available), cpu, cuda, cuda:1, ...
 threads: 1            # torch CPU threads (intra-op) of the network; the drawing and encoding run in a second
                       # thread beside it (on 2 cores: one each); null keeps torch's default
-window: ${backend.window}   # T, bins per window: the network runs as in evaluation, the IWE warps a window
 
 png_every: 50         # N: a PNG of the frame of bins N-1, 2N-1, ... (null: no PNGs)
 video:

@@ -4,13 +4,14 @@
 #   evdepth-train experiment=smoke                  # a complete run in about a minute on 2 CPU cores
 #   evdepth-train experiment=main                   # the main job (train, then evaluate on held-out sequences)
 #   evdepth-train schedule=online                   # online learning on a stream
-#   evdepth-train -m schedule.geo_weight=0,0.05 hydra/launcher=local_joblib   # a sweep (parent + child runs)
+#   evdepth-train -m loss.geo_weight=0,0.05 hydra/launcher=local_joblib   # a sweep (parent + child runs)
 #   evdepth-train resume=outputs/<date>/<time>_<id>   # resume a killed run into the same MLflow run
 #   evdepth-train schedule=online resume=outputs/<date>/<time>_<id>   # online: the stream goes on at the next window
 defaults:
   - dataset: synthetic
   - model: depth_pose_net
   - backend: kernel
+  - loss: default
   - schedule: offline
   - trainer: cpu
   - logger: mlflow
@@ -35,7 +36,7 @@ resume_allow: []
 
 # Slices and batches of the offline schedule (evdepth.data.datamodule.EventDataModule).
 data:
-  slice_len: 100          # L, bins per training slice (a multiple of schedule.window)
+  slice_len: 100          # L, bins per training slice (a multiple of loss.window)
   batch_size: 8           # B, slices stepped in lockstep
   eval_batch_size: null   # null: batch_size
   num_workers: 2          # DataLoader worker processes

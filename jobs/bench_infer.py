@@ -41,7 +41,7 @@ from evdepth.model import DepthPoseNet
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DATASET = REPO / "conf" / "dataset" / "synthetic.yaml"
 APP_CONFIG = REPO / "conf" / "infer.yaml"
-BACKEND_CONFIG = REPO / "conf" / "backend"
+LOSS_CONFIG = REPO / "conf" / "loss" / "default.yaml"
 
 
 @dataclass
@@ -77,11 +77,11 @@ def sequence_file(dataset_yaml: Path, cache_root: str, height: int, width: int, 
 
 
 def app_settings(bins: int, min_events: int) -> InferenceSettings:
-    """The app's defaults (conf/infer.yaml, the kernel backend's window), for the first ``bins`` bins."""
+    """The app's defaults (conf/infer.yaml, the loss group's window), for the first ``bins`` bins."""
     app = OmegaConf.load(APP_CONFIG)
-    backend = OmegaConf.load(BACKEND_CONFIG / "kernel.yaml")
+    loss = OmegaConf.load(LOSS_CONFIG)
     return InferenceSettings(
-        window=int(backend.window),
+        window=int(loss.window),
         min_events=min_events,
         max_bins=bins,
         png_every=app.png_every,

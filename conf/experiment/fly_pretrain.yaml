@@ -13,7 +13,7 @@ dataset:
     forward_speed_min: 2.0
     forward_speed_max: 6.0
     obstacle_distance_max: 30.0
-backend:
+loss:
   base: 10
 trainer:
   max_time: "00:00:30:00"

@@ -27,7 +27,7 @@ evaluate:
   max_bins: 40
   image_every: 2
   max_image_windows: 1
-schedule:
+loss:
   window: 10
 logger:
   run_name: smoke

@@ -21,13 +21,14 @@ data:
     polarity: 0.5
     left_right: 0.5
     time_reversal: 0.0
-# The paper's loss, L_CM + 0.05 L_geo (schedule.geo_weight): this project's warp-out guard and depth floor
+# The paper's loss, L_CM + 0.05 L_geo (loss.geo_weight): this project's warp-out guard and depth floor
 # (docs/design.md §4.1) are off; it collapsed only at lr 1e-2, not at 1e-3..3e-3 nor at the paper's 1e-4
-# (docs/paper-protocol.md). Switch them on with schedule.guard.weight=1.0 model.min_depth=0.1.
+# (docs/paper-protocol.md). Switch them on with loss.guard.weight=1.0 model.min_depth=0.1.
 model:
   min_depth: 0.0
 schedule:
   lr: 1.0e-4              # Adam, constant (paper §4.1 "Setup", supplement "Training")
+loss:
   geo_weight: 0.05        # λ (supplement, "Training")
   geo_direction: earlier_to_later   # the paper's D_{0→1} (docs/paper-protocol.md, L_geo rows)
   guard:

@@ -6,14 +6,12 @@
 #   evdepth-train schedule=pretrain_online <the same overrides> resume=<its run dir>
 defaults:
   - online
+  - offline@pretrain    # the offline stage on dataset A: the offline schedule's optimiser (the top-level `data`,
+                        # `trainer` and `loss` settings apply)
   - /dataset@stream_dataset: synthetic_checker
   - _self_
 
 kind: pretrain_online
-pretrain:               # offline stage on dataset A (the top-level `data`, `trainer` settings apply)
-  lr: 1.0e-4
-  grad_clip: 1.0
-  geo_weight: ${schedule.geo_weight}
 variants: [PT, PT+OL, TFS]
 stream_dataset:         # stream B: same sensor as dataset A
   name: stream_${schedule.stream_dataset.sim.scene}

@@ -21,6 +21,6 @@ def build_net(model_cfg: DictConfig) -> nn.Module:
         raise input_error("model", "_target_", "an importable network class with these arguments", e) from e
 
 
-def build_backend(backend_cfg: DictConfig) -> CMBackend:
-    """The CM backend of the ``backend`` group (``name``, ``motion``)."""
-    return get_backend(backend_cfg.name, motion=backend_cfg.get("motion", "iterative"))
+def build_backend(backend_cfg: DictConfig, motion: str) -> CMBackend:
+    """The CM backend of the ``backend`` group (``name``) with the loss's motion model (``loss.motion``)."""
+    return get_backend(backend_cfg.name, motion=motion)

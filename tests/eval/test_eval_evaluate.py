@@ -131,20 +131,24 @@ def test_bad_arguments(eval_files, eval_case, tmp_path):
     from evdepth.errors import EvdepthInputError
 
     with pytest.raises(EvdepthInputError, match="no such file"):
-        evaluate_sequences(OracleNet(eval_case), [tmp_path / "missing.h5"], "batched", progress=False)
+        evaluate_sequences(
+            OracleNet(eval_case), [tmp_path / "missing.h5"], "batched", window=5, base=2, progress=False
+        )
     with pytest.raises(EvdepthInputError, match="window"):
-        evaluate_sequences(OracleNet(eval_case), eval_files, "batched", window=0, progress=False)
+        evaluate_sequences(OracleNet(eval_case), eval_files, "batched", window=0, base=2, progress=False)
     with pytest.raises(EvdepthInputError, match="approx_ratio"):
         evaluate_sequences(
             OracleNet(eval_case),
             eval_files,
             "batched",
+            window=5,
+            base=2,
             focal_baseline=10.0,
             disparity_scales=("approx",),
             progress=False,
         )
     with pytest.raises(EvdepthInputError, match="files"):
-        evaluate_sequences(OracleNet(eval_case), [], "batched", progress=False)
+        evaluate_sequences(OracleNet(eval_case), [], "batched", window=5, base=2, progress=False)
 
 
 def _with_focal_baseline(path, value: object) -> None:

@@ -3,7 +3,7 @@ the run's own held-out evaluation evaluated, the way it did (dataset, window, ba
 the run's recorded config), reproduces its figures and logs them back into the run; the command line wins.
 
 One smoke run (shrunk: 2 + 1 sequences, 2 learning steps; about 30 s on 2 CPU cores) serves the module. It
-trains with ``schedule.base=3`` and ``evaluate.max_bins=20``, both unlike evdepth-eval's own defaults (5,
+trains with ``loss.base=3`` and ``evaluate.max_bins=20``, both unlike evdepth-eval's own defaults (5,
 all bins), so a figure only matches when the run's settings were taken.
 """
 
@@ -30,7 +30,7 @@ SMOKE = [
     "data.generate_workers=0",
     "trainer.max_steps=2",
     "evaluate.max_bins=20",
-    "schedule.base=3",
+    "loss.base=3",
     "threads=2",
 ]
 QUIET = ["progress=false", "images.every=null"]
@@ -72,8 +72,8 @@ def test_eval_of_the_checkpoint_reproduces_the_runs_held_out_metrics(smoke, tmp_
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (
         "from the training run (checkpoint): dataset=eval_of_training_run 64x80, split=test, "
-        "max_sequences=null, max_bins=20, window=10, base=3, model=DepthPoseNet, "
-        "backend=batched (iterative motion)"
+        "max_sequences=null, max_bins=20, model=DepthPoseNet, backend=batched, "
+        "loss=window 10, base 3, iterative motion"
     ) in proc.stdout
     assert sorted(cache.iterdir()) == datasets  # the run's cached held-out split: nothing generated
 
@@ -97,23 +97,30 @@ def test_command_line_settings_win_over_the_runs(smoke, tmp_path):
     _, cache, _, trained = smoke
     ckpt = trained.stages[0].checkpoint
     base = [f"ckpt={ckpt}", f"cache_root={cache}", "log_to_run=false", *QUIET]
-    # A whole value, and backend.base (which eval.yaml's base interpolates).
-    _, doc = _evaluate([*base, "max_bins=10", "backend.base=2"], tmp_path / "a")
-    assert doc["config"]["max_bins"] == 10 and doc["config"]["base"] == 2 and doc["n_frames"] == 10
-    assert doc["config"]["window"] == 10 and doc["config"]["dataset"]["name"] == "eval_of_training_run"
-    assert {"max_bins", "base", "backend.base"} <= set(doc["set_on_command_line"])
-    assert "max_bins" not in doc["from_run"] and doc["from_run"]["backend"] == "batched (iterative motion)"
+    # A whole value, and a key of the run's loss section.
+    _, doc = _evaluate([*base, "max_bins=10", "loss.base=2"], tmp_path / "a")
+    assert doc["config"]["max_bins"] == 10 and doc["config"]["loss"]["base"] == 2 and doc["n_frames"] == 10
+    assert (
+        doc["config"]["loss"]["window"] == 10 and doc["config"]["dataset"]["name"] == "eval_of_training_run"
+    )
+    assert {"max_bins", "loss.base"} <= set(doc["set_on_command_line"])
+    assert "max_bins" not in doc["from_run"] and doc["from_run"]["backend"] == "batched"
     # A key inside a run section changes that key of the run's section; data_path names the data.
     held_out = doc["sequences"][0]
     _, doc = _evaluate(
-        [*base, f"data_path={held_out}", "dataset.min_events_per_bin=5", "backend.motion=linear"],
+        [*base, f"data_path={held_out}", "dataset.min_events_per_bin=5", "loss.motion=linear"],
         tmp_path / "b",
     )
     dataset = doc["config"]["dataset"]
     assert dataset["name"] == "eval_of_training_run" and dataset["min_events_per_bin"] == 5
-    assert doc["config"]["backend"] == {"name": "batched", "motion": "linear", "window": 10, "base": 5}
+    assert doc["config"]["backend"] == {"name": "batched"}
+    assert (
+        doc["config"]["loss"]["motion"] == "linear" and doc["config"]["loss"]["base"] == 3
+    )  # the run's base
     assert not {"split", "max_sequences", "max_bins"} & set(doc["from_run"])  # the data is named
-    assert doc["from_run"]["base"] == "3" and doc["config"]["max_bins"] is None
+    assert (
+        doc["from_run"]["loss"] == "window 10, base 3, iterative motion" and doc["config"]["max_bins"] is None
+    )
     assert doc["sequences"] == [held_out] and doc["n_frames"] == 30  # all 30 bins of the 0.6 s sequence
 
 
@@ -126,7 +133,7 @@ def test_a_plain_state_dict_needs_the_data_named(smoke, tmp_path):
         EvdepthInputError, match=r"net\.pt.*dataset=<name> or data_path=.*no recorded training config"
     ):
         _evaluate([f"ckpt={bare}", f"cache_root={cache}", *QUIET], tmp_path / "a")
-    # Named: the eval config as composed (eval.yaml's window and base), the run's dataset by its keys.
+    # Named: the eval config as composed (the loss group's window and base), the run's dataset by its keys.
     named = [
         f"dataset.{k}"
         for k in ("name=eval_of_training_run", "height=64", "width=80", "sequence_duration=0.6")
@@ -137,7 +144,7 @@ def test_a_plain_state_dict_needs_the_data_named(smoke, tmp_path):
         tmp_path / "b",
     )
     assert doc["run_config"] is None and doc["from_run"] == {}
-    assert doc["config"]["base"] == 5 and doc["n_frames"] == 20
+    assert doc["config"]["loss"]["base"] == 5 and doc["n_frames"] == 20
     assert len(list(cache.iterdir())) == 1  # the same dataset, by its keys: found in the cache
 
 
@@ -158,7 +165,10 @@ def test_run_id_of_a_run_whose_checkpoint_is_a_state_dict_uses_its_logged_config
     _, doc = _evaluate(
         [f"run_id={other}", f"tracking_uri={store}", f"cache_root={cache}", *QUIET], tmp_path / "eval"
     )
-    assert doc["run_config"] == f"MLflow run {other} config.yaml" and doc["from_run"]["base"] == "3"
+    assert (
+        doc["run_config"] == f"MLflow run {other} config.yaml"
+        and doc["from_run"]["loss"] == "window 10, base 3, iterative motion"
+    )
     own = json.loads((run_dir / "eval.json").read_text())
     assert doc["metrics"]["cm_loss"] == pytest.approx(own["metrics"]["cm_loss"], rel=1e-6)
     assert client.get_run(other).data.metrics["eval/cm_loss"] == pytest.approx(own["metrics"]["cm_loss"])

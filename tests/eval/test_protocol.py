@@ -16,12 +16,10 @@ def _train_config(overrides: list[str]) -> dict:
 
 
 def test_offline_stage_is_scored_on_evaluate_with_the_learned_window():
-    cfg = _train_config(
-        ["schedule.window=5", "schedule.base=3", "evaluate.max_bins=40", "evaluate.sequences=2"]
-    )
+    cfg = _train_config(["loss.window=5", "loss.base=3", "evaluate.max_bins=40", "evaluate.sequences=2"])
     protocol = run_protocol(cfg, OFFLINE_SCHEDULE)
     assert (protocol.split, protocol.sequences, protocol.max_bins) == ("test", 2, 40)
-    assert protocol.dataset == cfg["dataset"] and cfg["backend"]["base"] == 5
+    assert protocol.dataset == cfg["dataset"]
     assert protocol.evaluate_arguments() == {"window": 5, "base": 3, "max_bins": 40, "min_events": 10}
     assert run_protocol(cfg, None) == protocol  # nothing known about the checkpoint: the offline stage
 
@@ -37,6 +35,6 @@ def test_online_stages_are_scored_on_their_held_out_stream():
 
 def test_a_config_without_the_keys_is_named():
     cfg = _train_config([])
-    del cfg["schedule"]["base"]
-    with pytest.raises(EvdepthInputError, match=r"run x: field 'schedule.base'.*missing"):
+    del cfg["loss"]["base"]
+    with pytest.raises(EvdepthInputError, match=r"run x: field 'loss.base'.*missing"):
         run_protocol(cfg, OFFLINE_SCHEDULE, source="run x")

@@ -153,7 +153,7 @@ def test_evdepth_eval_submission_option(tmp_path):
     ckpt = tmp_path / "net.pt"
     torch.save(DepthPoseNet().state_dict(), ckpt)
     common = [f"ckpt={ckpt}", f"data_path={data}", "backend=batched", "device=cpu", "progress=false"]
-    common += ["images.every=null", "window=5", "backend.base=2", f"submission.timestamps={stamps}"]
+    common += ["images.every=null", "loss.window=5", "loss.base=2", f"submission.timestamps={stamps}"]
 
     def cfg(extra):
         with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):

@@ -215,7 +215,7 @@ def test_evdepth_eval_writes_both_tables_into_eval_json_and_tables_md(tmp_path):
     ckpt = tmp_path / "net.pt"
     torch.save(DepthPoseNet().state_dict(), ckpt)
     overrides = [f"ckpt={ckpt}", f"data_path={data}", "backend=batched", "device=cpu", "progress=false"]
-    overrides += ["images.every=null", "window=5", "backend.base=2", "disparity.approx_ratio=40.0"]
+    overrides += ["images.every=null", "loss.window=5", "loss.base=2", "disparity.approx_ratio=40.0"]
     with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
         cfg = compose(config_name="eval", overrides=overrides)
     result, doc = run(cfg, tmp_path / "out")

@@ -214,5 +214,5 @@ def test_both_directions_vanish_on_a_consistent_pair_and_differ_otherwise(direct
 def test_an_unknown_direction_is_named():
     earlier, later = plane_pair(POSE)
     depths = torch.stack([earlier, later])[None]
-    with pytest.raises(EvdepthInputError, match=r"schedule\.geo_direction.*'sideways'|sideways"):
+    with pytest.raises(EvdepthInputError, match=r"loss\.geo_direction.*'sideways'|sideways"):
         window_geometric_consistency(depths, torch.zeros(1, 2, 6, dtype=F64), K, direction="sideways")

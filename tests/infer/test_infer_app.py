@@ -26,7 +26,7 @@ from evdepth.viz import depth_rgb, events_rgb
 
 REAL_AEDAT4 = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "dvxplorer_sample.aedat4"
 # Plain-PyTorch backend (no compiler), 5-bin windows (the last of 12 bins: 2), PNGs of bins 3, 7, 11, scale 1.
-FAST = ["backend=batched", "device=cpu", "progress=false", "window=5", "png_every=4", "render.scale=1"]
+FAST = ["backend=batched", "device=cpu", "progress=false", "loss.window=5", "png_every=4", "render.scale=1"]
 
 
 def _cfg(overrides: list[str]):

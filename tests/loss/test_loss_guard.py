@@ -90,7 +90,17 @@ def _train_at_high_lr(drone_clip, guarded: bool, steps: int = 36, lr: float = 1e
         depths = torch.stack([d for d, _ in outputs], 1)
         poses = torch.stack([p for _, p in outputs], 1)
         loss = window_loss(
-            depths, poses, K, events, backend, base=5, geo_weight=0.0, guard_weight=1.0 if guarded else 0.0
+            depths,
+            poses,
+            K,
+            events,
+            backend,
+            base=5,
+            geo_weight=0.0,
+            geo_direction="later_to_earlier",
+            guard_weight=1.0 if guarded else 0.0,
+            guard_rotation=0.1,
+            guard_translation=0.25,
         )
         kept.append(float(kept_fraction(loss.iwe, events, 5)))
         optimizer.zero_grad()

@@ -64,8 +64,8 @@ TINY_TRAIN = (
     "data.batch_size=2",
     "data.num_workers=0",
     "data.generate_workers=0",
-    "schedule.window=5",
-    "backend.base=2",
+    "loss.window=5",
+    "loss.base=2",
     "trainer.max_steps=2",
     "trainer.enable_progress_bar=false",
     "trainer.enable_model_summary=false",
@@ -167,7 +167,7 @@ README_LINES: dict[str, Run | Checked | NotRun] = {
     "evdepth-train experiment=main": Checked(
         "the street world's data and 11 min of training; the same offline job as experiment=smoke (run)"
     ),
-    "evdepth-train experiment=smoke backend=kernel schedule.geo_weight=0.1": Checked(
+    "evdepth-train experiment=smoke backend=kernel loss.geo_weight=0.1": Checked(
         "experiment=smoke (run) with another backend; the kernel trains in tests/train"
     ),
     "evdepth-train experiment=online_smoke": Run(
@@ -176,7 +176,7 @@ README_LINES: dict[str, Run | Checked | NotRun] = {
     "evdepth-train experiment=transfer_smoke": Checked(
         "four stages (~1 min): tests/train/test_train_online.py runs pretrain_online"
     ),
-    "evdepth-train -m experiment=smoke schedule.geo_weight=0,0.05 hydra/launcher=local_joblib": Checked(
+    "evdepth-train -m experiment=smoke loss.geo_weight=0,0.05 hydra/launcher=local_joblib": Checked(
         "two smoke runs in joblib: tests/train/test_train_sweep.py runs one, ablation_geo.sh (run) too"
     ),
     "evdepth-train experiment=smoke resume=outputs/2026-12-14/10-00-00_a1b2c3": Run(
@@ -290,7 +290,7 @@ README_LINES: dict[str, Run | Checked | NotRun] = {
         "two sweeps, naive included (minutes): the same run_sweep / run_ablation as ablation_geo.sh (run)"
     ),
     "bash jobs/ablation_geo.sh": Run(
-        "street", (*STREET, "schedule.geo_weight=0.05"), env=ABLATION, check=_loss_points("geo")
+        "street", (*STREET, "loss.geo_weight=0.05"), env=ABLATION, check=_loss_points("geo")
     ),
     "bash jobs/ablation_window.sh": Checked(
         "the same run_ablation as ablation_geo.sh (run), other swept keys"

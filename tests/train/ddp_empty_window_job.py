@@ -99,7 +99,19 @@ def run(out_dir: Path, devices: int) -> dict:
     """Train on :class:`RankBatches`; returns (and writes) this rank's record."""
     torch.set_num_threads(1)
     L.seed_everything(0, verbose=False)
-    learning = LearningConfig(lr=1e-4, grad_clip=1.0, geo_weight=0.0, window=T, base=2)
+    learning = LearningConfig(
+        lr=1e-4,
+        grad_clip=1.0,
+        geo_weight=0.0,
+        window=T,
+        base=2,
+        guard_weight=0.0,
+        guard_rotation=0.1,
+        guard_translation=0.25,
+        geo_direction="later_to_earlier",
+        variant="self_supervised",
+        fused_adam=True,
+    )
     module = RecordingSchedule(DepthPoseNet(), ConstantWhenEmpty(), learning)
     trainer = L.Trainer(
         accelerator="cpu",

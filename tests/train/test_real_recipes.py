@@ -43,7 +43,7 @@ def test_recipe_composes_with_its_dataset_and_data_root(name, tmp_path):
     cfg = compose_train([f"experiment={name}", f"data_root={tmp_path}"])
     plain = OmegaConf.to_container(cfg, resolve=True)
     assert plain["dataset"]["kind"] == name and plain["dataset"]["root"] == str(tmp_path)
-    assert plain["data"]["slice_len"] == 100 and plain["data"]["slice_len"] % plain["schedule"]["window"] == 0
+    assert plain["data"]["slice_len"] == 100 and plain["data"]["slice_len"] % plain["loss"]["window"] == 0
     assert plain["trainer"]["max_epochs"] == 50 and plain["schedule"]["lr"] == 1.0e-4
     augment = AugmentConfig(**plain["data"]["augment"])  # exactly the augmentation's keys
     assert {f.name for f in fields(AugmentConfig)} == set(plain["data"]["augment"])
@@ -62,14 +62,14 @@ def test_recipe_loss_is_the_papers(name, tmp_path):
     plain = OmegaConf.to_container(
         compose_train([f"experiment={name}", f"data_root={tmp_path}"]), resolve=True
     )
-    assert plain["schedule"]["geo_weight"] == 0.05 and plain["schedule"]["guard"]["weight"] == 0.0
-    assert plain["schedule"]["geo_direction"] == "earlier_to_later"  # the paper's D_{0→1}
+    assert plain["loss"]["geo_weight"] == 0.05 and plain["loss"]["guard"]["weight"] == 0.0
+    assert plain["loss"]["geo_direction"] == "earlier_to_later"  # the paper's D_{0→1}
     assert plain["model"]["min_depth"] == 0.0 and plain["schedule"]["variant"] == "self_supervised"
-    assert plain["schedule"]["window"] == 10 and plain["schedule"]["base"] == 5  # 10 bins, all bin edges
+    assert plain["loss"]["window"] == 10 and plain["loss"]["base"] == 5  # 10 bins, all bin edges
     guarded = compose_train(
-        [f"experiment={name}", f"data_root={tmp_path}", "schedule.guard.weight=1.0", "model.min_depth=0.1"]
+        [f"experiment={name}", f"data_root={tmp_path}", "loss.guard.weight=1.0", "model.min_depth=0.1"]
     )
-    assert guarded.schedule.guard.weight == 1.0 and guarded.model.min_depth == 0.1
+    assert guarded.loss.guard.weight == 1.0 and guarded.model.min_depth == 0.1
 
 
 def test_recipe_splits_are_the_papers(tmp_path):

@@ -15,7 +15,7 @@ from evdepth.errors import EvdepthInputError
 from evdepth.train.runner import train
 
 CONF = Path(evdepth.conf.__file__).parent
-GROUPS = ["dataset", "model", "backend", "schedule", "trainer", "logger", "callbacks", "experiment"]
+GROUPS = ["dataset", "model", "backend", "loss", "schedule", "trainer", "logger", "callbacks", "experiment"]
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((CONF / g).glob("*.yaml"))]
 
 
@@ -24,7 +24,6 @@ def test_every_group_option_composes_and_resolves(group, option):
     cfg = compose_train([f"{group}={option}"])
     plain = OmegaConf.to_container(cfg, resolve=True)
     assert plain["schedule"]["kind"] in ("offline", "online", "pretrain_online")
-    assert plain["schedule"]["base"] == plain["backend"]["base"]
     if group == "experiment":
         assert (CONF / group / f"{option}.yaml").read_text().startswith("# @package _global_")
 

@@ -34,7 +34,7 @@ def test_offline_run_logs_params_metrics_and_artifacts(tiny, store, tmp_path):
     assert run.info.status == "FINISHED"
     params = run.data.params
     assert params["schedule.lr"] == "0.0001" and params["backend.name"] == "batched"
-    assert params["dataset.height"] == "48" and params["schedule.base"] == "2"  # resolved interpolation
+    assert params["dataset.height"] == "48" and params["loss.base"] == "2"
     assert run.data.tags["evdepth.backend"] == "batched" and run.data.tags["git_sha"]
     for key in (
         "train/loss",

@@ -163,7 +163,7 @@ def test_a_new_run_refuses_a_folder_another_run_wrote(finished, cache_root):
     [
         ("schedule.lr=inf", "schedule.lr"),
         ("schedule.grad_clip=nan", "schedule.grad_clip"),
-        ("schedule.geo_weight=inf", "schedule.geo_weight"),
+        ("loss.geo_weight=inf", "loss.geo_weight"),
         ("model.pose_scale=inf", "pose_scale"),
         ("seed=-1", "seed"),
         ("threads=0", "threads"),
@@ -524,8 +524,9 @@ def test_an_unreachable_tracking_store_at_start_is_one_line(cache_root, tmp_path
 @pytest.mark.parametrize("recipe", ["mvsec", "dsec", "uzh_fpv"])
 def test_a_real_data_recipe_without_data_root_names_data_root(recipe, tmp_path):
     from evdepth.errors import EvdepthInputError
+    from evdepth.train.components import learning_config
     from evdepth.train.runner import validate_job
 
     cfg = compose_train([f"experiment={recipe}", "logger=none"])
     with pytest.raises(EvdepthInputError, match=r"^data_root: field 'data_root': expected the folder of the"):
-        validate_job(cfg, tmp_path / "run")
+        validate_job(cfg, tmp_path / "run", learning_config(cfg.schedule, cfg.loss))

@@ -34,7 +34,7 @@ def test_joblib_multirun_creates_a_parent_run_with_one_child_per_job(cache_root,
             "-m",
             *_cli_overrides(cache_root, store),
             "hydra/launcher=local_joblib",
-            "schedule.geo_weight=0,0.05",
+            "loss.geo_weight=0,0.05",
             f"hydra.sweep.dir={sweep_dir}",
         ],
         cwd=tmp_path,
@@ -48,7 +48,7 @@ def test_joblib_multirun_creates_a_parent_run_with_one_child_per_job(cache_root,
     parents = [r for r in runs if r.data.tags.get("evdepth.role") == "sweep"]
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
     children = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == parents[0].info.run_id]
-    assert sorted(float(r.data.params["schedule.geo_weight"]) for r in children) == [0.0, 0.05]
+    assert sorted(float(r.data.params["loss.geo_weight"]) for r in children) == [0.0, 0.05]
     assert all(r.info.status == "FINISHED" for r in children)
     # The store and the experiment existed before any job started.
     assert all(parents[0].info.start_time <= r.info.start_time for r in children)
@@ -65,7 +65,7 @@ def test_joblib_multirun_creates_a_parent_run_with_one_child_per_job(cache_root,
     assert done.returncode == 0, done.stderr[-3000:]
     with open(summary, newline="") as f:
         rows = list(csv.DictReader(f))
-    assert sorted(float(r["schedule.geo_weight"]) for r in rows) == [0.0, 0.05]
+    assert sorted(float(r["loss.geo_weight"]) for r in rows) == [0.0, 0.05]
     assert all(float(r["wall_s"]) > 0 and r["status"] == "FINISHED" for r in rows)
     with open(history, newline="") as f:
         points = list(csv.DictReader(f))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from train_helpers import learning_settings
 
 from evdepth.backends import get_backend
 from evdepth.events.batch import EventBatch
@@ -15,6 +16,8 @@ from evdepth.loss.window import window_loss, window_rsat
 from evdepth.model import DepthPoseNet
 
 H, W, T = 40, 48, 4
+#: The loss settings of the calls that use the defaults of conf/loss/default.yaml (the guard off).
+LOSS = {"base": 5, "geo_weight": 0.05, "geo_direction": "later_to_earlier"}
 FX = 40.0
 
 
@@ -62,7 +65,16 @@ def test_cm_term_equals_an_independent_composition_per_bin():
     depths = 2 + torch.rand(2, T, 1, H, W, generator=gen)
     poses = 0.02 * torch.randn(2, T, 6, generator=gen)
     K = _K(2)
-    terms = window_loss(depths, poses, K, events, get_backend("batched"), base=2, geo_weight=0.0)
+    terms = window_loss(
+        depths,
+        poses,
+        K,
+        events,
+        get_backend("batched"),
+        base=2,
+        geo_weight=0.0,
+        geo_direction="later_to_earlier",
+    )
     # Independent: one flow per (window, bin) with a (3, 3) K, the naive oracle backend, the §4 loss.
     flows = torch.stack(
         [
@@ -88,7 +100,9 @@ def test_true_motion_gives_the_sharpest_images():
     losses = {}
     for name, tx in {"true": tx_true, "still": 0.0, "opposite": -tx_true, "double": 2 * tx_true}.items():
         depths, poses = _constant(depth, tx)
-        terms = window_loss(depths, poses, _K(1), events, backend, base=2, geo_weight=0.0)
+        terms = window_loss(
+            depths, poses, _K(1), events, backend, base=2, geo_weight=0.0, geo_direction="later_to_earlier"
+        )
         losses[name] = float(terms.cm)
         if name == "true":
             torch.testing.assert_close(
@@ -103,12 +117,16 @@ def test_geo_term_is_zero_for_consistent_depths_and_weighted_by_lambda():
     backend = get_backend("batched")
     # A fronto-parallel plane at constant depth with a pure sideways motion: the depth maps agree exactly.
     depths, poses = _constant(3.0, 0.01)
-    consistent = window_loss(depths, poses, _K(1), events, backend, geo_weight=0.05)
+    consistent = window_loss(
+        depths, poses, _K(1), events, backend, base=5, geo_weight=0.05, geo_direction="later_to_earlier"
+    )
     assert float(consistent.geo) == pytest.approx(0.0, abs=1e-6)
     # Depth maps that change from bin to bin are inconsistent: geo > 0, total = cm + λ geo.
     depths = depths * torch.linspace(1.0, 2.0, T)[None, :, None, None, None]
     for lam in (0.05, 0.5):
-        terms = window_loss(depths, poses, _K(1), events, backend, geo_weight=lam)
+        terms = window_loss(
+            depths, poses, _K(1), events, backend, base=5, geo_weight=lam, geo_direction="later_to_earlier"
+        )
         assert float(terms.geo) > 0.05
         torch.testing.assert_close(terms.total, terms.cm + lam * terms.geo)
 
@@ -123,7 +141,9 @@ def test_gradient_reaches_every_network_part():
         x, y = events.xy[sel, 0].round().long(), events.xy[sel, 1].round().long()
         frames[0, i, 1].index_put_((y, x), torch.ones(len(x)), accumulate=True)
     depths, poses = zip(*(net(frames[:, i]) for i in range(T)), strict=True)
-    terms = window_loss(torch.stack(depths, 1), torch.stack(poses, 1), _K(1), events, get_backend("batched"))
+    terms = window_loss(
+        torch.stack(depths, 1), torch.stack(poses, 1), _K(1), events, get_backend("batched"), **LOSS
+    )
     terms.total.backward()
     for part in ("encoder", "memory", "depth_head", "pose_head"):
         grads = [p.grad for p in getattr(net, part).parameters()]
@@ -134,7 +154,7 @@ def test_gradient_reaches_every_network_part():
 def test_mismatched_events_are_rejected():
     depths, poses = _constant(3.0, 0.0)
     with pytest.raises(ValueError, match="events"):
-        window_loss(depths, poses, _K(1), translating_events(0, 0, B=2), get_backend("batched"))
+        window_loss(depths, poses, _K(1), translating_events(0, 0, B=2), get_backend("batched"), **LOSS)
 
 
 def test_diagnostic_variants_use_gt_pose_or_supervise_depth():
@@ -142,7 +162,7 @@ def test_diagnostic_variants_use_gt_pose_or_supervise_depth():
     scale-invariant error to GT depth (the CM terms are the self-supervised ones, for monitoring)."""
     from evdepth.errors import EvdepthInputError
     from evdepth.loss.supervised import scale_invariant_depth_loss
-    from evdepth.train.recurrent import LearningConfig, RecurrentSchedule
+    from evdepth.train.recurrent import RecurrentSchedule
 
     events = translating_events(1.0, 0.0)
     depths, wrong = _constant(2.0, 0.0)
@@ -151,12 +171,21 @@ def test_diagnostic_variants_use_gt_pose_or_supervise_depth():
     K = _K(1)
 
     def schedule(variant: str) -> RecurrentSchedule:
-        learning = LearningConfig(geo_weight=0.0, variant=variant)
+        learning = learning_settings(geo_weight=0.0, guard_weight=0.0, variant=variant)
         return RecurrentSchedule(DepthPoseNet(), get_backend("batched"), learning)
 
     plain = schedule("self_supervised").window_loss(depths, wrong, K, events)
     gt_pose = schedule("gt_pose").window_loss(depths, wrong, K, events, gt_depths, gt_poses)
-    expected = window_loss(depths, gt_poses, K, events, get_backend("batched"), base=5, geo_weight=0.0)
+    expected = window_loss(
+        depths,
+        gt_poses,
+        K,
+        events,
+        get_backend("batched"),
+        base=5,
+        geo_weight=0.0,
+        geo_direction="later_to_earlier",
+    )
     assert torch.equal(gt_pose.flows, expected.flows) and not torch.equal(plain.flows, gt_pose.flows)
     assert gt_pose.cm < plain.cm  # the true motion sharpens the events
 
@@ -166,4 +195,4 @@ def test_diagnostic_variants_use_gt_pose_or_supervise_depth():
     with pytest.raises(EvdepthInputError, match="variant"):
         schedule("gt_pose").window_loss(depths, wrong, K, events)  # no GT in the batch
     with pytest.raises(EvdepthInputError, match="'variant'"):
-        LearningConfig(variant="cheating")
+        learning_settings(variant="cheating")

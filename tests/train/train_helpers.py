@@ -24,8 +24,8 @@ TINY_DATASET = [
 TINY_RUN = [
     "backend=batched",
     "callbacks=minimal",
-    "schedule.window=5",
-    "backend.base=2",
+    "loss.window=5",
+    "loss.base=2",
     "data.slice_len=10",
     "data.batch_size=2",
     "data.num_workers=0",
@@ -54,6 +54,17 @@ TINY_STREAM = [
 def compose_train(overrides: list[str]) -> DictConfig:
     with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
         return compose(config_name="train", overrides=overrides)
+
+
+def learning_settings(overrides: list[str] | None = None, **changes: object):
+    """The :class:`~evdepth.train.recurrent.LearningConfig` of the default train config (with ``overrides``),
+    its fields ``changes`` replaced."""
+    import dataclasses
+
+    from evdepth.train.components import learning_config
+
+    cfg = compose_train(overrides or [])
+    return dataclasses.replace(learning_config(cfg.schedule, cfg.loss), **changes)
 
 
 def run_cli(

@@ -12,9 +12,9 @@ Examples::
         submission.dir=dsec_submission submission.timestamps=/data/dsec/test_disparity_timestamps
 
 A checkpoint of ``evdepth-train`` records its run's config; unless set on the command line, the dataset
-(with its crop and size), the split, sequences and bins of the run's held-out evaluation, its loss window
-(``schedule.window`` / ``schedule.base``), its model and its backend are the run's
-(:mod:`evdepth.apps.eval_config`), and the printout names them. A plain state dict needs ``dataset=`` or
+(with its crop and size), the split, sequences and bins of the run's held-out evaluation, its ``loss``
+section (the window ``loss.window`` / ``loss.base``, the motion model), its model and its backend are the
+run's (:mod:`evdepth.apps.eval_config`), and the printout names them. A plain state dict needs ``dataset=`` or
 ``data_path=``.
 The network (``model`` group) gets the weights of ``ckpt`` (a Lightning checkpoint of ``evdepth-train``,
 network under ``net.``, or a plain state_dict) or of the checkpoint artifact of MLflow run ``run_id``. It runs
@@ -234,7 +234,7 @@ def run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] | None = None) 
     apply_weights(net, stored, str(ckpt))
     protocol = eval_protocol(cfg)
     files, source = held_out_files(cfg, protocol)
-    backend = build_backend(cfg.backend)
+    backend = build_backend(cfg.backend, cfg.loss.motion)
     writer = submission_writer(cfg, files)
     cutoffs = tuple(float(c) for c in cfg.cutoffs)
     result = evaluate_sequences(

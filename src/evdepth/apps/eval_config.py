@@ -3,14 +3,15 @@
 A checkpoint of ``evdepth-train`` records its job's resolved config (``checkpoint["evdepth"]["config"]``;
 its MLflow run holds the same as the ``config.yaml`` artifact). By default ``evdepth-eval`` evaluates what
 that run's own held-out evaluation evaluated, the way it did: the eval keys of :data:`PROTOCOL_KEYS` take
-the run's :func:`~evdepth.eval.protocol.run_protocol` (the function training reads them with; the window is
-the run's ``schedule.window`` / ``schedule.base``), and ``model`` and ``backend`` the run's sections.
+the run's :func:`~evdepth.eval.protocol.run_protocol` (the function training reads them with), and ``model``,
+``backend`` and ``loss`` (the loss window ``loss.window`` / ``loss.base`` the network learned with, its motion
+model) the run's sections.
 
 A key set on the command line keeps the user's value: a group choice (``dataset=mvsec``, ``backend=kernel``)
-or a whole value (``window=5``) replaces the run's, a key inside a section (``dataset.splits.test=2``)
-changes that key of the run's section. ``backend.window`` / ``backend.base`` set ``window`` / ``base`` too
-(``conf/eval.yaml`` interpolates them). Where the command line names the data (``dataset=<name>`` or
-``data_path=``), the run's choice within its data (``split``, ``max_sequences``, ``max_bins``) is not taken.
+or a whole value (``max_bins=5``) replaces the run's, a key inside a section (``dataset.splits.test=2``,
+``loss.base=2``) changes that key of the run's section. Where the command line names the data
+(``dataset=<name>`` or ``data_path=``), the run's choice within its data (``split``, ``max_sequences``,
+``max_bins``) is not taken.
 
 A checkpoint without a recorded config (a plain state dict) says nothing about its data: the command line
 must name it (``dataset=<name>`` or ``data_path=<file or folder>``).
@@ -35,13 +36,9 @@ PROTOCOL_KEYS = {
     "split": "split",
     "max_sequences": "sequences",
     "max_bins": "max_bins",
-    "window": "window",
-    "base": "base",
 }
-#: Sections taken from the run as they are: its network and its CM backend.
-RUN_SECTIONS = ("model", "backend")
-#: Eval keys that interpolate another (``conf/eval.yaml``): setting the source sets them.
-INTERPOLATED = {"backend.window": "window", "backend.base": "base"}
+#: Sections taken from the run as they are: its network, its CM backend and its loss (window, base, motion).
+RUN_SECTIONS = ("model", "backend", "loss")
 #: The run's choice of data within its dataset, not taken when the command line names the data (a
 #: ``dataset=`` group choice or ``data_path``).
 DATA_CHOICE = ("split", "max_sequences", "max_bins")
@@ -64,16 +61,16 @@ class RunSettings:
 
 def command_line_keys(overrides: Sequence[str]) -> set[str]:
     """The config keys (groups and dotted keys) that the command-line ``overrides`` set, ``hydra.*`` left
-    out, with the keys that interpolate them (:data:`INTERPOLATED`)."""
+    out."""
     parsed = OverridesParser.create().parse_overrides(list(overrides))
-    keys = {o.key_or_group for o in parsed if o.key_or_group.split(".")[0] != "hydra"}
-    return keys | {INTERPOLATED[k] for k in keys if k in INTERPOLATED}
+    return {o.key_or_group for o in parsed if o.key_or_group.split(".")[0] != "hydra"}
 
 
 def eval_protocol(cfg: DictConfig) -> HeldOutProtocol:
-    """The held-out protocol of the eval config ``cfg`` (its :data:`PROTOCOL_KEYS`)."""
+    """The held-out protocol of the eval config ``cfg`` (its :data:`PROTOCOL_KEYS` and the loss window)."""
     values = OmegaConf.to_container(cfg, resolve=True)
-    return HeldOutProtocol(**{name: values[key] for key, name in PROTOCOL_KEYS.items()})
+    window = {"window": values["loss"]["window"], "base": values["loss"]["base"]}
+    return HeldOutProtocol(**{name: values[key] for key, name in PROTOCOL_KEYS.items()}, **window)
 
 
 def run_values(train_cfg: Mapping[str, Any], schedule: str | None, source: str) -> dict[str, Any]:
@@ -118,7 +115,9 @@ def summary(key: str, value: Any) -> str:
         size = f" {value['height']}x{value['width']}" if {"height", "width"} <= set(value) else ""
         return f"{value.get('name', value.get('kind'))}{size}"
     if key == "backend":
-        return f"{value.get('name')} ({value.get('motion', 'iterative')} motion)"
+        return str(value.get("name"))
+    if key == "loss":
+        return f"window {value.get('window')}, base {value.get('base')}, {value.get('motion')} motion"
     if key == "model":
         return str(value.get("_target_", "?")).rsplit(".", 1)[-1]
     return "null" if value is None else str(value)

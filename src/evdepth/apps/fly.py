@@ -167,8 +167,8 @@ class FlightStudy:
         self.keep = check_int("record.flights", "flights", cfg.record.flights, low=0, allow_none=True)
         self.top_views = check_int("plots.top_views", "top_views", cfg.plots.top_views, low=0)
         learning = [m for m in self.modes if MODES[m].learns]
-        self.backend = build_backend(cfg.backend) if learning else None
-        self.learning = learning_config(cfg.online) if learning else None
+        self.backend = build_backend(cfg.backend, cfg.loss.motion) if learning else None
+        self.learning = learning_config(cfg.online, cfg.loss, "online") if learning else None
         self.carry_over = bool(cfg.online.carry_over)
         self.random_checkpoint = cfg.ckpt is None and bool(cfg.allow_random_checkpoint)
         if self.calibrating and cfg.ckpt is None and not self.random_checkpoint:

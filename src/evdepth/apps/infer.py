@@ -115,7 +115,7 @@ def output_names(files: list[Path]) -> list[str]:
 def settings_of(cfg: DictConfig) -> InferenceSettings:
     """The :class:`InferenceSettings` of the config (each value checked, naming its key)."""
     return InferenceSettings(
-        window=cfg.window,
+        window=cfg.loss.window,
         min_events=cfg.min_events_per_bin,
         max_bins=cfg.max_bins,
         png_every=cfg.png_every,
@@ -152,7 +152,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     net = build_net(cfg.model)
     stored = load_weights(net, ckpt)
     files, source = sequence_files(cfg)
-    backend = build_backend(cfg.backend)
+    backend = build_backend(cfg.backend, cfg.loss.motion)
     live = _live_stream(cfg)
     net = net.to(device).eval()
     prepare_backend(backend, device)  # the kernel's first call builds or loads its op: not in the bins/s

@@ -7,7 +7,7 @@ Examples::
     evdepth-train experiment=main                         # the main job: offline training + evaluation
     evdepth-train schedule=online schedule.stream.sequences=5
     evdepth-train schedule=pretrain_online experiment=transfer_smoke
-    evdepth-train -m schedule.geo_weight=0,0.05 hydra/launcher=local_joblib   # sweep: parent + child runs
+    evdepth-train -m loss.geo_weight=0,0.05 hydra/launcher=local_joblib   # sweep: parent + child runs
     evdepth-train resume=outputs/2026-12-13/23-10-00_3fa9c1   # resume a killed run into its MLflow run
     evdepth-train schedule=online resume=outputs/...      # online: the stream goes on at the next window
     evdepth-train trainer=ddp_cpu                         # offline DDP over 2 CPU processes

@@ -247,8 +247,8 @@ def evaluate_sequences(
     files: Sequence[str | os.PathLike],
     backend: object,
     *,
-    window: int = 10,
-    base: int = 5,
+    window: int,
+    base: int,
     max_bins: int | None = None,
     device: str | torch.device = "cpu",
     image_every: int | None = 10,
@@ -271,8 +271,8 @@ def evaluate_sequences(
             deep-copied, so the caller's network keeps its hidden state, mode and device.
         files: sequence files (:mod:`evdepth.data.format`); all are opened and validated before any work.
         backend: a CM backend object or its name (``naive``, ``batched``, ``kernel``).
-        window: T, bins per loss window (CM loss, RSAT).
-        base: CM loss base (half-width in bins of an event's references, docs/design.md §3).
+        window: T, bins per loss window (CM loss, RSAT): ``loss.window``.
+        base: CM loss base (half-width in bins of an event's references, docs/design.md §3): ``loss.base``.
         max_bins: evaluate only the first ``max_bins`` bins of each sequence (None = all).
         device: where the network and the CM op run.
         image_every: images for windows k // 2, k // 2 + k, ... of each sequence, k = ``image_every`` (the

@@ -5,7 +5,7 @@ and ``evdepth-eval`` of its checkpoint must score the same sequences with the sa
 them from the run's resolved config with :func:`run_protocol` (the config as plain containers, as the
 checkpoints record it under ``checkpoint["evdepth"]["config"]`` and MLflow as ``config.yaml``), and both
 pass :meth:`HeldOutProtocol.evaluate_arguments` to :func:`~evdepth.eval.evaluate.evaluate_sequences`.
-The loss window is the one the network learned with, ``schedule.window`` / ``schedule.base``.
+The loss window is the one the network learned with, ``loss.window`` / ``loss.base``.
 
 Plain mappings only: no hydra, mlflow or lightning here (docs/design.md §1.4).
 """
@@ -84,6 +84,6 @@ def run_protocol(
         split=_section(train_cfg, f"{held}.split", source),
         sequences=_section(train_cfg, f"{held}.sequences", source),
         max_bins=_section(train_cfg, f"{held}.max_bins", source),
-        window=_section(train_cfg, "schedule.window", source),
-        base=_section(train_cfg, "schedule.base", source),
+        window=_section(train_cfg, "loss.window", source),
+        base=_section(train_cfg, "loss.base", source),
     )

@@ -134,7 +134,7 @@ def geometric_consistency(
     return GeometricConsistency(loss=loss, difference=difference, valid=valid)
 
 
-#: Which depth map of a consecutive pair is projected into the other's view (``schedule.geo_direction``):
+#: Which depth map of a consecutive pair is projected into the other's view (``loss.geo_direction``):
 #: ``earlier_to_later``, the paper's D_{0→1} (the earlier map projected into the later view, with the
 #: inverse of the bin's pose) compared with the later map interpolated there; ``later_to_earlier``, the
 #: later map projected into the earlier view with the bin's own pose (this project's first choice).
@@ -183,9 +183,7 @@ def window_geometric_consistency(
             "window_geometric_consistency", "poses", f"shape {(*depths.shape[:2], 6)}", tuple(poses.shape)
         )
     if direction not in GEO_DIRECTIONS:
-        raise input_error(
-            "schedule.geo_direction", "geo_direction", f"one of {list(GEO_DIRECTIONS)}", direction
-        )
+        raise input_error("loss.geo_direction", "geo_direction", f"one of {list(GEO_DIRECTIONS)}", direction)
     if direction == "earlier_to_later":
         backward = inverse_pose(poses[:, 1:])
         return geometric_consistency(depths[:, :-1], depths[:, 1:], backward, K, min_depth=min_depth)

@@ -2,9 +2,6 @@
 
 from evdepth.loss.cm import cm_loss, cm_loss_per_reference, rsat
 from evdepth.loss.window import (
-    DEFAULT_GEO_WEIGHT,
-    DEFAULT_GUARD_ROTATION,
-    DEFAULT_GUARD_TRANSLATION,
     WindowLoss,
     kept_fraction,
     motion_bound_penalty,
@@ -16,9 +13,6 @@ from evdepth.loss.window import (
 )
 
 __all__ = [
-    "DEFAULT_GEO_WEIGHT",
-    "DEFAULT_GUARD_ROTATION",
-    "DEFAULT_GUARD_TRANSLATION",
     "WindowLoss",
     "motion_bound_penalty",
     "kept_fraction",

@@ -30,12 +30,6 @@ from evdepth.events.batch import EventBatch
 from evdepth.geometry import flow_from_depth_pose, window_geometric_consistency
 from evdepth.loss.cm import cm_loss, rsat
 
-#: λ of docs/design.md §4: the weight of the geometric consistency term.
-DEFAULT_GEO_WEIGHT = 0.05
-#: Default bounds of the warp-out guard per bin: rotation [rad] and translation [share of the depth].
-DEFAULT_GUARD_ROTATION = 0.1
-DEFAULT_GUARD_TRANSLATION = 0.25
-
 
 @dataclass
 class WindowLoss:
@@ -78,14 +72,16 @@ def window_loss(
     events: EventBatch,
     backend: CMBackend,
     *,
-    base: int = 5,
-    geo_weight: float = DEFAULT_GEO_WEIGHT,
+    base: int,
+    geo_weight: float,
+    geo_direction: str,
     guard_weight: float = 0.0,
-    guard_rotation: float = DEFAULT_GUARD_ROTATION,
-    guard_translation: float = DEFAULT_GUARD_TRANSLATION,
-    geo_direction: str = "later_to_earlier",
+    guard_rotation: float | None = None,
+    guard_translation: float | None = None,
 ) -> WindowLoss:
     """``L_CM + geo_weight · L_geo + guard_weight · L_guard`` over B windows of T bins.
+
+    The settings are the ``loss`` config group's (``conf/loss/default.yaml``, its one home).
 
     Args:
         depths: (B, T, 1, H, W) predicted depth per bin (at its end edge), > 0.
@@ -95,8 +91,9 @@ def window_loss(
         backend: CM warp-and-splat backend.
         base: half-width in bins of the references an event contributes to (docs/design.md §3.5).
         geo_weight: λ, the weight of the geometric consistency term (0 disables it).
-        guard_weight: μ, the weight of the warp-out guard (0: the paper's loss, docs/design.md §4).
-        guard_rotation, guard_translation: the guard's bounds, see :func:`motion_bound_penalty`.
+        guard_weight: μ, the weight of the warp-out guard (0: off, the paper's loss, docs/design.md §4).
+        guard_rotation, guard_translation: the guard's bounds, see :func:`motion_bound_penalty` (needed when
+            ``guard_weight`` is not 0).
         geo_direction: which depth map of a pair L_geo projects into the other's view
             (:data:`~evdepth.geometry.consistency.GEO_DIRECTIONS`).
     """
@@ -115,6 +112,13 @@ def window_loss(
     else:
         geo = depths.new_zeros(())
     if guard_weight:
+        if guard_rotation is None or guard_translation is None:
+            raise input_error(
+                "window_loss",
+                "guard_rotation, guard_translation",
+                "the guard's bounds with guard_weight",
+                None,
+            )
         guard = motion_bound_penalty(depths, poses, guard_rotation, guard_translation)
     else:
         guard = depths.new_zeros(())
@@ -125,8 +129,8 @@ def window_loss(
 def motion_bound_penalty(
     depths: Tensor,
     poses: Tensor,
-    max_rotation: float = DEFAULT_GUARD_ROTATION,
-    max_translation: float = DEFAULT_GUARD_TRANSLATION,
+    max_rotation: float,
+    max_translation: float,
 ) -> Tensor:
     """The warp-out guard's penalty on motion beyond physical bounds per bin (docs/design.md §4.1).
 
@@ -139,8 +143,8 @@ def motion_bound_penalty(
     Args:
         depths: (B, T, 1, H, W) predicted depth per bin (scene units, > 0).
         poses: (B, T, 6) predicted relative pose per bin (ω [rad], t [scene units]).
-        max_rotation: rotation bound [rad per bin].
-        max_translation: translation bound [share of the depth per bin].
+        max_rotation: rotation bound [rad per bin] (``loss.guard.max_rotation``).
+        max_translation: translation bound [share of the depth per bin] (``loss.guard.max_translation``).
     """
     rotation = torch.linalg.vector_norm(poses[..., :3], dim=-1) / max_rotation
     translation = torch.linalg.vector_norm(poses[..., 3:], dim=-1)[..., None, None, None] / depths

@@ -63,7 +63,7 @@ def run_tags(cfg: DictConfig, stage: str) -> dict[str, str | None]:
         "mlflow.source.git.commit": git_revision(),
         "git_sha": git_revision() or "unknown",
         "evdepth.backend": cfg.backend.name,
-        "evdepth.motion": cfg.backend.get("motion"),
+        "evdepth.motion": cfg.loss.motion,
         "evdepth.device": device,
         "evdepth.devices": str(cfg.trainer.devices),
         "evdepth.strategy": str(cfg.trainer.strategy),

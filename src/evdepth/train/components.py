@@ -13,27 +13,29 @@ from omegaconf import DictConfig, OmegaConf
 
 from evdepth.data.cache import ensure_dataset
 from evdepth.errors import input_error
-from evdepth.train.recurrent import LearningConfig
+from evdepth.train.recurrent import VARIANTS, LearningConfig
 
 
-def learning_config(schedule_cfg: DictConfig, **overrides: object) -> LearningConfig:
-    """:class:`LearningConfig` from a ``schedule`` config (``overrides`` replace its keys).
-
-    The warp-out guard comes from the ``guard`` sub-config (``weight``, ``max_rotation``,
-    ``max_translation``; absent: off, the paper's loss); ``variant``, ``fused_adam`` and ``geo_direction``
-    default to ``self_supervised``, true and ``later_to_earlier`` where a config lacks them (e.g. the
-    ``online`` section of ``fly``).
+def learning_config(optim_cfg: DictConfig, loss_cfg: DictConfig, prefix: str = "schedule") -> LearningConfig:
+    """:class:`LearningConfig` from an optimiser section (``schedule``, ``schedule.pretrain``, fly's
+    ``online``: ``lr``, ``grad_clip``, ``fused_adam``, offline's ``variant``) and the ``loss`` section (the
+    window, base, λ_geo, its direction and the warp-out guard). ``prefix`` is the optimiser section's key,
+    named by the errors. A section without ``variant`` (the online schedules) learns self-supervised.
     """
-    values = {k: schedule_cfg.get(k) for k in ("lr", "grad_clip", "geo_weight", "window", "base")}
-    values["variant"] = schedule_cfg.get("variant", "self_supervised")
-    values["fused_adam"] = schedule_cfg.get("fused_adam", True)
-    values["geo_direction"] = schedule_cfg.get("geo_direction", "later_to_earlier")
-    guard = schedule_cfg.get("guard") or {}
-    values["guard_weight"] = guard.get("weight", 0.0)
-    for key in ("rotation", "translation"):
-        if guard.get(f"max_{key}") is not None:
-            values[f"guard_{key}"] = guard.get(f"max_{key}")
-    return LearningConfig(**(values | overrides))
+    loss = {
+        "geo_weight": loss_cfg.geo_weight,
+        "window": loss_cfg.window,
+        "base": loss_cfg.base,
+        "geo_direction": loss_cfg.geo_direction,
+        "guard_weight": loss_cfg.guard.weight,
+        "guard_rotation": loss_cfg.guard.max_rotation,
+        "guard_translation": loss_cfg.guard.max_translation,
+    }
+    optim = {k: optim_cfg[k] for k in ("lr", "grad_clip", "fused_adam")}
+    optim["variant"] = optim_cfg.get("variant", VARIANTS[0])
+    sources = {k: f"{prefix}.{k}" for k in optim} | {k: f"loss.{k}" for k in ("geo_weight", "window", "base")}
+    sources |= {"geo_direction": "loss.geo_direction"}
+    return LearningConfig(**optim, **loss, sources=sources)
 
 
 def dataset_files(

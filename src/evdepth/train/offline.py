@@ -82,9 +82,7 @@ class OfflineSchedule(RecurrentSchedule):
 
     def _check_batch(self, batch: ClipBatch) -> None:
         if batch.window != self.learning.window:
-            raise input_error(
-                "data", "window", f"T={self.learning.window} bins (schedule.window)", batch.window
-            )
+            raise input_error("data", "window", f"T={self.learning.window} bins (loss.window)", batch.window)
 
     def training_step(self, batch: ClipBatch, batch_idx: int) -> None:
         self._check_batch(batch)

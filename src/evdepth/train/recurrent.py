@@ -31,18 +31,14 @@ from evdepth.errors import input_error
 from evdepth.events.batch import EventBatch
 from evdepth.geometry.consistency import GEO_DIRECTIONS
 from evdepth.loss.supervised import scale_invariant_depth_loss
-from evdepth.loss.window import (
-    DEFAULT_GUARD_ROTATION,
-    DEFAULT_GUARD_TRANSLATION,
-    WindowLoss,
-    window_loss,
-)
+from evdepth.loss.window import WindowLoss, window_loss
 from evdepth.viz import depth_rgb, events_rgb
 
 
 @dataclass
 class LearningConfig:
-    """Optimisation settings of a schedule (the ``schedule`` config group).
+    """The settings of a schedule's learning steps: its optimiser (the ``schedule`` config group) and its loss
+    (the ``loss`` group); built from the config by :func:`evdepth.train.components.learning_config`.
 
     Attributes:
         lr: Adam learning rate.
@@ -50,11 +46,11 @@ class LearningConfig:
         geo_weight: λ of ``L_CM + λ·L_geo``.
         window: T, bins per loss window (one learning step per window).
         base: half-width in bins of the CM references an event contributes to.
-        guard_weight: μ of the warp-out guard (``schedule.guard.weight``; 0: the paper's loss).
-        guard_rotation, guard_translation: the guard's bounds per bin (``schedule.guard.max_rotation`` [rad],
-            ``schedule.guard.max_translation`` [share of the depth], :func:`motion_bound_penalty`).
+        guard_weight: μ of the warp-out guard (``loss.guard.weight``; 0: the paper's loss).
+        guard_rotation, guard_translation: the guard's bounds per bin (``loss.guard.max_rotation`` [rad],
+            ``loss.guard.max_translation`` [share of the depth], :func:`motion_bound_penalty`).
         geo_direction: which depth map of a consecutive pair L_geo projects into the other's view
-            (``schedule.geo_direction``, :data:`~evdepth.geometry.consistency.GEO_DIRECTIONS`).
+            (``loss.geo_direction``, :data:`~evdepth.geometry.consistency.GEO_DIRECTIONS`).
         variant: what the network learns from (``schedule.variant``, offline only for the two diagnostics):
             ``"self_supervised"`` (the CM loss, the default), ``"supervised_depth"`` (the supervised ceiling:
             the scale-invariant log error to GT depth, :func:`scale_invariant_depth_loss`; the CM terms are
@@ -67,17 +63,17 @@ class LearningConfig:
             pretrain stage's lr is ``schedule.pretrain.lr``). Not stored.
     """
 
-    lr: float = 1e-4
-    grad_clip: float | None = 1.0
-    geo_weight: float = 0.05
-    window: int = 10
-    base: int = 5
-    guard_weight: float = 0.0
-    guard_rotation: float = DEFAULT_GUARD_ROTATION
-    guard_translation: float = DEFAULT_GUARD_TRANSLATION
-    geo_direction: str = "later_to_earlier"
-    variant: str = "self_supervised"
-    fused_adam: bool = True
+    lr: float
+    grad_clip: float | None
+    geo_weight: float
+    window: int
+    base: int
+    guard_weight: float
+    guard_rotation: float
+    guard_translation: float
+    geo_direction: str
+    variant: str
+    fused_adam: bool
     sources: InitVar[Mapping[str, str] | None] = None
 
     def __post_init__(self, sources: Mapping[str, str] | None) -> None:
@@ -87,9 +83,9 @@ class LearningConfig:
         check_number(key("lr"), "lr", self.lr, low=0)
         check_number(key("grad_clip"), "grad_clip", self.grad_clip, low=0, allow_none=True)
         check_number(key("geo_weight"), "geo_weight", self.geo_weight, low=0)
-        check_number("schedule.guard.weight", "weight", self.guard_weight, low=0)
-        check_positive("schedule.guard.max_rotation", "max_rotation", self.guard_rotation)
-        check_positive("schedule.guard.max_translation", "max_translation", self.guard_translation)
+        check_number("loss.guard.weight", "weight", self.guard_weight, low=0)
+        check_positive("loss.guard.max_rotation", "max_rotation", self.guard_rotation)
+        check_positive("loss.guard.max_translation", "max_translation", self.guard_translation)
         for name in ("window", "base"):
             check_int(key(name), name, getattr(self, name), low=1)
         check_choice(key("variant"), "variant", self.variant, VARIANTS)

@@ -50,7 +50,7 @@ from evdepth.train.stages import (
     online_stage,
     write_result,
 )
-from evdepth.train.transfer import pretrain_learning, pretrain_online, refuse_transfer_folder
+from evdepth.train.transfer import pretrain_online, refuse_transfer_folder
 
 SCHEDULES = ("offline", "online", "pretrain_online")
 
@@ -61,27 +61,32 @@ def train(cfg: DictConfig, run_dir: str | os.PathLike) -> TrainResult:
     With ``cfg.resume`` set, continue the killed run of that folder (module docstring).
     """
     run_dir = Path(run_dir)
-    kind = validate_job(cfg, run_dir)
+    # The learning settings, built (and so checked) once: the schedule's optimiser with the loss group.
+    learning = learning_config(cfg.schedule, cfg.loss)
+    pretrain = None
+    if cfg.schedule.get("kind") == "pretrain_online":
+        pretrain = learning_config(cfg.schedule.pretrain, cfg.loss, "schedule.pretrain")
+    kind = validate_job(cfg, run_dir, learning)
     if cfg.threads is not None:
         torch.set_num_threads(int(cfg.threads))
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     sweep = sweep_parent()
     sweep_id = sweep.run_id if sweep is not None else None
     if kind == "pretrain_online":
-        return pretrain_online(cfg, run_dir, sweep_id, resume=cfg.resume)
-    return _single_stage(cfg, run_dir, kind, sweep_id)
+        return pretrain_online(cfg, run_dir, sweep_id, pretrain, learning, resume=cfg.resume)
+    return _single_stage(cfg, run_dir, kind, sweep_id, learning)
 
 
-def validate_job(cfg: DictConfig, run_dir: Path) -> str:
+def validate_job(cfg: DictConfig, run_dir: Path, learning: LearningConfig) -> str:
     """Check the job's settings before it starts (a clear error naming the key); returns ``schedule.kind``.
 
     Checked: the schedule kind; ``seed`` (0 .. 2**32 - 1, numpy's range), ``threads`` (null or >= 1),
     ``trainer.max_steps`` / ``max_epochs`` (integers >= -1); a recipe's ``data_root`` where the dataset's
-    folder or file is taken from it (:func:`check_data_root`); every learning setting (finite lr, clip and
-    weights; the pretrain stage's under ``schedule.pretrain``); the model's arguments (finite scales) by
+    folder or file is taken from it (:func:`check_data_root`); the model's arguments (finite scales) by
     building it once; ``resume_allow`` (config keys); an offline job's held-out splits
     (:func:`check_evaluation_splits`); and, for a new run, that ``run_dir`` holds no other run's files
-    (:func:`refuse_used_run_dir`). Warns when ``schedule.lr`` is 0 (nothing would learn).
+    (:func:`refuse_used_run_dir`). Warns when ``schedule.lr`` is 0 (nothing would learn). The learning
+    settings (``learning``: finite lr, clip and weights) were checked by building them.
     """
     kind = cfg.schedule.get("kind")
     if kind not in SCHEDULES:
@@ -96,9 +101,6 @@ def validate_job(cfg: DictConfig, run_dir: Path) -> str:
         raise input_error(
             "resume_allow", "resume_allow", "a list of config keys, e.g. [schedule.lr]", allowed
         )
-    learning = learning_config(cfg.schedule)
-    if kind == "pretrain_online":
-        pretrain_learning(cfg.schedule)
     if learning.lr == 0 and cfg.schedule.get("learn", True):
         warnings.warn(
             "schedule.lr = 0: every learning step is zero, the network will not learn", stacklevel=2
@@ -164,7 +166,9 @@ def refuse_used_run_dir(run_dir: Path) -> None:
         raise input_error("hydra.run.dir", "run dir", expected, found[0])
 
 
-def _single_stage(cfg: DictConfig, run_dir: Path, kind: str, sweep_id: str | None) -> TrainResult:
+def _single_stage(
+    cfg: DictConfig, run_dir: Path, kind: str, sweep_id: str | None, learning: LearningConfig
+) -> TrainResult:
     """An offline or online job: one stage in one MLflow run (a new one, or the resumed run's)."""
     resume_ckpt = ckpt_dir = None
     if cfg.resume is not None:
@@ -175,7 +179,6 @@ def _single_stage(cfg: DictConfig, run_dir: Path, kind: str, sweep_id: str | Non
     else:
         run = start_run(cfg, kind, default_run_name(cfg), sweep_id)
     with finishing(run):
-        learning = learning_config(cfg.schedule)
         if kind == "offline":
             stage = offline_stage(
                 cfg, run_dir, run, learning, cfg.dataset, resume=resume_ckpt, ckpt_dir=ckpt_dir

@@ -295,7 +295,7 @@ def offline_stage(
         seed=cfg.seed,
         generate_workers=cfg.data.generate_workers,
     )
-    net, backend = build_net(cfg.model), build_backend(cfg.backend)
+    net, backend = build_net(cfg.model), build_backend(cfg.backend, cfg.loss.motion)
     module = OfflineSchedule(net, backend, learning)
     module.job = job_record(cfg, run)
     ck = cfg.callbacks.checkpoint
@@ -394,7 +394,7 @@ def online_stage(
     ckpt_dir = ckpt_dir or run_dir / "checkpoints"
     if run is not None:
         write_run_record(ckpt_dir, run.record)
-    net, backend = build_net(cfg.model), build_backend(cfg.backend)
+    net, backend = build_net(cfg.model), build_backend(cfg.backend, cfg.loss.motion)
     module = OnlineSchedule(net, backend, learning, learn=learn, log_every=sc.log_every)
     module.job = job_record(cfg, run)
     checkpoint = None

@@ -36,7 +36,6 @@ from evdepth.tracking.run_lifecycle import (
 )
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import RUN_FILE, latest_checkpoint, read_run_record, write_run_record
-from evdepth.train.components import learning_config
 from evdepth.train.curves import plot_curves, write_curve_csv
 from evdepth.train.recurrent import LearningConfig
 from evdepth.train.stages import (
@@ -60,21 +59,6 @@ VARIANTS = {"PT": ("pretrained", False), "PT+OL": ("pretrained", True), "TFS": (
 #: (:func:`~evdepth.train.stages.offline_stage` / :func:`~evdepth.train.stages.online_stage` with their
 #: other arguments bound).
 StageTrainer = Callable[..., StageResult]
-
-
-#: The settings of the pretrain stage taken from ``schedule.pretrain`` (the others are the schedule's).
-PRETRAIN_KEYS = ("lr", "grad_clip", "geo_weight")
-
-
-def pretrain_learning(schedule_cfg: DictConfig) -> LearningConfig:
-    """The pretrain stage's :class:`LearningConfig`: ``schedule.pretrain.{lr, grad_clip, geo_weight}`` (an
-    error names those keys), the rest from the schedule."""
-    pretrain = schedule_cfg.pretrain
-    return learning_config(
-        schedule_cfg,
-        **{k: pretrain[k] for k in PRETRAIN_KEYS},
-        sources={k: f"schedule.pretrain.{k}" for k in PRETRAIN_KEYS},
-    )
 
 
 def file_safe(name: str) -> str:
@@ -145,9 +129,17 @@ def run_stage(
 
 
 def pretrain_online(
-    cfg: DictConfig, run_dir: Path, sweep_parent_id: str | None, resume: str | os.PathLike | None = None
+    cfg: DictConfig,
+    run_dir: Path,
+    sweep_parent_id: str | None,
+    pretrain: LearningConfig,
+    online: LearningConfig,
+    resume: str | os.PathLike | None = None,
 ) -> TrainResult:
     """Pretrain, then the online variants (module docstring); ``resume``: a killed run's folder.
+
+    ``pretrain``, ``online``: the learning settings of the pretrain stage (``schedule.pretrain``, the offline
+    schedule's optimiser) and of the online stages (``schedule``), both with the ``loss`` group.
 
     ``sweep_parent_id``: the sweep's parent run, the parent of this job's parent run (None outside a sweep).
     """
@@ -163,7 +155,7 @@ def pretrain_online(
         _check_stages_resumable(cfg, run_dir)
         parent = reopen_run(cfg, run_dir, None)
     with finishing(parent):
-        stages = _run_stages(cfg, run_dir, parent)
+        stages = _run_stages(cfg, run_dir, parent, pretrain, online)
         _compare_variants(run_dir, parent, stages[1:])
     result = TrainResult(run_id=parent.run_id if parent is not None else None, run_dir=run_dir, stages=stages)
     write_result(result, multi_stage=True)
@@ -185,14 +177,19 @@ def _check_stages_resumable(cfg: DictConfig, run_dir: Path) -> None:
             check_resume_compatible(cfg, ckpt, kind)
 
 
-def _run_stages(cfg: DictConfig, run_dir: Path, parent: TrainingRun | None) -> list[StageResult]:
+def _run_stages(
+    cfg: DictConfig,
+    run_dir: Path,
+    parent: TrainingRun | None,
+    pretrain_learning: LearningConfig,
+    online_learning: LearningConfig,
+) -> list[StageResult]:
     """The pretrain stage, then one online stage per variant; their results in that order."""
     sc = cfg.schedule
-    train_pretrain = functools.partial(offline_stage, learning=pretrain_learning(sc), dataset_cfg=cfg.dataset)
+    train_pretrain = functools.partial(offline_stage, learning=pretrain_learning, dataset_cfg=cfg.dataset)
     pretrain = run_stage(cfg, run_dir, parent, PRETRAIN, "offline", train_pretrain)
     # Stream B is generated (if not cached) only once pretraining is done.
     stream, heldout = online_files(cfg, sc.stream_dataset)
-    online_learning = learning_config(sc)
     stages = [pretrain]
     for variant in sc.variants:
         init, learn = VARIANTS[variant]

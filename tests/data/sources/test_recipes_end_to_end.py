@@ -6,7 +6,7 @@ the printed tables and ``eval.json`` / ``tables.md``: finite values, the right s
 The apps run in this process through their Hydra ``main`` (command-line overrides in ``sys.argv``), so the
 configs are composed, validated and reported exactly as on the command line. The recipe values that may
 change (bin length, spans, start offset, sequence lists) are read from the composed config, never assumed.
-What keeps the tests cheap: one learning step of a 2-bin window (``backend.window=2``) on a batch of one
+What keeps the tests cheap: one learning step of a 2-bin window (``loss.window=2``) on a batch of one
 slice, the batched backend (no compiler), no MLflow (``logger=none``), evaluation of the first bins only.
 """
 
@@ -62,8 +62,8 @@ T0 = 1000.0
 CHEAP_TRAIN = [
     "logger=none",
     "backend=batched",
-    f"backend.window={WINDOW}",
-    f"backend.base={BASE}",
+    f"loss.window={WINDOW}",
+    f"loss.base={BASE}",
     f"data.slice_len={WINDOW}",
     "data.batch_size=1",
     "data.num_workers=0",
@@ -84,8 +84,8 @@ CHEAP_TRAIN = [
 ]
 CHEAP_EVAL = [
     "backend=batched",
-    f"backend.window={WINDOW}",
-    f"backend.base={BASE}",
+    f"loss.window={WINDOW}",
+    f"loss.base={BASE}",
     f"max_bins={EVAL_BINS}",
     "device=cpu",
     "progress=false",
