@@ -1,0 +1,40 @@
+"""The Hydra configs of the evdepth apps (``pkg://evdepth.conf``), and the structured configs they build on.
+
+Importing this package (Hydra does, to read the configs: ``@hydra.main(config_path="pkg://evdepth.conf")``,
+``initialize_config_module("evdepth.conf")``) registers in Hydra's ConfigStore the dataclasses whose fields
+are their defaults' one home:
+
+- ``dataset/sim/default``: :class:`evdepth.sim.config.SimConfig`, the synthetic world;
+  ``dataset/synthetic.yaml`` puts it at ``dataset.sim`` (``defaults: [sim: default]``) and the variants hold
+  only what they change.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
+
+from evdepth.sim.config import SimConfig
+
+ConfigStore.instance().store(group="dataset/sim", name="default", node=SimConfig)
+
+#: The folder of the ``dataset`` group.
+DATASET_DIR = Path(__file__).resolve().parent / "dataset"
+
+
+def dataset_config(dataset: str | Path) -> dict[str, Any]:
+    """A dataset config as plain containers, for scripts outside the Hydra apps: an option of the ``dataset``
+    group (its name, or its file ``conf/dataset/<name>.yaml``) composed as the apps compose it (its defaults
+    list, the :class:`SimConfig` defaults), so its cache key is theirs; any other YAML file as it is."""
+    path = Path(dataset)
+    if path.suffix != ".yaml":
+        path = DATASET_DIR / f"{dataset}.yaml"
+    if path.parent.name != DATASET_DIR.name or not (DATASET_DIR / path.name).is_file():
+        return OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
+        return OmegaConf.to_container(compose(config_name=f"dataset/{path.stem}").dataset, resolve=True)

@@ -32,6 +32,7 @@ from omegaconf import OmegaConf
 from evdepth.backends import get_backend
 from evdepth.bench.machine import cpu_isa, cpu_model
 from evdepth.bench.table import write_table
+from evdepth.conf import dataset_config
 from evdepth.data.cache import ensure_dataset
 from evdepth.data.format import SequenceFile
 from evdepth.eval.weights import load_weights
@@ -69,7 +70,7 @@ class Row:
 
 def sequence_file(dataset_yaml: Path, cache_root: str, height: int, width: int, duration: float) -> Path:
     """The first test sequence of the dataset, ``height`` x ``width``, ``duration`` s (generated once)."""
-    cfg = OmegaConf.to_container(OmegaConf.load(dataset_yaml), resolve=True)
+    cfg = dataset_config(dataset_yaml)
     cfg.pop("defaults", None)
     cfg["splits"] = {"train": 0, "val": 0, "test": 1}
     cfg["height"], cfg["width"], cfg["sequence_duration"] = height, width, duration
@@ -113,7 +114,7 @@ def main(argv: list[str] | None = None) -> None:
         load_weights(net, args.ckpt)
     net.eval()
     backend = get_backend(args.backend)
-    settings = app_settings(args.bins, int(OmegaConf.load(args.dataset).min_events_per_bin))
+    settings = app_settings(args.bins, int(dataset_config(args.dataset)["min_events_per_bin"]))
     rows = []
     with tempfile.TemporaryDirectory() as out_dir, SequenceFile(path) as sf:
         # One untimed pass: the kernel's first call loads it, the network's first calls warm oneDNN.

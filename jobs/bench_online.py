@@ -37,13 +37,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 
 from evdepth.backends import get_backend
 from evdepth.bench.machine import cpu_isa, cpu_model, kernel_build_isa
 from evdepth.bench.roofline import MatmulRate, NetworkFlops, network_flops
 from evdepth.bench.table import write_table
 from evdepth.bench.timing import SplitTimer
+from evdepth.conf import dataset_config
 from evdepth.data.cache import ensure_dataset
 from evdepth.data.stream import EventStream
 from evdepth.events.batch import EventBatch
@@ -73,8 +73,7 @@ VARIANTS: dict[str, dict[str, bool]] = {
 
 def dataset_files(dataset_yaml: Path, cache_root: str, sequences: int, height: int, width: int) -> list[Path]:
     """The first ``sequences`` test sequences of the dataset at ``height`` x ``width`` (generated once)."""
-    cfg = OmegaConf.to_container(OmegaConf.load(dataset_yaml), resolve=True)
-    cfg.pop("defaults", None)
+    cfg = dataset_config(dataset_yaml)
     cfg["splits"] = {"train": 0, "val": 0, "test": sequences}  # split sizes are not part of the cache key
     cfg["height"], cfg["width"] = height, width
     return ensure_dataset(cfg, cache_root, num_workers=1, progress=False).files["test"]

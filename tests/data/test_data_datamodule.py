@@ -162,11 +162,10 @@ def test_datamodule_on_the_simulator(tmp_path):
     """End to end on real simulated data (32x40, 0.2 s): generation, cache, slices, GT, batches."""
     from omegaconf import OmegaConf
 
-    import evdepth.conf
+    from evdepth.conf import dataset_config
 
-    base = OmegaConf.load(f"{evdepth.conf.__path__[0]}/dataset/synthetic.yaml")
     cfg = OmegaConf.merge(
-        base,
+        dataset_config("synthetic"),
         {
             "height": 32,
             "width": 40,

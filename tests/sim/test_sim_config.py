@@ -1,10 +1,12 @@
 """SimConfig validation and the dataset YAML files that carry a `sim:` block."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
 import yaml
 from hydra import compose, initialize_config_module
+from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
 from evdepth.errors import EvdepthInputError
@@ -79,9 +81,15 @@ def test_dataset_yaml_composes_and_builds_a_sim_config(path):
     assert cfg.scene in SCENE_FAMILIES
 
 
-def test_default_yaml_sim_block_lists_every_field_with_its_default():
-    raw = OmegaConf.to_container(OmegaConf.load(CONF / "synthetic.yaml"))
-    assert raw["sim"] == vars(SimConfig())
+def test_the_sim_defaults_are_the_dataclass_s_and_a_misspelt_key_is_named():
+    """``dataset.sim`` is SimConfig as a structured config (conf/__init__.py): defaults written once."""
+    with initialize_config_module("evdepth.conf", version_base="1.3"):
+        composed = compose(config_name="train").dataset.sim
+        assert OmegaConf.to_container(composed) == vars(SimConfig())
+        with pytest.raises(ConfigCompositionException, match="contrast"):
+            compose(config_name="train", overrides=["dataset.sim.contrast=0.2"])
+        with pytest.raises(ConfigCompositionException, match="n_boxes"):
+            compose(config_name="train", overrides=["dataset.sim.n_boxes=many"])
 
 
 def test_variants_are_distinct_domains():
@@ -92,7 +100,10 @@ def test_variants_are_distinct_domains():
     assert len(scenes) >= 4
 
 
-def test_default_yaml_reads_with_plain_yaml_too():
+@pytest.mark.parametrize("path", sorted(CONF.glob("synthetic*.yaml")), ids=lambda p: p.stem)
+def test_dataset_yaml_reads_with_plain_yaml_too(path):
     """Numbers must be YAML 1.1 floats (e.g. 1.0e-6, not 1e-06) so that any YAML reader gets numbers."""
-    raw = yaml.safe_load((CONF / "synthetic.yaml").read_text())
-    SimConfig.from_mapping(raw["sim"])
+    sim = yaml.safe_load(path.read_text()).get("sim") or {}
+    types = {f.name: f.type for f in dataclasses.fields(SimConfig)}
+    numbers = {k: v for k, v in sim.items() if types[k] in ("float", "int")}
+    assert all(isinstance(v, int | float) and not isinstance(v, bool) for v in numbers.values()), numbers
