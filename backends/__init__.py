@@ -14,37 +14,41 @@ nor mlflow.
 
 from __future__ import annotations
 
+import importlib
+
 from evdepth.backends.base import CMBackend
 from evdepth.backends.inputs import MOTION_MODELS, check_motion, validate_cm_inputs
 
+#: Backend name -> its class, imported on first use (so importing this package never loads the kernel).
+BACKEND_CLASSES: dict[str, str] = {
+    "naive": "evdepth.backends.naive.NaiveBackend",
+    "batched": "evdepth.backends.batched.BatchedBackend",
+    "kernel": "evdepth.backends.kernel.KernelBackend",
+}
 #: Names accepted by :func:`get_backend`.
-BACKEND_NAMES: tuple[str, ...] = ("naive", "batched", "kernel")
+BACKEND_NAMES: tuple[str, ...] = tuple(BACKEND_CLASSES)
 
 __all__ = ["BACKEND_NAMES", "MOTION_MODELS", "CMBackend", "get_backend", "validate_cm_inputs"]
 
 
-def get_backend(name: str, motion: str = "iterative") -> CMBackend:
+def get_backend(name: str, motion: str = "iterative", **options: object) -> CMBackend:
     """Construct the backend called ``name`` ("naive", "batched" or "kernel") with the given motion model.
 
-    ``motion`` is "iterative" (docs/design.md §3) or "linear" (flow sampled once at the event's position in
-    its own bin's map). Raises ``ValueError`` (an ``EvdepthInputError``) for an unknown name or motion, and
-    ``ImportError`` if the kernel backend cannot be imported.
+    The one way a backend is built: the ``backend`` config group instantiates this function
+    (``_target_: evdepth.backends.get_backend``, ``name``; ``motion`` from ``loss.motion``). ``motion`` is
+    "iterative" (docs/design.md §3) or "linear" (flow sampled once at the event's position in its own bin's
+    map); ``options`` go to the backend's class (e.g. the kernel's ``grain``). Raises ``ValueError`` (an
+    ``EvdepthInputError``) for an unknown name or motion, and ``ImportError`` if the backend cannot be
+    imported.
     """
     check_motion(motion, source="get_backend")
-    if name == "naive":
-        from evdepth.backends.naive import NaiveBackend
+    if name not in BACKEND_CLASSES:
+        from evdepth.errors import input_error
 
-        return NaiveBackend(motion)
-    if name == "batched":
-        from evdepth.backends.batched import BatchedBackend
-
-        return BatchedBackend(motion)
-    if name == "kernel":
-        try:
-            from evdepth.backends.kernel import KernelBackend
-        except ImportError as exc:
-            raise ImportError(f"get_backend('kernel'): the kernel backend cannot be imported: {exc}") from exc
-        return KernelBackend(motion)
-    from evdepth.errors import input_error
-
-    raise input_error("get_backend", "name", f"one of {list(BACKEND_NAMES)}", repr(name))
+        raise input_error("get_backend", "name", f"one of {list(BACKEND_NAMES)}", repr(name))
+    module, _, class_name = BACKEND_CLASSES[name].rpartition(".")
+    try:
+        backend_class = getattr(importlib.import_module(module), class_name)
+    except ImportError as exc:
+        raise ImportError(f"get_backend({name!r}): the {name} backend cannot be imported: {exc}") from exc
+    return backend_class(motion, **options)

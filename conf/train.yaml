@@ -34,8 +34,11 @@ resume: null
 # tag evdepth.resume_changed (its params keep the values it started with).
 resume_allow: []
 
-# Slices and batches of the offline schedule (evdepth.data.datamodule.EventDataModule).
+# Slices and batches of the offline schedule: its datamodule, completed with the dataset, cache_root, loss.window
+# and seed by evdepth.train.components.build_datamodule.
 data:
+  _target_: evdepth.train.training_data.OrderedDataModule
+  _partial_: true
   slice_len: 100          # L, bins per training slice (a multiple of loss.window)
   batch_size: 8           # B, slices stepped in lockstep
   eval_batch_size: null   # null: batch_size

@@ -9,8 +9,8 @@ import hydra
 from omegaconf import DictConfig
 from torch import nn
 
-from evdepth.backends import CMBackend, get_backend
-from evdepth.errors import input_error
+from evdepth.backends import CMBackend
+from evdepth.errors import EvdepthInputError, input_error
 
 
 def build_net(model_cfg: DictConfig) -> nn.Module:
@@ -22,5 +22,12 @@ def build_net(model_cfg: DictConfig) -> nn.Module:
 
 
 def build_backend(backend_cfg: DictConfig, motion: str) -> CMBackend:
-    """The CM backend of the ``backend`` group (``name``) with the loss's motion model (``loss.motion``)."""
-    return get_backend(backend_cfg.name, motion=motion)
+    """The CM backend of the ``backend`` group (``_target_: evdepth.backends.get_backend`` and its ``name``)
+    with the loss's motion model (``loss.motion``)."""
+    try:
+        return hydra.utils.instantiate(backend_cfg, motion=motion)
+    except hydra.errors.InstantiationException as e:
+        cause = e.__cause__ if isinstance(e.__cause__, EvdepthInputError | ImportError) else None
+        if cause is not None:
+            raise cause from e
+        raise input_error("backend", "_target_", "a CM backend factory with these arguments", e) from e

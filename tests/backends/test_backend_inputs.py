@@ -101,8 +101,8 @@ def test_backends_import_without_hydra_mlflow_or_kernel_build():
 
 @pytest.mark.parametrize("name", ["naive", "batched", "kernel"])
 def test_backend_config_group(name):
+    """Each option instantiates get_backend by its name (the motion model is the loss group's)."""
     cfg = yaml.safe_load((CONF / f"{name}.yaml").read_text())
-    assert cfg["name"] == name and cfg["motion"] in ("iterative", "linear")
-    assert isinstance(cfg["base"], int) and cfg["base"] >= 1
+    assert cfg == {"_target_": "evdepth.backends.get_backend", "name": name}
     if name != "kernel":
-        get_backend(cfg["name"], cfg["motion"])
+        assert get_backend(cfg["name"], "linear").motion == "linear"

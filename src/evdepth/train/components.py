@@ -1,4 +1,4 @@
-"""The training-only parts of a job built from its config: learning settings and dataset files.
+"""The training-only parts of a job built from its config: learning settings, the datamodule, dataset files.
 
 The network and the CM backend come from :mod:`evdepth.components` (shared with evdepth-eval).
 """
@@ -9,9 +9,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from evdepth.data.cache import ensure_dataset
+from evdepth.data.datamodule import EventDataModule
 from evdepth.errors import input_error
 from evdepth.train.recurrent import VARIANTS, LearningConfig
 
@@ -36,6 +38,15 @@ def learning_config(optim_cfg: DictConfig, loss_cfg: DictConfig, prefix: str = "
     sources = {k: f"{prefix}.{k}" for k in optim} | {k: f"loss.{k}" for k in ("geo_weight", "window", "base")}
     sources |= {"geo_direction": "loss.geo_direction"}
     return LearningConfig(**optim, **loss, sources=sources)
+
+
+def build_datamodule(data_cfg: DictConfig, **job: object) -> EventDataModule:
+    """The offline stage's datamodule: the ``data`` section (``_target_`` with ``_partial_: true``; its
+    slices, batches, workers and augmentation) instantiated with the job's parts ``job`` (``position``,
+    ``dataset``, ``cache_root``, ``window``, ``seed``), by default an
+    :class:`~evdepth.train.training_data.OrderedDataModule`.
+    """
+    return hydra.utils.instantiate(data_cfg, _convert_="all")(**job)
 
 
 def dataset_files(

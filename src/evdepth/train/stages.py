@@ -51,13 +51,13 @@ from evdepth.train.checkpoints import (
     read_run_record,
     write_run_record,
 )
-from evdepth.train.components import dataset_files
+from evdepth.train.components import build_datamodule, dataset_files
 from evdepth.train.curves import CurvePoint, HeldOutCurve, OfflineCurve, plot_curves, write_curve_csv
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.online import OnlineSchedule
 from evdepth.train.previews import PreviewImages
 from evdepth.train.recurrent import LearningConfig
-from evdepth.train.training_data import DataPosition, OrderedDataModule
+from evdepth.train.training_data import DataPosition
 
 #: The schedule module whose checkpoints each kind of stage resumes from.
 SCHEDULE_MODULES = {"offline": OfflineSchedule.__name__, "online": OnlineSchedule.__name__}
@@ -280,20 +280,14 @@ def offline_stage(
     ckpt_dir = ckpt_dir or run_dir / "checkpoints"
     if run is not None:
         write_run_record(ckpt_dir, run.record)
-    augment = cfg.data.augment
     position = DataPosition()
-    dm = OrderedDataModule(
+    dm = build_datamodule(
+        cfg.data,
         position=position,
         dataset=OmegaConf.to_container(dataset_cfg, resolve=True),
         cache_root=cfg.cache_root,
-        slice_len=cfg.data.slice_len,
         window=learning.window,
-        batch_size=cfg.data.batch_size,
-        eval_batch_size=cfg.data.eval_batch_size,
-        num_workers=cfg.data.num_workers,
-        augment=None if augment is None else OmegaConf.to_container(augment),
         seed=cfg.seed,
-        generate_workers=cfg.data.generate_workers,
     )
     net, backend = build_net(cfg.model), build_backend(cfg.backend, cfg.loss.motion)
     module = OfflineSchedule(net, backend, learning)
