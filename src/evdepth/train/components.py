@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 from evdepth.data.cache import ensure_dataset
 from evdepth.data.datamodule import EventDataModule
 from evdepth.errors import input_error
+from evdepth.tracking.run_lifecycle import JobTags
 from evdepth.train.recurrent import VARIANTS, LearningConfig
 
 
@@ -38,6 +39,19 @@ def learning_config(optim_cfg: DictConfig, loss_cfg: DictConfig, prefix: str = "
     sources = {k: f"{prefix}.{k}" for k in optim} | {k: f"loss.{k}" for k in ("geo_weight", "window", "base")}
     sources |= {"geo_direction": "loss.geo_direction"}
     return LearningConfig(**optim, **loss, sources=sources)
+
+
+def job_tags(cfg: DictConfig) -> JobTags:
+    """What the runs of the training job ``cfg`` are tagged with (:mod:`evdepth.tracking.run_lifecycle`)."""
+    return JobTags(
+        schedule=cfg.schedule.kind,
+        dataset=cfg.dataset.get("name"),
+        backend=cfg.backend.name,
+        motion=cfg.loss.motion,
+        accelerator=cfg.trainer.accelerator,
+        devices=str(cfg.trainer.devices),
+        strategy=str(cfg.trainer.strategy),
+    )
 
 
 def build_datamodule(data_cfg: DictConfig, **job: object) -> EventDataModule:

@@ -39,7 +39,7 @@ from evdepth.tracking.run_lifecycle import default_run_name, finishing, reopen_r
 from evdepth.tracking.sweep import sweep_parent
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import RUN_FILE, read_run_record, resolve_resume
-from evdepth.train.components import learning_config
+from evdepth.train.components import job_tags, learning_config
 from evdepth.train.recurrent import LearningConfig
 from evdepth.train.stages import (
     StageResult,
@@ -175,9 +175,10 @@ def _single_stage(
         refuse_transfer_folder(cfg.resume, kind)
         resume_ckpt, ckpt_dir = resolve_resume(cfg.resume)
         changes = check_resume_compatible(cfg, resume_ckpt, kind)
-        run = reopen_run(cfg, ckpt_dir, resume_ckpt, changes)
+        run = reopen_run(cfg.logger, cfg, ckpt_dir, resume_ckpt, changes)
     else:
-        run = start_run(cfg, kind, default_run_name(cfg), sweep_id)
+        job = job_tags(cfg)
+        run = start_run(cfg.logger, cfg, job, kind, default_run_name(cfg.logger, job), sweep_id)
     with finishing(run):
         if kind == "offline":
             stage = offline_stage(

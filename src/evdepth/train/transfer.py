@@ -36,6 +36,7 @@ from evdepth.tracking.run_lifecycle import (
 )
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import RUN_FILE, latest_checkpoint, read_run_record, write_run_record
+from evdepth.train.components import job_tags
 from evdepth.train.curves import plot_curves, write_curve_csv
 from evdepth.train.recurrent import LearningConfig
 from evdepth.train.stages import (
@@ -118,10 +119,11 @@ def run_stage(
     ckpt_dir = folder / "checkpoints"
     ckpt = latest_checkpoint(ckpt_dir)
     changes = check_resume_compatible(cfg, ckpt, kind) if ckpt is not None else {}
-    if logs_to_mlflow(cfg) and read_run_record(ckpt_dir) is not None:
-        run = reopen_run(cfg, ckpt_dir, ckpt, changes)
+    if logs_to_mlflow(cfg.logger) and read_run_record(ckpt_dir) is not None:
+        run = reopen_run(cfg.logger, cfg, ckpt_dir, ckpt, changes)
     else:
-        run = start_run(cfg, name, name, parent.run_id if parent is not None else None)
+        parent_id = parent.run_id if parent is not None else None
+        run = start_run(cfg.logger, cfg, job_tags(cfg), name, name, parent_id)
     with finishing(run):
         result = train_stage(cfg, folder, run, name=name, resume=ckpt)
         write_stage_result(folder, result)
@@ -147,13 +149,14 @@ def pretrain_online(
     if unknown:
         raise input_error("schedule.variants", "variants", f"names among {list(VARIANTS)}", unknown)
     if resume is None:
-        parent = start_run(cfg, "parent", default_run_name(cfg), sweep_parent_id)
+        job = job_tags(cfg)
+        parent = start_run(cfg.logger, cfg, job, "parent", default_run_name(cfg.logger, job), sweep_parent_id)
         if parent is not None:
             write_run_record(run_dir, replace(parent.record, schedule=SCHEDULE))
     else:
-        run_dir = transfer_folder(resume, logs_to_mlflow(cfg))
+        run_dir = transfer_folder(resume, logs_to_mlflow(cfg.logger))
         _check_stages_resumable(cfg, run_dir)
-        parent = reopen_run(cfg, run_dir, None)
+        parent = reopen_run(cfg.logger, cfg, run_dir, None)
     with finishing(parent):
         stages = _run_stages(cfg, run_dir, parent, pretrain, online)
         _compare_variants(run_dir, parent, stages[1:])
