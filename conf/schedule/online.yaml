@@ -2,6 +2,10 @@
 # A killed run resumes from its last checkpoint, at the next window of the stream, into the same MLflow run:
 #   evdepth-train schedule=online <the same overrides> resume=<its run dir>
 kind: online
+module:                 # its Lightning module, built with the network, the CM backend and the learning settings
+  _target_: evdepth.train.online.OnlineSchedule
+  _partial_: true
+  log_every: ${..log_every}
 lr: 1.0e-5              # Adam learning rate
 grad_clip: 1.0          # gradient-norm clip per learning step (null: none)
 fused_adam: true        # Adam's fused kernel (same update up to float rounding, docs/design.md §12; false: default)

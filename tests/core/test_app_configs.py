@@ -1,12 +1,13 @@
 """Every app's config composes, and every option of every group instantiates what it configures (no
 training, no data): the network (``model``), the CM backend (``backend`` with ``loss.motion``), the learning
-settings (``schedule`` with ``loss``), the offline datamodule (``data``), the synthetic world
-(``dataset.sim``). About 25 s on 2 CPU cores."""
+settings (``schedule`` with ``loss``) and the schedule's Lightning module, the offline datamodule
+(``data``), the synthetic world (``dataset.sim``). About 25 s on 2 CPU cores."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import hydra
 import pytest
 from hydra import compose, initialize_config_module
 from omegaconf import DictConfig, OmegaConf
@@ -19,7 +20,8 @@ from evdepth.components import build_backend, build_net
 from evdepth.conf import dataset_config
 from evdepth.sim.config import SimConfig
 from evdepth.train.components import build_datamodule, learning_config
-from evdepth.train.recurrent import LearningConfig
+from evdepth.train.offline import OfflineSchedule
+from evdepth.train.recurrent import LearningConfig, RecurrentSchedule
 from evdepth.train.training_data import DataPosition, OrderedDataModule
 
 CONF = Path(evdepth.conf.__file__).parent
@@ -68,8 +70,10 @@ def test_every_train_option_instantiates(group, option, tmp_path):
     OmegaConf.to_container(cfg, resolve=True)
     _instantiate_parts(cfg)
     assert isinstance(learning_config(cfg.schedule, cfg.loss), LearningConfig)
+    assert issubclass(hydra.utils.instantiate(cfg.schedule.module).func, RecurrentSchedule)
     if cfg.schedule.kind == "pretrain_online":
         learning_config(cfg.schedule.pretrain, cfg.loss, "schedule.pretrain")
+        assert hydra.utils.instantiate(cfg.schedule.pretrain.module).func is OfflineSchedule
         SimConfig.from_mapping(OmegaConf.to_container(cfg.schedule.stream_dataset.sim, resolve=True))
     datamodule = build_datamodule(
         cfg.data,

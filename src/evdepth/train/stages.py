@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import hydra
 import lightning as L
 import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
@@ -272,10 +273,13 @@ def offline_stage(
     name: str = "offline",
     resume: Path | None = None,
     ckpt_dir: Path | None = None,
+    module_cfg: DictConfig | None = None,
 ) -> StageResult:
     """Offline training on ``dataset_cfg`` (resuming from checkpoint ``resume``), then held-out evaluation.
 
-    Checkpoints go to ``ckpt_dir`` (default ``<run_dir>/checkpoints``).
+    Checkpoints go to ``ckpt_dir`` (default ``<run_dir>/checkpoints``). ``module_cfg``: the schedule's
+    Lightning module (``_target_``, ``_partial_: true``; default ``schedule.module``; the pretrain stage of
+    ``pretrain_online`` passes ``schedule.pretrain.module``), built with the network, backend, ``learning``.
     """
     ckpt_dir = ckpt_dir or run_dir / "checkpoints"
     if run is not None:
@@ -290,7 +294,9 @@ def offline_stage(
         seed=cfg.seed,
     )
     net, backend = build_net(cfg.model), build_backend(cfg.backend, cfg.loss.motion)
-    module = OfflineSchedule(net, backend, learning)
+    module = hydra.utils.instantiate(module_cfg if module_cfg is not None else cfg.schedule.module)(
+        net, backend, learning
+    )
     module.job = job_record(cfg, run)
     ck = cfg.callbacks.checkpoint
     callbacks: list = [
@@ -389,7 +395,7 @@ def online_stage(
     if run is not None:
         write_run_record(ckpt_dir, run.record)
     net, backend = build_net(cfg.model), build_backend(cfg.backend, cfg.loss.motion)
-    module = OnlineSchedule(net, backend, learning, learn=learn, log_every=sc.log_every)
+    module = hydra.utils.instantiate(sc.module)(net, backend, learning, learn=learn)
     module.job = job_record(cfg, run)
     checkpoint = None
     if resume is not None:

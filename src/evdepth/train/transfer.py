@@ -189,7 +189,9 @@ def _run_stages(
 ) -> list[StageResult]:
     """The pretrain stage, then one online stage per variant; their results in that order."""
     sc = cfg.schedule
-    train_pretrain = functools.partial(offline_stage, learning=pretrain_learning, dataset_cfg=cfg.dataset)
+    train_pretrain = functools.partial(
+        offline_stage, learning=pretrain_learning, dataset_cfg=cfg.dataset, module_cfg=sc.pretrain.module
+    )
     pretrain = run_stage(cfg, run_dir, parent, PRETRAIN, "offline", train_pretrain)
     # Stream B is generated (if not cached) only once pretraining is done.
     stream, heldout = online_files(cfg, sc.stream_dataset)
