@@ -113,7 +113,7 @@ def test_command_line_settings_win_over_the_runs(smoke, tmp_path):
     )
     dataset = doc["config"]["dataset"]
     assert dataset["name"] == "eval_of_training_run" and dataset["min_events_per_bin"] == 5
-    assert doc["config"]["backend"] == {"name": "batched"}
+    assert doc["config"]["backend"] == {"_target_": "evdepth.backends.get_backend", "name": "batched"}
     assert (
         doc["config"]["loss"]["motion"] == "linear" and doc["config"]["loss"]["base"] == 3
     )  # the run's base
