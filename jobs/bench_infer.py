@@ -32,6 +32,7 @@ from omegaconf import OmegaConf
 from evdepth.backends import get_backend
 from evdepth.bench.machine import cpu_isa, cpu_model
 from evdepth.bench.table import write_table
+from evdepth.conf import dataset_config
 from evdepth.data.cache import ensure_dataset
 from evdepth.data.format import SequenceFile
 from evdepth.eval.weights import load_weights
@@ -41,7 +42,7 @@ from evdepth.model import DepthPoseNet
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DATASET = REPO / "conf" / "dataset" / "synthetic.yaml"
 APP_CONFIG = REPO / "conf" / "infer.yaml"
-BACKEND_CONFIG = REPO / "conf" / "backend"
+LOSS_CONFIG = REPO / "conf" / "loss" / "default.yaml"
 
 
 @dataclass
@@ -69,7 +70,7 @@ class Row:
 
 def sequence_file(dataset_yaml: Path, cache_root: str, height: int, width: int, duration: float) -> Path:
     """The first test sequence of the dataset, ``height`` x ``width``, ``duration`` s (generated once)."""
-    cfg = OmegaConf.to_container(OmegaConf.load(dataset_yaml), resolve=True)
+    cfg = dataset_config(dataset_yaml)
     cfg.pop("defaults", None)
     cfg["splits"] = {"train": 0, "val": 0, "test": 1}
     cfg["height"], cfg["width"], cfg["sequence_duration"] = height, width, duration
@@ -77,11 +78,11 @@ def sequence_file(dataset_yaml: Path, cache_root: str, height: int, width: int, 
 
 
 def app_settings(bins: int, min_events: int) -> InferenceSettings:
-    """The app's defaults (conf/infer.yaml, the kernel backend's window), for the first ``bins`` bins."""
+    """The app's defaults (conf/infer.yaml, the loss group's window), for the first ``bins`` bins."""
     app = OmegaConf.load(APP_CONFIG)
-    backend = OmegaConf.load(BACKEND_CONFIG / "kernel.yaml")
+    loss = OmegaConf.load(LOSS_CONFIG)
     return InferenceSettings(
-        window=int(backend.window),
+        window=int(loss.window),
         min_events=min_events,
         max_bins=bins,
         png_every=app.png_every,
@@ -113,7 +114,7 @@ def main(argv: list[str] | None = None) -> None:
         load_weights(net, args.ckpt)
     net.eval()
     backend = get_backend(args.backend)
-    settings = app_settings(args.bins, int(OmegaConf.load(args.dataset).min_events_per_bin))
+    settings = app_settings(args.bins, int(dataset_config(args.dataset)["min_events_per_bin"]))
     rows = []
     with tempfile.TemporaryDirectory() as out_dir, SequenceFile(path) as sf:
         # One untimed pass: the kernel's first call loads it, the network's first calls warm oneDNN.

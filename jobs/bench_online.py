@@ -4,7 +4,7 @@ phases, and offline windows/s, per CM backend and network variant.
 Online (docs/design.md §7, §12): batch 1, the net runs forward on every bin of a real synthetic sequence, and
 after every window of T bins the window loss (CM + λ·geo), its backward, a gradient clip and an Adam step
 follow, then the state is detached — the schedules' own step (:func:`evdepth.train.step.learning_step`,
-with the default learning settings of :class:`~evdepth.train.step.LearningConfig`: λ, the clip), timed per
+with the online schedule's λ, its direction and the clip: :func:`online_learning`), timed per
 window by its phase timer and split into the phases ``forward`` (the T network forwards), ``cm_loss``
 (flow maps from depth and pose, the CM op and the CM loss), ``geo_loss`` (geometric consistency),
 ``backward`` and ``optimizer`` (gradient clip, Adam step, detach). Offline: B slices stepped in lockstep, one
@@ -35,21 +35,23 @@ from __future__ import annotations
 import argparse
 import itertools
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import cache
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 
 from evdepth.backends import get_backend
 from evdepth.bench.machine import cpu_isa, cpu_model, kernel_build_isa
 from evdepth.bench.roofline import MatmulRate, NetworkFlops, network_flops
 from evdepth.bench.table import write_table
 from evdepth.bench.timing import SplitTimer
+from evdepth.conf import dataset_config
 from evdepth.data.cache import ensure_dataset
 from evdepth.data.stream import EventStream
 from evdepth.events.batch import EventBatch
 from evdepth.model import DepthPoseNet
+from evdepth.train.job_settings import learning_config
 from evdepth.train.step import LearningConfig, learning_step
 
 REPO = Path(__file__).resolve().parents[1]
@@ -72,10 +74,20 @@ VARIANTS: dict[str, dict[str, bool]] = {
 }
 
 
+@cache
+def online_learning() -> LearningConfig:
+    """The learning settings of ``evdepth-train schedule=online`` (conf/schedule/online.yaml, conf/loss/) with
+    the paper's loss: no warp-out guard (this benchmark times the step the speed study times)."""
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module(config_module="evdepth.conf", version_base="1.3"):
+        cfg = compose(config_name="train", overrides=["schedule=online", "loss.guard.weight=0"])
+    return learning_config(cfg.schedule, cfg.loss)
+
+
 def dataset_files(dataset_yaml: Path, cache_root: str, sequences: int, height: int, width: int) -> list[Path]:
     """The first ``sequences`` test sequences of the dataset at ``height`` x ``width`` (generated once)."""
-    cfg = OmegaConf.to_container(OmegaConf.load(dataset_yaml), resolve=True)
-    cfg.pop("defaults", None)
+    cfg = dataset_config(dataset_yaml)
     cfg["splits"] = {"train": 0, "val": 0, "test": sequences}  # split sizes are not part of the cache key
     cfg["height"], cfg["width"] = height, width
     return ensure_dataset(cfg, cache_root, num_workers=1, progress=False).files["test"]
@@ -101,9 +113,9 @@ class Contender:
     timer: SplitTimer = field(default_factory=lambda: SplitTimer(parts=STEP_PARTS))
 
     def __post_init__(self) -> None:
-        # The learning settings: the schedules' defaults (λ, the clip) but for what this run sets.
-        self.learning = LearningConfig(
-            lr=self.lr, window=self.window, base=self.base, fused_adam=self.fused_adam
+        # The online schedule's learning settings (λ, its direction, the clip) but for what this run sets.
+        self.learning = replace(
+            online_learning(), lr=self.lr, window=self.window, base=self.base, fused_adam=self.fused_adam
         )
         torch.manual_seed(self.seed)
         self.net = DepthPoseNet(**VARIANTS[self.variant])

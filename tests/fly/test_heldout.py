@@ -49,7 +49,7 @@ def test_checkpoints_are_scored_on_the_test_flight(tmp_path):
         net = build_net(cfg.model)
         net.load_state_dict(torch.load(last.point.checkpoint, weights_only=True))
         again = evaluate_sequences(
-            net, [test_file], "batched", window=10, base=cfg.backend.base, image_every=None, progress=False
+            net, [test_file], "batched", window=10, base=cfg.loss.base, image_every=None, progress=False
         )
         assert again.metrics["mae_10_dense"] == pytest.approx(last.point.mae, rel=1e-5)
         assert again.metrics["rsat"] == pytest.approx(last.point.rsat, rel=1e-5)

@@ -28,7 +28,7 @@ from evdepth.events.batch import EventBatch
 from evdepth.geometry import make_intrinsics
 from evdepth.model import DepthPoseNet
 from evdepth.train.offline import OfflineSchedule
-from evdepth.train.recurrent import LearningConfig
+from evdepth.train.step import LearningConfig
 
 H, W, T, WINDOWS, EVENTS_PER_BIN = 48, 64, 5, 2, 200
 
@@ -99,7 +99,19 @@ def run(out_dir: Path, devices: int) -> dict:
     """Train on :class:`RankBatches`; returns (and writes) this rank's record."""
     torch.set_num_threads(1)
     L.seed_everything(0, verbose=False)
-    learning = LearningConfig(lr=1e-4, grad_clip=1.0, geo_weight=0.0, window=T, base=2)
+    learning = LearningConfig(
+        lr=1e-4,
+        grad_clip=1.0,
+        geo_weight=0.0,
+        window=T,
+        base=2,
+        guard_weight=0.0,
+        guard_rotation=0.1,
+        guard_translation=0.25,
+        geo_direction="later_to_earlier",
+        variant="self_supervised",
+        fused_adam=True,
+    )
     module = RecordingSchedule(DepthPoseNet(), ConstantWhenEmpty(), learning)
     trainer = L.Trainer(
         accelerator="cpu",

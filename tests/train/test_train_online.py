@@ -274,9 +274,9 @@ def test_the_online_curve_scores_with_the_datasets_empty_bin_threshold(tiny, tmp
         return evaluate_sequences(
             net,
             heldout,
-            build_backend(cfg.backend),
-            window=cfg.schedule.window,
-            base=cfg.backend.base,
+            build_backend(cfg.backend, cfg.loss.motion),
+            window=cfg.loss.window,
+            base=cfg.loss.base,
             max_bins=cfg.schedule.heldout.max_bins,
             min_events=min_events,
             device=torch.device("cpu"),

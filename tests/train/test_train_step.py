@@ -8,6 +8,7 @@ import copy
 
 import pytest
 import torch
+from train_helpers import learning_settings
 
 from evdepth.backends import get_backend
 from evdepth.bench.synthetic_inputs import synthetic_cm_inputs
@@ -15,7 +16,7 @@ from evdepth.bench.timing import SplitTimer
 from evdepth.geometry import flow_from_depth_pose, make_intrinsics, window_geometric_consistency
 from evdepth.loss import cm_loss
 from evdepth.model import DepthPoseNet
-from evdepth.train.step import STEP_PHASES, LearningConfig, learning_step
+from evdepth.train.step import STEP_PHASES, learning_step
 
 B, T, H, W, BASE = 2, 3, 40, 48, 2
 
@@ -50,7 +51,9 @@ def test_step_equals_the_formula_bit_for_bit(own_loss):
     torch.manual_seed(0)
     net = DepthPoseNet()
     reference, initial = copy.deepcopy(net), copy.deepcopy(net)
-    learning = LearningConfig(lr=1e-3, grad_clip=0.5, geo_weight=0.05, window=T, base=BASE)
+    learning = learning_settings(
+        lr=1e-3, grad_clip=0.5, geo_weight=0.05, window=T, base=BASE, guard_weight=0.0
+    )
     backend = get_backend("batched")
     opt = torch.optim.Adam(net.parameters(), lr=learning.lr, fused=learning.fused_adam)
     ref_opt = torch.optim.Adam(reference.parameters(), lr=learning.lr, fused=learning.fused_adam)
@@ -76,7 +79,9 @@ def test_the_clip_and_the_loss_settings_come_from_the_learning_config():
     backend = get_backend("batched")
     for geo_weight, grad_clip in ((0.0, None), (0.2, 1e-3)):
         trial = copy.deepcopy(net)
-        learning = LearningConfig(geo_weight=geo_weight, grad_clip=grad_clip, window=T, base=BASE)
+        learning = learning_settings(
+            geo_weight=geo_weight, grad_clip=grad_clip, window=T, base=BASE, guard_weight=0.0
+        )
         opt = torch.optim.SGD(trial.parameters(), lr=1.0)
         terms = learning_step(trial, opt, backend, learning, frames, K, events)
         assert torch.equal(terms.total, terms.cm + geo_weight * terms.geo)
@@ -91,7 +96,7 @@ def test_the_phase_timer_sees_every_phase_once_per_step():
     torch.manual_seed(2)
     net = DepthPoseNet()
     frames, K, events = _window()
-    learning = LearningConfig(window=T, base=BASE, guard_weight=0.1)
+    learning = learning_settings(window=T, base=BASE, guard_weight=0.1)
     opt = torch.optim.Adam(net.parameters(), lr=1e-4)
     timer = SplitTimer()
     grouped = SplitTimer(parts={"net_forward": "forward", "flow": "cm_loss"})  # jobs/bench_online.py's

@@ -205,8 +205,8 @@ class FlightStudy:
         bin_duration_s = self.setup.bin_duration
         self.heldout_bins = max(1, round(self.heldout.duration / bin_duration_s))
         learning = [m for m in self.modes if MODES[m].learns]
-        self.backend = build_backend(cfg.backend) if learning else None
-        self.learning = learning_config(cfg.online) if learning else None
+        self.backend = build_backend(cfg.backend, cfg.loss.motion) if learning else None
+        self.learning = learning_config(cfg.online, cfg.loss, "online") if learning else None
         self.carry_over = bool(cfg.online.carry_over)
         self.random_checkpoint = cfg.ckpt is None and bool(cfg.allow_random_checkpoint)
         if self.calibrating and cfg.ckpt is None and not self.random_checkpoint:

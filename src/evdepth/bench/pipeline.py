@@ -33,7 +33,7 @@ from evdepth.events.frames import count_frame
 from evdepth.geometry import make_intrinsics
 from evdepth.model import DepthPoseNet
 from evdepth.phase_timer import NO_TIMER, PhaseTimer
-from evdepth.train.step import LearningConfig, learning_step
+from evdepth.train.step import VARIANTS, LearningConfig, learning_step
 
 PIPELINE_PHASES: tuple[str, ...] = (
     "net_forward",
@@ -66,13 +66,18 @@ def _frames(inputs: Any, height: int, width: int) -> torch.Tensor:
 def pipeline_learning(cfg: PipelineConfig) -> LearningConfig:
     """The learning settings of the pipeline's step, from the ``bench.pipeline`` config (errors name its
     keys)."""
-    keys = ("lr", "grad_clip", "geo_weight", "base", "fused_adam")
+    keys = ("lr", "grad_clip", "geo_weight", "geo_direction", "base", "fused_adam")
     return LearningConfig(
         lr=cfg.lr,
         grad_clip=cfg.grad_clip,
         geo_weight=cfg.geo_weight,
         window=cfg.num_bins,
         base=cfg.base,
+        guard_weight=0.0,  # the paper's loss, as the speed study times it: no warp-out guard
+        guard_rotation=None,
+        guard_translation=None,
+        geo_direction=cfg.geo_direction,
+        variant=VARIANTS[0],
         fused_adam=cfg.fused_adam,
         sources={k: f"bench.pipeline.{k}" for k in keys} | {"window": "bench.pipeline.num_bins"},
     )

@@ -81,6 +81,7 @@ class PipelineConfig:
     fused_adam: bool = True
     grad_clip: float = 1.0
     geo_weight: float = 0.05
+    geo_direction: str = "later_to_earlier"
     focal_px: float | None = None
     seed: int = 0
     motion: str = "iterative"

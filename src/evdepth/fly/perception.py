@@ -24,7 +24,8 @@ from torch import nn
 from evdepth.backends import CMBackend
 from evdepth.events.batch import collate_events
 from evdepth.events.types import Events
-from evdepth.train.recurrent import LearningConfig, RecurrentSchedule, window_values
+from evdepth.train.recurrent import RecurrentSchedule, window_values
+from evdepth.train.step import LearningConfig
 
 
 @dataclass

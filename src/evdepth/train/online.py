@@ -33,12 +33,12 @@ from evdepth.errors import input_error
 from evdepth.eval.weights import load_weights
 from evdepth.train.checkpoints import check_schedule_of
 from evdepth.train.recurrent import (
-    LearningConfig,
     RecurrentSchedule,
     recurrent_state,
     restore_recurrent_state,
     window_values,
 )
+from evdepth.train.step import LearningConfig
 
 
 class OnlineSchedule(RecurrentSchedule):

@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import hydra
 import lightning as L
 import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
@@ -51,12 +52,12 @@ from evdepth.train.checkpoints import (
     load_checkpoint,
 )
 from evdepth.train.curves import CurvePoint, HeldOutCurve, OfflineCurve, plot_curves, write_curve_csv
-from evdepth.train.job_settings import dataset_files
+from evdepth.train.job_settings import build_datamodule, dataset_files
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.online import OnlineSchedule
 from evdepth.train.previews import PreviewImages
-from evdepth.train.recurrent import LearningConfig
-from evdepth.train.training_data import DataPosition, OrderedDataModule
+from evdepth.train.step import LearningConfig
+from evdepth.train.training_data import DataPosition
 
 #: The schedule module whose checkpoints each kind of stage resumes from.
 SCHEDULE_MODULES = {"offline": OfflineSchedule.__name__, "online": OnlineSchedule.__name__}
@@ -271,31 +272,30 @@ def offline_stage(
     name: str = "offline",
     resume: Path | None = None,
     ckpt_dir: Path | None = None,
+    module_cfg: DictConfig | None = None,
 ) -> StageResult:
     """Offline training on ``dataset_cfg`` (resuming from checkpoint ``resume``), then held-out evaluation.
 
-    Checkpoints go to ``ckpt_dir`` (default ``<run_dir>/checkpoints``).
+    Checkpoints go to ``ckpt_dir`` (default ``<run_dir>/checkpoints``). ``module_cfg``: the schedule's
+    Lightning module (``_target_``, ``_partial_: true``; default ``schedule.module``; the pretrain stage of
+    ``pretrain_online`` passes ``schedule.pretrain.module``), built with the network, backend, ``learning``.
     """
     ckpt_dir = ckpt_dir or run_dir / "checkpoints"
     if run is not None:
         write_run_record(ckpt_dir, run.record)
-    augment = cfg.data.augment
     position = DataPosition()
-    dm = OrderedDataModule(
+    dm = build_datamodule(
+        cfg.data,
         position=position,
         dataset=OmegaConf.to_container(dataset_cfg, resolve=True),
         cache_root=cfg.cache_root,
-        slice_len=cfg.data.slice_len,
         window=learning.window,
-        batch_size=cfg.data.batch_size,
-        eval_batch_size=cfg.data.eval_batch_size,
-        num_workers=cfg.data.num_workers,
-        augment=None if augment is None else OmegaConf.to_container(augment),
         seed=cfg.seed,
-        generate_workers=cfg.data.generate_workers,
     )
-    net, backend = build_net(cfg.model), build_backend(cfg.backend)
-    module = OfflineSchedule(net, backend, learning)
+    net, backend = build_net(cfg.model), build_backend(cfg.backend, cfg.loss.motion)
+    module = hydra.utils.instantiate(module_cfg if module_cfg is not None else cfg.schedule.module)(
+        net, backend, learning
+    )
     module.job = job_record(cfg, run)
     ck = cfg.callbacks.checkpoint
     callbacks: list = [
@@ -394,8 +394,8 @@ def online_stage(
     ckpt_dir = ckpt_dir or run_dir / "checkpoints"
     if run is not None:
         write_run_record(ckpt_dir, run.record)
-    net, backend = build_net(cfg.model), build_backend(cfg.backend)
-    module = OnlineSchedule(net, backend, learning, learn=learn, log_every=sc.log_every)
+    net, backend = build_net(cfg.model), build_backend(cfg.backend, cfg.loss.motion)
+    module = hydra.utils.instantiate(sc.module)(net, backend, learning, learn=learn)
     module.job = job_record(cfg, run)
     checkpoint = None
     if resume is not None:

@@ -38,8 +38,7 @@ from evdepth.tracking.run_record import RUN_FILE, read_run_record, write_run_rec
 from evdepth.tracking.training_run import TrainingRun
 from evdepth.train.checkpoints import latest_checkpoint
 from evdepth.train.curves import plot_curves, write_curve_csv
-from evdepth.train.job_settings import learning_config
-from evdepth.train.recurrent import LearningConfig
+from evdepth.train.job_settings import job_tags
 from evdepth.train.stages import (
     StageResult,
     TrainResult,
@@ -51,6 +50,7 @@ from evdepth.train.stages import (
     write_result,
     write_stage_result,
 )
+from evdepth.train.step import LearningConfig
 
 SCHEDULE = "pretrain_online"
 PRETRAIN = "pretrain"
@@ -61,21 +61,6 @@ VARIANTS = {"PT": ("pretrained", False), "PT+OL": ("pretrained", True), "TFS": (
 #: (:func:`~evdepth.train.stages.offline_stage` / :func:`~evdepth.train.stages.online_stage` with their
 #: other arguments bound).
 StageTrainer = Callable[..., StageResult]
-
-
-#: The settings of the pretrain stage taken from ``schedule.pretrain`` (the others are the schedule's).
-PRETRAIN_KEYS = ("lr", "grad_clip", "geo_weight")
-
-
-def pretrain_learning(schedule_cfg: DictConfig) -> LearningConfig:
-    """The pretrain stage's :class:`LearningConfig`: ``schedule.pretrain.{lr, grad_clip, geo_weight}`` (an
-    error names those keys), the rest from the schedule."""
-    pretrain = schedule_cfg.pretrain
-    return learning_config(
-        schedule_cfg,
-        **{k: pretrain[k] for k in PRETRAIN_KEYS},
-        sources={k: f"schedule.pretrain.{k}" for k in PRETRAIN_KEYS},
-    )
 
 
 def file_safe(name: str) -> str:
@@ -135,10 +120,11 @@ def run_stage(
     ckpt_dir = folder / "checkpoints"
     ckpt = latest_checkpoint(ckpt_dir)
     changes = check_resume_compatible(cfg, ckpt, kind) if ckpt is not None else {}
-    if logs_to_mlflow(cfg) and read_run_record(ckpt_dir) is not None:
-        run = reopen_run(cfg, ckpt_dir, ckpt, changes)
+    if logs_to_mlflow(cfg.logger) and read_run_record(ckpt_dir) is not None:
+        run = reopen_run(cfg.logger, cfg, ckpt_dir, ckpt, changes)
     else:
-        run = start_run(cfg, name, name, parent.run_id if parent is not None else None)
+        parent_id = parent.run_id if parent is not None else None
+        run = start_run(cfg.logger, cfg, job_tags(cfg), name, name, parent_id)
     with finishing(run):
         result = train_stage(cfg, folder, run, name=name, resume=ckpt)
         write_stage_result(folder, result)
@@ -146,9 +132,17 @@ def run_stage(
 
 
 def pretrain_online(
-    cfg: DictConfig, run_dir: Path, sweep_parent_id: str | None, resume: str | os.PathLike | None = None
+    cfg: DictConfig,
+    run_dir: Path,
+    sweep_parent_id: str | None,
+    pretrain: LearningConfig,
+    online: LearningConfig,
+    resume: str | os.PathLike | None = None,
 ) -> TrainResult:
     """Pretrain, then the online variants (module docstring); ``resume``: a killed run's folder.
+
+    ``pretrain``, ``online``: the learning settings of the pretrain stage (``schedule.pretrain``, the offline
+    schedule's optimiser) and of the online stages (``schedule``), both with the ``loss`` group.
 
     ``sweep_parent_id``: the sweep's parent run, the parent of this job's parent run (None outside a sweep).
     """
@@ -156,15 +150,16 @@ def pretrain_online(
     if unknown:
         raise input_error("schedule.variants", "variants", f"names among {list(VARIANTS)}", unknown)
     if resume is None:
-        parent = start_run(cfg, "parent", default_run_name(cfg), sweep_parent_id)
+        job = job_tags(cfg)
+        parent = start_run(cfg.logger, cfg, job, "parent", default_run_name(cfg.logger, job), sweep_parent_id)
         if parent is not None:
             write_run_record(run_dir, replace(parent.record, schedule=SCHEDULE))
     else:
-        run_dir = transfer_folder(resume, logs_to_mlflow(cfg))
+        run_dir = transfer_folder(resume, logs_to_mlflow(cfg.logger))
         _check_stages_resumable(cfg, run_dir)
-        parent = reopen_run(cfg, run_dir, None)
+        parent = reopen_run(cfg.logger, cfg, run_dir, None)
     with finishing(parent):
-        stages = _run_stages(cfg, run_dir, parent)
+        stages = _run_stages(cfg, run_dir, parent, pretrain, online)
         _compare_variants(run_dir, parent, stages[1:])
     result = TrainResult(run_id=parent.run_id if parent is not None else None, run_dir=run_dir, stages=stages)
     write_result(result, multi_stage=True)
@@ -186,14 +181,21 @@ def _check_stages_resumable(cfg: DictConfig, run_dir: Path) -> None:
             check_resume_compatible(cfg, ckpt, kind)
 
 
-def _run_stages(cfg: DictConfig, run_dir: Path, parent: TrainingRun | None) -> list[StageResult]:
+def _run_stages(
+    cfg: DictConfig,
+    run_dir: Path,
+    parent: TrainingRun | None,
+    pretrain_learning: LearningConfig,
+    online_learning: LearningConfig,
+) -> list[StageResult]:
     """The pretrain stage, then one online stage per variant; their results in that order."""
     sc = cfg.schedule
-    train_pretrain = functools.partial(offline_stage, learning=pretrain_learning(sc), dataset_cfg=cfg.dataset)
+    train_pretrain = functools.partial(
+        offline_stage, learning=pretrain_learning, dataset_cfg=cfg.dataset, module_cfg=sc.pretrain.module
+    )
     pretrain = run_stage(cfg, run_dir, parent, PRETRAIN, "offline", train_pretrain)
     # Stream B is generated (if not cached) only once pretraining is done.
     stream, heldout = online_files(cfg, sc.stream_dataset)
-    online_learning = learning_config(sc)
     stages = [pretrain]
     for variant in sc.variants:
         init, learn = VARIANTS[variant]
