@@ -172,3 +172,29 @@ def test_run_id_of_a_run_whose_checkpoint_is_a_state_dict_uses_its_logged_config
     own = json.loads((run_dir / "eval.json").read_text())
     assert doc["metrics"]["cm_loss"] == pytest.approx(own["metrics"]["cm_loss"], rel=1e-6)
     assert client.get_run(other).data.metrics["eval/cm_loss"] == pytest.approx(own["metrics"]["cm_loss"])
+
+
+def test_a_run_recorded_before_the_loss_group_evaluates_as_it_did(smoke, tmp_path):
+    """A checkpoint whose recorded config keeps its loss settings in ``schedule`` and ``backend`` and has no
+    backend ``_target_`` (the layout before the ``loss`` group) is evaluated with its own settings: the
+    same figures as the same weights recorded in the current layout."""
+    _, cache, _, trained = smoke
+    checkpoint = torch.load(trained.stages[0].checkpoint, map_location="cpu", weights_only=True)
+    current, old = tmp_path / "current.ckpt", tmp_path / "old.ckpt"  # no run record beside: no logging
+    torch.save(checkpoint, current)
+    config = checkpoint["evdepth"]["config"]
+    loss = config.pop("loss")
+    config["schedule"] |= {k: loss[k] for k in ("window", "base", "geo_weight", "geo_direction", "guard")}
+    name = config["backend"]["name"]
+    config["backend"] = {
+        "name": name,
+        "motion": loss["motion"],
+        "window": loss["window"],
+        "base": loss["base"],
+    }
+    torch.save(checkpoint, old)
+    _, now = _evaluate([f"ckpt={current}", f"cache_root={cache}", *QUIET], tmp_path / "a")
+    _, then = _evaluate([f"ckpt={old}", f"cache_root={cache}", *QUIET], tmp_path / "b")
+    assert then["from_run"]["loss"] == "window 10, base 3, iterative motion"
+    assert then["config"]["backend"] == {"_target_": "evdepth.backends.get_backend", "name": name}
+    assert then["n_frames"] == now["n_frames"] == 20 and then["metrics"] == now["metrics"]

@@ -13,6 +13,9 @@ or a whole value (``max_bins=5``) replaces the run's, a key inside a section (``
 (``dataset=<name>`` or ``data_path=``), the run's choice within its data (``split``, ``max_sequences``,
 ``max_bins``) is not taken.
 
+A run recorded before the ``loss`` group (its loss settings in ``schedule`` and ``backend``) is read in the
+current layout (:func:`upgrade_run_config`).
+
 A checkpoint without a recorded config (a plain state dict) says nothing about its data: the command line
 must name it (``dataset=<name>`` or ``data_path=<file or folder>``).
 """
@@ -76,6 +79,7 @@ def eval_protocol(cfg: DictConfig) -> HeldOutProtocol:
 def run_values(train_cfg: Mapping[str, Any], schedule: str | None, source: str) -> dict[str, Any]:
     """The eval config values that the training run of ``train_cfg`` sets (eval key -> value), for a
     checkpoint of the schedule module ``schedule``; ``source`` names the config in errors."""
+    train_cfg = upgrade_run_config(train_cfg)
     protocol = run_protocol(train_cfg, schedule, source)
     values = {key: getattr(protocol, name) for key, name in PROTOCOL_KEYS.items()}
     for key in RUN_SECTIONS:
@@ -83,6 +87,40 @@ def run_values(train_cfg: Mapping[str, Any], schedule: str | None, source: str) 
             raise input_error(source, key, "the section in the training run's recorded config", "missing")
         values[key] = train_cfg[key]
     return values
+
+
+#: The backend section's target (conf/backend/*.yaml), given to a run recorded before it had one.
+BACKEND_TARGET = "evdepth.backends.get_backend"
+#: Where a run recorded before the ``loss`` group kept each loss setting: ``loss`` key -> (section, key) of
+#: its config (``schedule.window`` interpolated ``backend.window``, so both held the same value).
+LEGACY_LOSS_KEYS = {
+    "window": ("schedule", "window"),
+    "base": ("schedule", "base"),
+    "geo_weight": ("schedule", "geo_weight"),
+    "geo_direction": ("schedule", "geo_direction"),
+    "guard": ("schedule", "guard"),
+    "motion": ("backend", "motion"),
+}
+
+
+def upgrade_run_config(train_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """A training run's recorded config in the current layout: a run recorded before the ``loss`` group
+    kept its loss settings in ``schedule`` (window, base, λ_geo, its direction, the guard) and ``backend``
+    (motion, and a copy of window and base), and its backend section had no ``_target_``; they move to
+    ``loss`` and the backend becomes ``{_target_, name}``, so its checkpoints evaluate as they did. A config
+    in the current layout is returned as it is (a copy)."""
+    cfg = copy.deepcopy(dict(train_cfg))
+    backend = cfg.get("backend")
+    if "loss" not in cfg and isinstance(cfg.get("schedule"), Mapping) and isinstance(backend, Mapping):
+        loss = {}
+        for key, (section, old) in LEGACY_LOSS_KEYS.items():
+            value = cfg[section].get(old, backend.get(old) if section == "schedule" else None)
+            if value is not None:
+                loss[key] = value
+        cfg["loss"] = loss
+    if isinstance(backend, Mapping) and "_target_" not in backend:
+        cfg["backend"] = {"_target_": BACKEND_TARGET, "name": backend.get("name")}
+    return cfg
 
 
 _ABSENT = object()
