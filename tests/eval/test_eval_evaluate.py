@@ -17,6 +17,7 @@ from torch import nn
 from evdepth.eval.depth_metrics import depth_metric_keys
 from evdepth.eval.disparity_metrics import ScaleGrid
 from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.protocol import EvalSettings
 from evdepth.model import DepthPoseNet
 
 H, W = 40, 48  # the eval_case of conftest.py
@@ -55,13 +56,15 @@ def test_oracle_network_scores_zero_error_and_gt_flow_figures(eval_files, eval_c
         OracleNet(eval_case, depth_scale=1 / 3),
         eval_files,
         "batched",
-        window=5,
-        base=2,
-        image_every=4,
-        max_image_windows=5,
-        focal_baseline=20.0,
-        disparity_scales=("median", "best"),
-        best_grid=ScaleGrid(10.0 / 3, 40.0 / 3, 3),  # holds the one best factor 20 / 3 (fb x depth scale)
+        EvalSettings(
+            window=5,
+            base=2,
+            image_every=4,
+            max_image_windows=5,
+            focal_baseline=20.0,
+            disparity_scales=("median", "best"),
+            best_grid=ScaleGrid(10.0 / 3, 40.0 / 3, 3),  # holds the one best factor 20 / 3 (fb x depth scale)
+        ),
         progress=False,
     )
     # 12 frames per file; edge 7 of file a has no GT (frame of bin 6).
@@ -94,7 +97,7 @@ def test_oracle_network_scores_zero_error_and_gt_flow_figures(eval_files, eval_c
 def test_constant_network_equals_constant_baseline(eval_files, eval_case):
     net = OracleNet(eval_case, constant=True)
     r = evaluate_sequences(
-        net, eval_files, "batched", window=5, base=2, max_bins=5, image_every=None, progress=False
+        net, eval_files, "batched", EvalSettings(window=5, base=2, max_bins=5), progress=False
     )
     assert r.n_frames == 10 and r.n_windows == 2
     for key, value in r.baseline.items():
@@ -112,9 +115,8 @@ def test_depth_pose_net_end_to_end_finite_metrics_and_images(eval_files, eval_ca
     net(torch.rand(1, 2, H, W))  # mid-TBPTT: a hidden state that carries an autograd graph
     hidden = net.hidden
     assert hidden.requires_grad and not hidden.is_leaf
-    r = evaluate_sequences(
-        net, eval_files[1:], "batched", window=5, base=2, max_bins=5, image_every=1, progress=False
-    )
+    settings = EvalSettings(window=5, base=2, max_bins=5, image_every=1)
+    r = evaluate_sequences(net, eval_files[1:], "batched", settings, progress=False)
     assert net.hidden is hidden and net.training  # the caller's network is untouched
     assert r.n_frames == 5 and r.n_windows == 1
     assert set(depth_metric_keys()) | {"cm_loss", "rsat"} == set(r.metrics)
@@ -131,25 +133,18 @@ def test_depth_pose_net_end_to_end_finite_metrics_and_images(eval_files, eval_ca
 def test_bad_arguments(eval_files, eval_case, tmp_path):
     from evdepth.errors import EvdepthInputError
 
+    settings = EvalSettings(window=5, base=2)
     with pytest.raises(EvdepthInputError, match="no such file"):
         evaluate_sequences(
-            OracleNet(eval_case), [tmp_path / "missing.h5"], "batched", window=5, base=2, progress=False
+            OracleNet(eval_case), [tmp_path / "missing.h5"], "batched", settings, progress=False
         )
     with pytest.raises(EvdepthInputError, match="window"):
-        evaluate_sequences(OracleNet(eval_case), eval_files, "batched", window=0, base=2, progress=False)
+        EvalSettings(window=0, base=2)
     with pytest.raises(EvdepthInputError, match="approx_ratio"):
-        evaluate_sequences(
-            OracleNet(eval_case),
-            eval_files,
-            "batched",
-            window=5,
-            base=2,
-            focal_baseline=10.0,
-            disparity_scales=("approx",),
-            progress=False,
-        )
+        approx = EvalSettings(window=5, base=2, focal_baseline=10.0, disparity_scales=("approx",))
+        evaluate_sequences(OracleNet(eval_case), eval_files, "batched", approx, progress=False)
     with pytest.raises(EvdepthInputError, match="files"):
-        evaluate_sequences(OracleNet(eval_case), [], "batched", window=5, base=2, progress=False)
+        evaluate_sequences(OracleNet(eval_case), [], "batched", settings, progress=False)
 
 
 def _with_focal_baseline(path, value: object) -> None:
@@ -172,11 +167,7 @@ def _evaluate_oracle(eval_case, path):
         OracleNet(eval_case),
         [path],
         "batched",
-        window=5,
-        base=2,
-        max_bins=5,
-        image_every=None,
-        disparity_scales=("median",),
+        EvalSettings(window=5, base=2, max_bins=5, disparity_scales=("median",)),
         progress=False,
     )
 

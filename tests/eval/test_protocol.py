@@ -7,7 +7,7 @@ from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
 from evdepth.errors import EvdepthInputError
-from evdepth.eval.protocol import OFFLINE_SCHEDULE, ONLINE_SCHEDULE, run_protocol
+from evdepth.eval.protocol import OFFLINE_SCHEDULE, ONLINE_SCHEDULE, EvalSettings, run_protocol
 
 
 def _train_config(overrides: list[str]) -> dict:
@@ -20,7 +20,9 @@ def test_offline_stage_is_scored_on_evaluate_with_the_learned_window():
     protocol = run_protocol(cfg, OFFLINE_SCHEDULE)
     assert (protocol.split, protocol.sequences, protocol.max_bins) == ("test", 2, 40)
     assert protocol.dataset == cfg["dataset"]
-    assert protocol.evaluate_arguments() == {"window": 5, "base": 3, "max_bins": 40, "min_events": 10}
+    assert protocol.settings(image_every=2) == EvalSettings(
+        window=5, base=3, max_bins=40, min_events=10, image_every=2
+    )
     assert run_protocol(cfg, None) == protocol  # nothing known about the checkpoint: the offline stage
 
 

@@ -20,6 +20,7 @@ from evdepth.eval.disparity_metrics import (
     disparity_pair,
 )
 from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.protocol import EvalSettings
 from evdepth.events.binning import bin_events
 from evdepth.events.sequence import Sequence
 from evdepth.events.types import Events
@@ -203,11 +204,9 @@ def test_evaluation_scores_only_gt_edges_with_the_files_focal_baseline(tmp_path)
         net,
         [path],
         "batched",
-        window=5,
-        base=2,
-        image_every=None,
-        disparity_scales=("median", "best"),
-        best_grid=ScaleGrid(1.0, 100.0, 2001),
+        EvalSettings(
+            window=5, base=2, disparity_scales=("median", "best"), best_grid=ScaleGrid(1.0, 100.0, 2001)
+        ),
         progress=False,
     )
     # Edges 1..12 are predicted; 3 have GT; the 9 edges without a GT frame are not frames.

@@ -13,6 +13,7 @@ from evdepth.apps.eval import run
 from evdepth.data.format import write_sequence
 from evdepth.errors import EvdepthInputError
 from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.protocol import EvalSettings
 from evdepth.eval.submission import (
     SubmissionWriter,
     bin_end_edges,
@@ -131,7 +132,7 @@ def test_writer_puts_ratio_over_depth_at_the_planned_edges(tmp_path):
     edges = T0 + 0.01 * np.arange(N_BINS + 1)
     plan = plan_sequence("zurich_city_14_c", edges, stamps, 0.005)
     writer = SubmissionWriter(tmp_path / "sub", [plan], ratio=100.0, compression=3)
-    evaluate_sequences(EdgeDepthNet(), [path], "batched", window=5, base=2, image_every=None, on_depth=writer)
+    evaluate_sequences(EdgeDepthNet(), [path], "batched", EvalSettings(window=5, base=2), on_depth=writer)
     assert writer.missing() == []
     written = sorted(p.relative_to(tmp_path / "sub").as_posix() for p in (tmp_path / "sub").rglob("*.png"))
     assert written == ["zurich_city_14_c/000020.png", "zurich_city_14_c/000040.png"]

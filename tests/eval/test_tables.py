@@ -159,17 +159,18 @@ def _dsec_like_file(path, sequence="thun_01_a", seed=1):
 
 def test_per_sequence_figures_equal_each_sequence_evaluated_alone(tmp_path):
     from evdepth.eval.evaluate import evaluate_sequences
+    from evdepth.eval.protocol import EvalSettings
 
     day = _dsec_like_file(tmp_path / "a.h5", "outdoor_day1", seed=1)
     night = _dsec_like_file(tmp_path / "b.h5", "outdoor_night1", seed=2)
     torch.manual_seed(0)
     net = DepthPoseNet()
-    common = {"window": 5, "base": 2, "image_every": None, "progress": False}
-    both = evaluate_sequences(net, [day, night], "batched", **common)
+    settings = EvalSettings(window=5, base=2)
+    both = evaluate_sequences(net, [day, night], "batched", settings, progress=False)
     assert list(both.per_sequence) == ["outdoor_day1", "outdoor_night1"]
     assert both.per_sequence_frames == {"outdoor_day1": 2, "outdoor_night1": 2}
     for name, path in (("outdoor_day1", day), ("outdoor_night1", night)):
-        alone = evaluate_sequences(net, [path], "batched", **common)
+        alone = evaluate_sequences(net, [path], "batched", settings, progress=False)
         for key in ("mae_10_events", "mae_20_dense", "mae_30_dense", "abs_rel"):
             assert both.per_sequence[name][key] == pytest.approx(alone.metrics[key])
             assert both.per_sequence_baseline[name][key] == pytest.approx(alone.baseline[key])
@@ -187,17 +188,26 @@ def test_per_sequence_figures_equal_each_sequence_evaluated_alone(tmp_path):
 
 def test_per_city_fixed_scales_score_each_sequence_with_its_citys_factor(tmp_path):
     from evdepth.eval.evaluate import evaluate_sequences
+    from evdepth.eval.protocol import EvalSettings
 
     thun = _dsec_like_file(tmp_path / "a.h5", "thun_01_a", seed=1)
     zurich = _dsec_like_file(tmp_path / "b.h5", "zurich_city_12_a", seed=2)
     torch.manual_seed(0)
     net = DepthPoseNet()
-    common = {"window": 5, "base": 2, "image_every": None, "progress": False}
+    window = {"window": 5, "base": 2}
     cities = {"interlaken": 20.2, "thun": 33.9, "zurich_city": 28.6}
-    both = evaluate_sequences(net, [thun, zurich], "batched", city_scales=cities, **common)
+    both = evaluate_sequences(
+        net, [thun, zurich], "batched", EvalSettings(**window, city_scales=cities), progress=False
+    )
     # Independent reference: each sequence alone in the "approx" mode with its city's factor as the ratio.
     alone = [
-        evaluate_sequences(net, [f], "batched", disparity_scales=("approx",), disparity_ratio=r, **common)
+        evaluate_sequences(
+            net,
+            [f],
+            "batched",
+            EvalSettings(**window, disparity_scales=("approx",), disparity_ratio=r),
+            progress=False,
+        )
         for f, r in ((thun, 33.9), (zurich, 28.6))
     ]
     for key in ("mae", "rmse", "1pe", "2pe"):
@@ -205,7 +215,8 @@ def test_per_city_fixed_scales_score_each_sequence_with_its_citys_factor(tmp_pat
         assert both.metrics[f"disp_city_{key}"] == pytest.approx(expected)
     assert both.metrics["disp_city_scale"] == pytest.approx((33.9 + 28.6) / 2)
     with pytest.raises(EvdepthInputError, match=r"disparity\.city_scales.*'zurich_city_12_a'"):
-        evaluate_sequences(net, [zurich], "batched", city_scales={"thun": 33.9}, **common)
+        settings = EvalSettings(**window, city_scales={"thun": 33.9})
+        evaluate_sequences(net, [zurich], "batched", settings, progress=False)
 
 
 def test_evdepth_eval_writes_both_tables_into_eval_json_and_tables_md(tmp_path):

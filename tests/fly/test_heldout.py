@@ -11,6 +11,7 @@ from hydra import compose, initialize_config_module
 from evdepth.apps import fly as fly_app
 from evdepth.components import build_net
 from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.protocol import EvalSettings
 from evdepth.fly.heldout import figure_edges
 
 TINY = [
@@ -48,9 +49,8 @@ def test_checkpoints_are_scored_on_the_test_flight(tmp_path):
         last = scored[-1]
         net = build_net(cfg.model)
         net.load_state_dict(torch.load(last.point.checkpoint, weights_only=True))
-        again = evaluate_sequences(
-            net, [test_file], "batched", window=10, base=cfg.loss.base, image_every=None, progress=False
-        )
+        settings = EvalSettings(window=10, base=cfg.loss.base)
+        again = evaluate_sequences(net, [test_file], "batched", settings, progress=False)
         assert again.metrics["mae_10_dense"] == pytest.approx(last.point.mae, rel=1e-5)
         assert again.metrics["rsat"] == pytest.approx(last.point.rsat, rel=1e-5)
         # Learning changed the weights between step 0 and step 4.

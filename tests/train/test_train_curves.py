@@ -10,6 +10,7 @@ import torch
 
 from evdepth.backends import get_backend
 from evdepth.data.format import write_sequence
+from evdepth.eval.protocol import EvalSettings
 from evdepth.events.binning import bin_events
 from evdepth.events.sequence import Sequence
 from evdepth.events.types import Events
@@ -35,10 +36,9 @@ def test_a_curve_point_on_files_without_depth_has_the_motion_figures_and_nan_dep
     module = SimpleNamespace(
         net=DepthPoseNet(),
         backend=get_backend("batched"),
-        learning=SimpleNamespace(window=2, base=1),
         device=torch.device("cpu"),
     )
-    curve = OfflineCurve([path], every=1)
+    curve = OfflineCurve([path], every=1, settings=EvalSettings(window=2, base=1))
     curve.on_train_start(SimpleNamespace(global_step=0), module)  # raised KeyError 'abs_rel' before
     [point] = curve.points
     assert point.step == 0 and math.isfinite(point.rsat) and math.isfinite(point.cm_loss)

@@ -16,6 +16,7 @@ from evdepth.data.format import SequenceFile
 from evdepth.data.stream import EventStream
 from evdepth.errors import EvdepthInputError
 from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.protocol import EvalSettings
 from evdepth.eval.weights import load_weights
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.run_record import read_run_record
@@ -271,17 +272,15 @@ def test_the_online_curve_scores_with_the_datasets_empty_bin_threshold(tiny, tmp
     _, heldout = online_files(cfg, cfg.dataset)
 
     def cm_loss(min_events: int) -> float:
-        return evaluate_sequences(
-            net,
-            heldout,
-            build_backend(cfg.backend, cfg.loss.motion),
+        settings = EvalSettings(
             window=cfg.loss.window,
             base=cfg.loss.base,
             max_bins=cfg.schedule.heldout.max_bins,
             min_events=min_events,
-            device=torch.device("cpu"),
-            image_every=None,
-            progress=False,
+        )
+        backend = build_backend(cfg.backend, cfg.loss.motion)
+        return evaluate_sequences(
+            net, heldout, backend, settings, device=torch.device("cpu"), progress=False
         ).metrics["cm_loss"]
 
     first = stage.curve[0]

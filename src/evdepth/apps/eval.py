@@ -44,6 +44,7 @@ from evdepth.apps.eval_config import (
     command_line_keys,
     describe,
     eval_protocol,
+    eval_settings,
     require_named_data,
     with_run_settings,
 )
@@ -52,7 +53,6 @@ from evdepth.components import build_backend, build_net
 from evdepth.data.format import SequenceFile
 from evdepth.data.selection import select_sequence_files
 from evdepth.errors import input_error
-from evdepth.eval.disparity_metrics import ScaleGrid
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
 from evdepth.eval.protocol import HeldOutProtocol
 from evdepth.eval.result_report import format_table, result_document, write_json
@@ -97,20 +97,6 @@ def held_out_files(cfg: DictConfig, protocol: HeldOutProtocol) -> tuple[list[Pat
     if protocol.sequences is not None:
         files = files[: int(protocol.sequences)]
     return files, source
-
-
-def disparity_scales(cfg: DictConfig) -> tuple[str, ...]:
-    """``disparity.scales``, plus ``approx`` whenever ``disparity.approx_ratio`` is set."""
-    scales = tuple(str(s) for s in cfg.disparity.scales)
-    if cfg.disparity.approx_ratio is not None and "approx" not in scales:
-        scales += ("approx",)
-    return scales
-
-
-def city_scales(cfg: DictConfig) -> dict[str, float] | None:
-    """``disparity.city_scales`` as {sequence-name prefix: factor} (None: no per-city row)."""
-    scales = cfg.disparity.get("city_scales")
-    return None if scales is None else {str(k): float(v) for k, v in scales.items()}
 
 
 def submission_writer(cfg: DictConfig, files: list[Path]) -> SubmissionWriter | None:
@@ -236,30 +222,16 @@ def run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] | None = None) 
     files, source = held_out_files(cfg, protocol)
     backend = build_backend(cfg.backend, cfg.loss.motion)
     writer = submission_writer(cfg, files)
-    cutoffs = tuple(float(c) for c in cfg.cutoffs)
+    scoring = eval_settings(cfg, protocol)
+    device = resolve_device(str(cfg.device))
     result = evaluate_sequences(
-        net,
-        files,
-        backend,
-        **protocol.evaluate_arguments(),
-        device=resolve_device(str(cfg.device)),
-        image_every=cfg.images.every,
-        max_image_windows=cfg.images.max_windows,
-        cutoffs=cutoffs,
-        max_depth=cfg.max_depth,
-        focal_baseline=cfg.disparity.focal_baseline,
-        disparity_scales=disparity_scales(cfg),
-        disparity_ratio=cfg.disparity.approx_ratio,
-        best_grid=ScaleGrid(**cfg.disparity.best_grid),
-        city_scales=city_scales(cfg),
-        on_depth=writer,
-        progress=cfg.progress,
+        net, files, backend, scoring, device=device, on_depth=writer, progress=cfg.progress
     )
     if writer is not None:
         missing = writer.missing()
         if missing:
             result.notes.append(f"submission: {len(missing)} PNGs not written (e.g. {missing[0]}: max_bins?)")
-    tables = paper_tables(result, cutoffs, city_scales(cfg))
+    tables = paper_tables(result, scoring.cutoffs, scoring.city_scales)
     markdown = tables_markdown(tables) if tables else None
     if markdown:
         with atomic_path(run_dir / TABLES_FILE) as tmp:

@@ -31,7 +31,8 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from evdepth.errors import input_error
-from evdepth.eval.protocol import HeldOutProtocol, run_protocol
+from evdepth.eval.disparity_metrics import ScaleGrid
+from evdepth.eval.protocol import EvalSettings, HeldOutProtocol, run_protocol
 
 #: Eval keys of the held-out protocol -> the :class:`~evdepth.eval.protocol.HeldOutProtocol` field.
 PROTOCOL_KEYS = {
@@ -74,6 +75,37 @@ def eval_protocol(cfg: DictConfig) -> HeldOutProtocol:
     values = OmegaConf.to_container(cfg, resolve=True)
     window = {"window": values["loss"]["window"], "base": values["loss"]["base"]}
     return HeldOutProtocol(**{name: values[key] for key, name in PROTOCOL_KEYS.items()}, **window)
+
+
+def disparity_scales(cfg: DictConfig) -> tuple[str, ...]:
+    """``disparity.scales``, plus ``approx`` whenever ``disparity.approx_ratio`` is set."""
+    scales = tuple(str(s) for s in cfg.disparity.scales)
+    if cfg.disparity.approx_ratio is not None and "approx" not in scales:
+        scales += ("approx",)
+    return scales
+
+
+def city_scales(cfg: DictConfig) -> dict[str, float] | None:
+    """``disparity.city_scales`` as {sequence-name prefix: factor} (None: no per-city row)."""
+    scales = cfg.disparity.get("city_scales")
+    return None if scales is None else {str(k): float(v) for k, v in scales.items()}
+
+
+def eval_settings(cfg: DictConfig, protocol: HeldOutProtocol) -> EvalSettings:
+    """How the eval config ``cfg`` scores: the settings of ``protocol`` (:func:`eval_protocol`) with its
+    ``images``, ``cutoffs``, ``max_depth`` and ``disparity`` sections."""
+    disparity = cfg.disparity
+    return protocol.settings(
+        image_every=cfg.images.every,
+        max_image_windows=cfg.images.max_windows,
+        cutoffs=tuple(float(c) for c in cfg.cutoffs),
+        max_depth=cfg.max_depth,
+        focal_baseline=disparity.focal_baseline,
+        disparity_scales=disparity_scales(cfg),
+        disparity_ratio=disparity.approx_ratio,
+        best_grid=ScaleGrid(**disparity.best_grid),
+        city_scales=city_scales(cfg),
+    )
 
 
 def run_values(train_cfg: Mapping[str, Any], schedule: str | None, source: str) -> dict[str, Any]:

@@ -6,8 +6,8 @@ the paper's tables, the DSEC submission.
 - :mod:`evdepth.eval.disparity_metrics`: per-frame disparity metrics and the dataset's scale modes (DSEC,
   numpy only);
 - :mod:`evdepth.eval.evaluate`: :func:`evaluate_sequences` -> :class:`EvalResult`;
-- :mod:`evdepth.eval.protocol`: a training run's held-out evaluation read from its config (``run_protocol``),
-  shared by training and ``evdepth-eval``;
+- :mod:`evdepth.eval.protocol`: how an evaluation scores (:class:`EvalSettings`) and a training run's
+  held-out evaluation read from its config (``run_protocol``), shared by training and ``evdepth-eval``;
 - :mod:`evdepth.eval.images`: the pictures of an evaluated window;
 - :mod:`evdepth.eval.weights`: network weights from a checkpoint or state_dict file;
 - :mod:`evdepth.eval.result_report`: text table and JSON summary;
@@ -21,11 +21,13 @@ the paper's tables, the DSEC submission.
 from evdepth.eval.depth_metrics import MetricAccumulator, constant_depth_baseline, depth_metrics, median_scale
 from evdepth.eval.disparity_metrics import BestScaleSearch, DisparityAccumulator, ScaleGrid, disparity_metrics
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
+from evdepth.eval.protocol import EvalSettings
 
 __all__ = [
     "BestScaleSearch",
     "DisparityAccumulator",
     "EvalResult",
+    "EvalSettings",
     "MetricAccumulator",
     "ScaleGrid",
     "constant_depth_baseline",

@@ -9,8 +9,8 @@ For every sequence the network runs bin by bin from a zero state (no gradients),
   constant-depth baseline (:func:`~evdepth.eval.depth_metrics.constant_depth_baseline`) on the same frames.
   An edge whose GT depth is all zero (no GT frame there: real datasets have GT at only some edges) is not
   scored and counts in ``n_skipped``, never as a frame.
-- **Disparity** (Table 2, DSEC): where a focal length x baseline is known (the argument, or the file's
-  provenance attribute ``focal_baseline``), the same frames in the disparity domain
+- **Disparity** (Table 2, DSEC): where a focal length x baseline is known (``settings.focal_baseline``, or
+  the file's provenance attribute ``focal_baseline``), the same frames in the disparity domain
   (:class:`~evdepth.eval.disparity_metrics.DisparityAccumulator`: per-frame median, ``approx`` ratio, one
   ``best`` factor for the whole set).
 - **CM loss and RSAT** per loss window of ``window`` consecutive bins (windows tile the sequence from bin 0;
@@ -43,21 +43,20 @@ from torch import nn
 from tqdm import tqdm
 
 from evdepth.backends import CMBackend
-from evdepth.checks import check_int, check_positive
+from evdepth.checks import check_positive
 from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
 from evdepth.eval.depth_metrics import (
-    DEFAULT_CUTOFFS,
     MetricAccumulator,
     constant_depth_baseline,
     depth_metrics,
     median_scale,
 )
-from evdepth.eval.disparity_metrics import DisparityAccumulator, ScaleGrid, disparity_metrics, disparity_pair
+from evdepth.eval.disparity_metrics import DisparityAccumulator, disparity_metrics, disparity_pair
 from evdepth.eval.images import WindowPictures
+from evdepth.eval.protocol import EvalSettings
 from evdepth.eval.windows import network_windows
 from evdepth.events.batch import EventBatch
-from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.loss.window import warp_window, window_cm, window_rsat
 
 #: Provenance attribute of a sequence file (docs/design.md §9) holding focal length [px] x baseline [m].
@@ -243,46 +242,22 @@ def evaluate_sequences(
     net: nn.Module,
     files: Sequence[str | os.PathLike],
     backend: object,
+    settings: EvalSettings,
     *,
-    window: int,
-    base: int,
-    max_bins: int | None = None,
     device: str | torch.device = "cpu",
-    image_every: int | None = 10,
-    max_image_windows: int = 4,
-    min_events: int = MIN_EVENTS_PER_BIN,
-    cutoffs: Sequence[float] = DEFAULT_CUTOFFS,
-    max_depth: float | None = None,
-    focal_baseline: float | None = None,
-    disparity_scales: Sequence[str] = ("median",),
-    disparity_ratio: float | None = None,
-    best_grid: ScaleGrid | None = None,
-    city_scales: Mapping[str, float] | None = None,
     on_depth: DepthCallback | None = None,
     progress: bool = True,
 ) -> EvalResult:
-    """Run ``net`` over every sequence in ``files`` and score it (module docstring).
+    """Run ``net`` over every sequence in ``files`` and score it as ``settings`` say (module docstring).
 
     Args:
         net: a :class:`~evdepth.model.DepthPoseNet` (or any module with its call / ``reset`` interface). It is
             deep-copied, so the caller's network keeps its hidden state, mode and device.
         files: sequence files (:mod:`evdepth.data.format`); all are opened and validated before any work.
         backend: a CM backend object or its name (``naive``, ``batched``, ``kernel``).
-        window: T, bins per loss window (CM loss, RSAT): ``loss.window``.
-        base: CM loss base (half-width in bins of an event's references, docs/design.md §3): ``loss.base``.
-        max_bins: evaluate only the first ``max_bins`` bins of each sequence (None = all).
+        settings: how to score (:class:`~evdepth.eval.protocol.EvalSettings`: the loss window, bins,
+            empty-bin threshold, pictures, cutoffs, disparity modes).
         device: where the network and the CM op run.
-        image_every: images for windows k // 2, k // 2 + k, ... of each sequence, k = ``image_every`` (the
-            last complete window if a sequence has fewer than k // 2 + 1; None = no images) ...
-        max_image_windows: ... for at most this many windows in all.
-        min_events: empty-bin threshold (docs/design.md §2).
-        cutoffs, max_depth: see :func:`~evdepth.eval.depth_metrics.depth_metrics`.
-        focal_baseline: focal length [px] x stereo baseline [m] of every file; None: each file's provenance
-            attribute ``focal_baseline`` where it has one. Where known, every depth frame is also scored in
-            the disparity domain (:class:`~evdepth.eval.disparity_metrics.DisparityAccumulator`, keys
-            ``disp_*``) in the ``disparity_scales`` ("median", "approx" with ``disparity_ratio``, "best" over
-            ``best_grid``).
-        city_scales: {sequence-name prefix: fixed disparity factor} (module docstring); None: no such row.
         on_depth: called with (file index, edge, (H, W) depth) for every predicted depth (edge j + 1 for bin
             j), e.g. to write a benchmark submission.
         progress: show a tqdm bar over bins.
@@ -290,14 +265,12 @@ def evaluate_sequences(
     Raises:
         EvdepthInputError: a missing or malformed file, a bad argument.
     """
-    source = "evaluate_sequences"
-    window = check_int(source, "window", window, low=1)
-    base = check_int(source, "base", base, low=1)
-    max_bins = check_int(source, "max_bins", max_bins, low=1, allow_none=True)
-    image_every = check_int(source, "image_every", image_every, low=1, allow_none=True)
-    max_image_windows = check_int(source, "max_image_windows", max_image_windows, low=0)
-    stereo = DisparityAccumulator(disparity_scales, best_grid, disparity_ratio)
-    stereo_base = DisparityAccumulator(disparity_scales, best_grid, disparity_ratio, constant=True)
+    window, base, max_bins = settings.window, settings.base, settings.max_bins
+    image_every, max_image_windows = settings.image_every, settings.max_image_windows
+    cutoffs, max_depth, city_scales = settings.cutoffs, settings.max_depth, settings.city_scales
+    disparity = (settings.disparity_scales, settings.best_grid, settings.disparity_ratio)
+    stereo = DisparityAccumulator(*disparity)
+    stereo_base = DisparityAccumulator(*disparity, constant=True)
     files = [Path(f) for f in files]
     if not files:
         raise input_error("evaluate_sequences", "files", "at least one sequence file", "none")
@@ -311,7 +284,7 @@ def evaluate_sequences(
         for sf in sequences:
             sf.close()
         raise
-    focal_baselines = _focal_baselines(sequences, focal_baseline)
+    focal_baselines = _focal_baselines(sequences, settings.focal_baseline)
     names = sequence_names(sequences)
     city_factors = [
         None if city_scales is None or fb is None else city_scale_of(name, city_scales)
@@ -341,7 +314,7 @@ def evaluate_sequences(
                 window,
                 n_bins=n,
                 gt_fields=("depth", "flow"),
-                min_events=min_events,
+                min_events=settings.min_events,
                 device=device,
                 dtype=dtype,
             )

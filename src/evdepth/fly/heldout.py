@@ -31,6 +31,7 @@ from evdepth.data.format import SequenceFile
 from evdepth.errors import input_error
 from evdepth.eval.depth_metrics import cutoff_name, median_scale
 from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.protocol import EvalSettings
 from evdepth.train.curves import CurvePoint
 from evdepth.viz import save_figure
 
@@ -98,7 +99,8 @@ class CheckpointScorer:
         cfg: HeldOutConfig,
         ckpt_dir: str | os.PathLike,
     ) -> None:
-        self.file, self.backend, self.window, self.base, self.cfg = Path(file), backend, window, base, cfg
+        self.file, self.backend, self.cfg = Path(file), backend, cfg
+        self.settings = EvalSettings(window=window, base=base)
         self.ckpt_dir = Path(ckpt_dir)
         with SequenceFile(self.file) as sf:
             self.n_bins = sf.n_bins
@@ -126,14 +128,7 @@ class CheckpointScorer:
                 depth[edge] = frame.astype(np.float32)
 
         result = evaluate_sequences(
-            net,
-            [self.file],
-            self.backend,
-            window=self.window,
-            base=self.base,
-            image_every=None,
-            on_depth=keep,
-            progress=False,
+            net, [self.file], self.backend, self.settings, on_depth=keep, progress=False
         )
         if "rsat" not in result.metrics:
             raise input_error(str(self.file), "events", "a test flight with events in its windows", "none")

@@ -25,7 +25,7 @@ import lightning as L
 from evdepth.atomic import atomic_path
 from evdepth.eval.depth_metrics import DEFAULT_CUTOFFS, cutoff_name
 from evdepth.eval.evaluate import evaluate_sequences
-from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
+from evdepth.eval.protocol import EvalSettings
 from evdepth.viz import save_figure
 
 #: The MAE of the curve: dense, over the pixels with GT depth up to the largest cutoff (docs/design.md §8).
@@ -113,9 +113,10 @@ class HeldOutCurve(L.Callback):
         files: held-out sequence files.
         every: windows between evaluations (also the checkpoint interval K).
         ckpt_dir: where the curve's checkpoints ``window_XXXXXX.ckpt`` go.
-        max_bins: bins evaluated per held-out file (None: all).
+        settings: how each point is scored (the held-out protocol's
+            :meth:`~evdepth.eval.protocol.HeldOutProtocol.settings`: the loss window, bins per held-out file,
+            the held-out dataset's empty-bin threshold; no images).
         on_point: called with each new point (e.g. to log it to MLflow).
-        min_events: the held-out dataset's empty-bin threshold (``dataset.min_events_per_bin``).
     """
 
     def __init__(
@@ -123,15 +124,13 @@ class HeldOutCurve(L.Callback):
         files: Sequence[str | os.PathLike],
         every: int,
         ckpt_dir: str | os.PathLike,
-        max_bins: int | None = None,
+        settings: EvalSettings,
         on_point=None,
-        min_events: int = MIN_EVENTS_PER_BIN,
     ) -> None:
         self.files = [str(f) for f in files]
-        self.min_events = int(min_events)
         self.every = int(every)
         self.ckpt_dir = Path(ckpt_dir)
-        self.max_bins = max_bins
+        self.settings = settings
         self.on_point = on_point
         self.points: list[CurvePoint] = []
 
@@ -157,16 +156,7 @@ class HeldOutCurve(L.Callback):
         # Evaluate and log first, then checkpoint (its state holds this point): a run killed before the
         # checkpoint redoes the point from the previous one, and the duplicate log is dropped (no gap).
         result = evaluate_sequences(
-            module.net,
-            self.files,
-            module.backend,
-            window=module.learning.window,
-            base=module.learning.base,
-            max_bins=self.max_bins,
-            min_events=self.min_events,
-            device=module.device,
-            image_every=None,
-            progress=False,
+            module.net, self.files, module.backend, self.settings, device=module.device, progress=False
         )
         point = CurvePoint(
             step=step,
@@ -206,13 +196,10 @@ class OfflineCurve(HeldOutCurve):
         self,
         files: Sequence[str | os.PathLike],
         every: int,
-        max_bins: int | None = None,
+        settings: EvalSettings,
         on_point=None,
-        min_events: int = MIN_EVENTS_PER_BIN,
     ) -> None:
-        super().__init__(
-            files, every, ckpt_dir=".", max_bins=max_bins, on_point=on_point, min_events=min_events
-        )
+        super().__init__(files, every, ckpt_dir=".", settings=settings, on_point=on_point)
 
     def learning_steps(self, trainer: L.Trainer, module: L.LightningModule) -> int:
         return int(trainer.global_step)

@@ -38,7 +38,7 @@ from evdepth.data.cache import split_is_empty
 from evdepth.data.stream import EventStream, first_item
 from evdepth.errors import input_error
 from evdepth.eval.evaluate import EvalResult, evaluate_sequences
-from evdepth.eval.protocol import OFFLINE_SCHEDULE, run_protocol
+from evdepth.eval.protocol import OFFLINE_SCHEDULE, ONLINE_SCHEDULE, run_protocol, section_protocol
 from evdepth.eval.weights import load_weights
 from evdepth.events.bin_time import MIN_EVENTS_PER_BIN
 from evdepth.tracking.run_record import read_run_record, write_run_record
@@ -231,16 +231,8 @@ def evaluate_stage(
         "evaluate",
         cfg.data.generate_workers,
     )
-    result = evaluate_sequences(
-        net,
-        files,
-        backend,
-        **protocol.evaluate_arguments(),
-        device=device,
-        image_every=ev.image_every,
-        max_image_windows=ev.max_image_windows,
-        progress=False,
-    )
+    settings = protocol.settings(image_every=ev.image_every, max_image_windows=ev.max_image_windows)
+    result = evaluate_sequences(net, files, backend, settings, device=device, progress=False)
     summary = {
         "split": protocol.split,
         "files": [str(f) for f in files],
@@ -343,8 +335,9 @@ def _offline_curve(cfg: DictConfig, dataset_cfg: DictConfig, run: TrainingRun | 
         dataset_cfg, cfg.cache_root, cc.split, cc.sequences, "evaluate.curve", cfg.data.generate_workers
     )
     on_point = None if run is None else functools.partial(_log_curve_point, run)
-    min_events = dataset_cfg.get("min_events_per_bin", MIN_EVENTS_PER_BIN)
-    return OfflineCurve(files, cc.every, cc.max_bins, on_point=on_point, min_events=min_events)
+    job = job_config(cfg) | {"dataset": OmegaConf.to_container(dataset_cfg, resolve=True)}
+    settings = section_protocol(job, "evaluate.curve").settings()
+    return OfflineCurve(files, cc.every, settings, on_point=on_point)
 
 
 def _save_curve(points: list[CurvePoint], run_dir: Path, name: str, run: TrainingRun | None) -> None:
@@ -415,14 +408,8 @@ def online_stage(
         stream.check_layout(checkpoint["online"]["stream"] or {}, str(resume))
     module.stream = stream
     on_point = None if run is None else functools.partial(_log_curve_point, run)
-    curve = HeldOutCurve(
-        heldout_files,
-        sc.heldout.every,
-        ckpt_dir,
-        sc.heldout.max_bins,
-        on_point=on_point,
-        min_events=min_events,
-    )
+    settings = run_protocol(job_config(cfg), ONLINE_SCHEDULE).settings()
+    curve = HeldOutCurve(heldout_files, sc.heldout.every, ckpt_dir, settings, on_point=on_point)
     if checkpoint is not None and curve.state_key in checkpoint.get("callbacks", {}):
         curve.load_state_dict(checkpoint["callbacks"][curve.state_key])
     trainer = _trainer(
