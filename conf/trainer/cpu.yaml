@@ -1,4 +1,8 @@
-# Lightning Trainer on CPU (one process). Any lightning.Trainer argument may be added here.
+# Lightning Trainer on CPU (one process). Any lightning.Trainer argument may be added here (+trainer.<key>=...;
+# a key that is not one is an error naming it). Partial: evdepth-train adds its logger, callbacks, checkpoint
+# plugin and run dir, and the online stage fixes its own limits (evdepth.train.job_settings.build_trainer).
+_target_: lightning.Trainer
+_partial_: true
 accelerator: cpu
 devices: 1
 strategy: auto

@@ -1,14 +1,17 @@
 """Every app's config composes, and every option of every group instantiates what it configures (no
 training, no data): the network (``model``), the CM backend (``backend`` with ``loss.motion``), the learning
 settings (``schedule`` with ``loss``) and the schedule's Lightning module, the offline datamodule
-(``data``), the synthetic world (``dataset.sim``). About 25 s on 2 CPU cores."""
+(``data``), the Lightning Trainer (``trainer``; a GPU one only where a GPU exists), the synthetic world
+(``dataset.sim``). About 30 s on 2 CPU cores."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import hydra
+import lightning as L
 import pytest
+import torch
 from hydra import compose, initialize_config_module
 from omegaconf import DictConfig, OmegaConf
 
@@ -18,8 +21,9 @@ from evdepth.backends import CMBackend
 from evdepth.bench.study_config import study_config_from_dict
 from evdepth.components import build_backend, build_net
 from evdepth.conf import dataset_config
+from evdepth.errors import EvdepthInputError
 from evdepth.sim.config import SimConfig
-from evdepth.train.job_settings import build_datamodule, learning_config
+from evdepth.train.job_settings import build_datamodule, build_trainer, learning_config
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.recurrent import RecurrentSchedule
 from evdepth.train.step import LearningConfig
@@ -87,6 +91,41 @@ def test_every_train_option_instantiates(group, option, tmp_path):
         seed=cfg.seed,
     )
     assert isinstance(datamodule, OrderedDataModule) and datamodule.slice_len == cfg.data.slice_len
+    if cfg.trainer.accelerator != "gpu" or torch.cuda.is_available():
+        trainer = _trainer(cfg, tmp_path)
+        assert isinstance(trainer, L.Trainer) and trainer.max_steps == cfg.trainer.max_steps
+        assert trainer.max_epochs == cfg.trainer.max_epochs and trainer.world_size == cfg.trainer.devices
+
+
+def _trainer(cfg: DictConfig, run_dir: Path, **job: object) -> L.Trainer:
+    """The config's Trainer with the arguments evdepth-train adds (no logger, no callbacks here)."""
+    return build_trainer(
+        cfg.trainer,
+        logger=False,
+        callbacks=[],
+        default_root_dir=str(run_dir),
+        enable_progress_bar=False,
+        **job,
+    )
+
+
+def test_the_trainer_keys_the_stage_sets_replace_the_groups():
+    cfg = _compose("train", ["trainer.max_epochs=7"])
+    assert _trainer(cfg, Path("."), max_epochs=1).max_epochs == 1
+
+
+@pytest.mark.parametrize(
+    ("overrides", "error"),
+    [
+        (["+trainer.max_stepz=5"], r"trainer\.max_stepz: field 'max_stepz': expected an argument of Trainer"),
+        (["trainer._target_=lightning.NoTrainer"], r"trainer: field '_target_'.*importable Trainer"),
+        (["trainer._partial_=false"], r"trainer: field '_partial_': expected true.*found False"),
+    ],
+)
+def test_a_bad_trainer_key_is_named(overrides, error):
+    cfg = _compose("train", overrides)
+    with pytest.raises(EvdepthInputError, match=error):
+        _trainer(cfg, Path("."))
 
 
 @pytest.mark.parametrize(

@@ -1,13 +1,15 @@
-"""The training-only parts of a job built from its config: learning settings, the datamodule, dataset files.
+"""The training-only parts of a job built from its config: learning settings, the datamodule, the Lightning
+Trainer, dataset files.
 
 The network and the CM backend come from :mod:`evdepth.components` (shared with evdepth-eval).
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
@@ -17,6 +19,9 @@ from evdepth.data.datamodule import EventDataModule
 from evdepth.errors import input_error
 from evdepth.tracking.run_lifecycle import JobTags
 from evdepth.train.step import VARIANTS, LearningConfig
+
+if TYPE_CHECKING:
+    import lightning as L
 
 
 def learning_config(optim_cfg: DictConfig, loss_cfg: DictConfig, prefix: str = "schedule") -> LearningConfig:
@@ -61,6 +66,30 @@ def build_datamodule(data_cfg: DictConfig, **job: object) -> EventDataModule:
     :class:`~evdepth.train.training_data.OrderedDataModule`.
     """
     return hydra.utils.instantiate(data_cfg, _convert_="all")(**job)
+
+
+def build_trainer(trainer_cfg: DictConfig, **job: object) -> L.Trainer:
+    """The Lightning Trainer of the ``trainer`` group (``_target_: lightning.Trainer`` with ``_partial_:
+    true``; conf/trainer/*.yaml) called with the job's own arguments ``job`` (its logger, callbacks,
+    plugins, run dir, and the keys a stage fixes, e.g. the online stage's ``max_epochs=1``), which replace
+    the group's keys of the same name.
+
+    Raises:
+        EvdepthInputError: a ``_target_`` that does not import, or a key that is not an argument of the
+            target (named ``trainer.<key>``).
+    """
+    if trainer_cfg.get("_partial_") is not True:
+        partial = trainer_cfg.get("_partial_")
+        raise input_error("trainer", "_partial_", "true (the job adds its logger and callbacks)", partial)
+    try:
+        make = hydra.utils.instantiate(trainer_cfg)
+    except hydra.errors.InstantiationException as e:
+        raise input_error("trainer", "_target_", "an importable Trainer class (lightning.Trainer)", e) from e
+    accepted = inspect.signature(make.func).parameters
+    for key in sorted({*make.keywords, *job}):
+        if key not in accepted:
+            raise input_error(f"trainer.{key}", key, f"an argument of {make.func.__name__}", "unknown")
+    return make(**job)
 
 
 def dataset_files(

@@ -52,7 +52,7 @@ from evdepth.train.checkpoints import (
     load_checkpoint,
 )
 from evdepth.train.curves import CurvePoint, HeldOutCurve, OfflineCurve, plot_curves, write_curve_csv
-from evdepth.train.job_settings import build_datamodule, dataset_files
+from evdepth.train.job_settings import build_datamodule, build_trainer, dataset_files
 from evdepth.train.offline import OfflineSchedule
 from evdepth.train.online import OnlineSchedule
 from evdepth.train.previews import PreviewImages
@@ -187,14 +187,15 @@ def online_files(cfg: DictConfig, dataset_cfg: DictConfig) -> tuple[list[Path], 
 def _trainer(
     cfg: DictConfig, run: TrainingRun | None, run_dir: Path, callbacks: list, **overrides: object
 ) -> L.Trainer:
-    """The Lightning trainer of the ``trainer`` group (``overrides`` replace its keys), logging to ``run``."""
-    kwargs = OmegaConf.to_container(cfg.trainer, resolve=True) | overrides
-    return L.Trainer(
+    """The Lightning trainer of the ``trainer`` group (``overrides`` replace its keys), logging to ``run``
+    (:func:`~evdepth.train.job_settings.build_trainer`)."""
+    return build_trainer(
+        cfg.trainer,
         logger=run.lightning_logger() if run is not None else False,
         callbacks=callbacks,
         plugins=[AtomicCheckpointIO()],
         default_root_dir=str(run_dir),
-        **kwargs,
+        **overrides,
     )
 
 
