@@ -29,6 +29,7 @@ TINY = [
     "heldout.every=2",
     "heldout.max_step=4",
     "heldout.figure_bins=2",
+    "dataset.min_events_per_bin=40",  # the flight's empty-bin threshold, unlike evaluate_sequences' default
 ]
 
 
@@ -49,10 +50,13 @@ def test_checkpoints_are_scored_on_the_test_flight(tmp_path):
         last = scored[-1]
         net = build_net(cfg.model)
         net.load_state_dict(torch.load(last.point.checkpoint, weights_only=True))
-        settings = EvalSettings(window=10, base=cfg.loss.base)
+        settings = EvalSettings(window=10, base=cfg.loss.base, min_events=cfg.dataset.min_events_per_bin)
         again = evaluate_sequences(net, [test_file], "batched", settings, progress=False)
         assert again.metrics["mae_10_dense"] == pytest.approx(last.point.mae, rel=1e-5)
         assert again.metrics["rsat"] == pytest.approx(last.point.rsat, rel=1e-5)
+        # Scored at the flight's threshold: evaluate_sequences' default of 10 gives another RSAT.
+        default = evaluate_sequences(net, [test_file], "batched", EvalSettings(window=10, base=cfg.loss.base))
+        assert default.metrics["rsat"] != pytest.approx(last.point.rsat, rel=1e-5)
         # Learning changed the weights between step 0 and step 4.
         first = torch.load(scored[0].point.checkpoint, weights_only=True)
         assert any(not torch.equal(first[k], v) for k, v in net.state_dict().items())

@@ -37,6 +37,7 @@ from evdepth.atomic import atomic_path, write_csv_rows
 from evdepth.checks import check_int, check_number, check_positive
 from evdepth.components import build_backend, build_net
 from evdepth.errors import EvdepthInputError, input_error
+from evdepth.eval.protocol import EvalSettings
 from evdepth.fly.arena import ArenaConfig, build_arena
 from evdepth.fly.bootstrap import BootstrapConfig, RatioInterval, mode_ratios
 from evdepth.fly.controller import ControllerConfig
@@ -294,8 +295,9 @@ class FlightStudy:
             scorer = CheckpointScorer(
                 self.test_file,
                 self.backend,
-                self.learning.window,
-                self.learning.base,
+                EvalSettings(
+                    window=self.learning.window, base=self.learning.base, min_events=self.setup.min_events
+                ),
                 self.heldout,
                 self.run_dir / CHECKPOINTS / mode,
             )

@@ -86,7 +86,9 @@ class CheckpointScorer:
     """Saves and scores one learning mode's checkpoints on the test flight ``file`` (module docstring).
 
     Args:
-        file: the test flight's sequence file; backend, window, base: the CM settings of RSAT.
+        file: the test flight's sequence file; backend: the CM backend of RSAT.
+        settings: how the test flight is scored (the loss window and base the mode learns with, the flight's
+            empty-bin threshold ``dataset.min_events_per_bin``).
         cfg: the ``heldout`` settings; ckpt_dir: where ``step_XXXXXX.pt`` (state dicts) go.
     """
 
@@ -94,13 +96,13 @@ class CheckpointScorer:
         self,
         file: str | os.PathLike,
         backend: object,
-        window: int,
-        base: int,
+        settings: EvalSettings,
         cfg: HeldOutConfig,
         ckpt_dir: str | os.PathLike,
     ) -> None:
         self.file, self.backend, self.cfg = Path(file), backend, cfg
-        self.settings = EvalSettings(window=window, base=base)
+        self.settings = settings
+        window = settings.window
         self.ckpt_dir = Path(ckpt_dir)
         with SequenceFile(self.file) as sf:
             self.n_bins = sf.n_bins
