@@ -7,6 +7,15 @@ are their defaults' one home:
 - ``dataset/sim/default``: :class:`evdepth.sim.config.SimConfig`, the synthetic world;
   ``dataset/synthetic.yaml`` puts it at ``dataset.sim`` (``defaults: [sim: default]``) and the variants hold
   only what they change.
+- ``bench/default``: :class:`evdepth.bench.study_config.StudyConfig` in the layout of the ``bench`` section
+  (:func:`~evdepth.bench.study_config.study_config_to_dict`); ``bench.yaml`` puts it at ``bench``
+  (``defaults: [bench: default]``) and holds what the app changes and the references to the ``loss`` and
+  ``schedule`` groups. Stored as plain values, not typed: a grid axis (``bench.backend``, ...) takes one value
+  as well as a list (a ``-m`` sweep sets one), which a typed list field would refuse;
+  :func:`~evdepth.bench.study_config.study_config_from_dict` checks the section, naming the key.
+
+The dataclasses themselves import neither Hydra nor OmegaConf (``jobs/gpu_speed_study.py`` runs the
+benchmark on a machine with torch only).
 """
 
 from __future__ import annotations
@@ -17,9 +26,11 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
+from evdepth.bench.study_config import StudyConfig, study_config_to_dict
 from evdepth.sim.config import SimConfig
 
 ConfigStore.instance().store(group="dataset/sim", name="default", node=SimConfig)
+ConfigStore.instance().store(group="bench", name="default", node=study_config_to_dict(StudyConfig()))
 
 #: The folder of the ``dataset`` group.
 DATASET_DIR = Path(__file__).resolve().parent / "dataset"

@@ -33,9 +33,13 @@ def _default_caps() -> dict[str, dict[str, int]]:
 class CMStudyConfig:
     """The grid of the CM-op study: backends x events per bin x devices, on one input geometry.
 
-    ``max_events_per_bin[device][backend]`` caps the sizes a backend runs at on a device (cases above it
-    are skipped and listed); ``base`` None means T (the paper's protocol: every event reaches every
-    reference).
+    ``events_per_bin`` counts event slots per bin, padding included; ``cuda`` cases are skipped (and listed)
+    where no GPU is usable. ``max_events_per_bin[device][backend]`` caps the sizes a backend runs at on a
+    device (cases above it are skipped and listed); ``base`` None means T (the paper's protocol: every event
+    reaches every reference). ``padding_fraction`` of each bin's slots are padding events at (-1, -1),
+    outside the image: the batched backend warps and splats them like real events, the kernel skips them
+    (docs/design.md §3.1). The flows are random and smooth, uniform in [-``max_flow``, ``max_flow``] px/bin,
+    upsampled from a ``flow_grid`` x ``flow_grid`` grid.
     """
 
     backend: tuple[str, ...] = ("naive", "batched", "kernel")
@@ -89,7 +93,8 @@ class PipelineConfig:
 
 @dataclass(frozen=True)
 class StudyConfig:
-    """Everything one study run needs (see ``conf/bench.yaml`` for the documented defaults).
+    """Everything one study run needs; its defaults are those of ``evdepth-bench`` (``conf/bench.yaml`` holds
+    what the app changes: ``timing.budget_s``, ``backend_timing``, the pipeline's loss and optimiser).
 
     ``threads`` None means all CPUs available to the process. ``isolate_cpu`` runs every CPU case in a fresh
     process (required for the honest RSS-based memory figures); ``case_timeout_s`` bounds each such process.
