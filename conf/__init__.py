@@ -13,6 +13,11 @@ are their defaults' one home:
   ``schedule`` groups. Stored as plain values, not typed: a grid axis (``bench.backend``, ...) takes one value
   as well as a list (a ``-m`` sweep sets one), which a typed list field would refuse;
   :func:`~evdepth.bench.study_config.study_config_from_dict` checks the section, naming the key.
+- ``controller/default``: :class:`evdepth.fly.controller.ControllerConfig`, the paper's yaw controller, and
+  ``pilot/default``: :class:`evdepth.fly.pilot.PilotConfig`, the safety pilot; ``fly.yaml`` selects both
+  (``evdepth-fly --cfg job --package controller`` prints the parameters). Typed: a bad type or an unknown key
+  fails at composition, naming the key; ``OmegaConf.to_object`` builds the dataclass, whose checks name the
+  key of a bad value.
 
 The dataclasses themselves import neither Hydra nor OmegaConf (``jobs/gpu_speed_study.py`` runs the
 benchmark on a machine with torch only).
@@ -24,13 +29,27 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from evdepth.bench.study_config import StudyConfig, study_config_to_dict
+from evdepth.fly.controller import ControllerConfig
+from evdepth.fly.pilot import PilotConfig
 from evdepth.sim.config import SimConfig
 
-ConfigStore.instance().store(group="dataset/sim", name="default", node=SimConfig)
-ConfigStore.instance().store(group="bench", name="default", node=study_config_to_dict(StudyConfig()))
+
+def _overridable(frozen: type) -> DictConfig:
+    """The structured config of a frozen dataclass, writable (OmegaConf makes a frozen one read-only, which
+    refuses every override); the frozen dataclass is what ``OmegaConf.to_object`` builds from it."""
+    node = OmegaConf.structured(frozen)
+    OmegaConf.set_readonly(node, False)
+    return node
+
+
+_STORE = ConfigStore.instance()
+_STORE.store(group="dataset/sim", name="default", node=SimConfig)
+_STORE.store(group="bench", name="default", node=study_config_to_dict(StudyConfig()))
+_STORE.store(group="controller", name="default", node=_overridable(ControllerConfig))
+_STORE.store(group="pilot", name="default", node=_overridable(PilotConfig))
 
 #: The folder of the ``dataset`` group.
 DATASET_DIR = Path(__file__).resolve().parent / "dataset"

@@ -10,7 +10,9 @@ defaults:
   - model: depth_pose_net
   - backend: kernel               # CM backend of online learning (pt_ol, tfs)
   - loss: default                 # the CM loss of online learning; its window T = bins per learning step
-  - controller: default
+  - controller: default           # ControllerConfig (evdepth.fly.controller): the paper's K, λ_goal, λ_avoid, α, σ;
+                                  # `evdepth-fly --cfg job --package controller` prints them
+  - pilot: default                # PilotConfig (evdepth.fly.pilot): the safety pilot (GT geometry)
   - logger: mlflow
   - _self_
   - experiment: null
@@ -65,22 +67,6 @@ drone:
   time_constant: 0.1              # s, first-order yaw-rate response
   radius: 0.15                    # m, contact (collision) when closer than this to an obstacle or wall
   pitch_deg: 0.0                  # camera tilt, > 0 looks down
-
-pilot:                            # the safety pilot (GT geometry)
-  _target_: evdepth.fly.pilot.PilotConfig
-  distance: 0.3                   # m: intervene when the drone would come closer than this ...
-  horizon: 1.0                    # s: ... within this time at its current yaw rate (a real near-collision: the
-                                  # earlier 0.4 m within 2 s took over from turning drones that were passing)
-  turn_rate: 1.5                  # rad/s: the most it yaws while turning in place (stopped) to the escape heading
-  align_gain: 3.0                 # 1/s: yaw rate per rad of heading error while turning in place
-  escape_margin: 0.3              # m: clearance kept along the escape heading (the heading of most free space)
-  handback_horizon: 3.0           # s: hand back once flying straight this long keeps `distance` clear
-  min_bins: 10                    # bins in control at least
-  heading_step_deg: 10.0          # candidate escape headings
-  path_step: 0.1                  # s between predicted points
-  ray_step: 0.05                  # m, free-space ray sampling
-  ray_reach: 4.0                  # m, free-space ray reach
-  corner_distance: 1.0            # m: a wall intervention with the other wall this close is a corner one
 
 online:                           # online learning in pt_ol and tfs (docs/design.md §7.2)
   carry_over: true                # the weights learned in flight i fly on in flight i + 1 (one learning drone

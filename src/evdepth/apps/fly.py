@@ -111,6 +111,15 @@ def instantiate_section(section: DictConfig, key: str, expected: type):
     return built
 
 
+def structured_section(section: DictConfig, key: str, expected: type):
+    """The dataclass of the structured config ``section`` (``conf/__init__.py``), built by OmegaConf; a bad
+    value is the dataclass's own one-line error, a section of another type names ``key``."""
+    built = OmegaConf.to_object(section)
+    if not isinstance(built, expected):
+        raise input_error(key, key, f"a {expected.__module__}.{expected.__name__}", type(built).__name__)
+    return built
+
+
 def flight_setup(cfg: DictConfig, n_bins: int, depth_scale: float = 1.0) -> FlightSetup:
     """The settings every flight shares, validated (errors name the config key); ``depth_scale``: the
     network depth's scale to metres (``perception.depth_scale`` once resolved)."""
@@ -120,9 +129,9 @@ def flight_setup(cfg: DictConfig, n_bins: int, depth_scale: float = 1.0) -> Flig
         sim=SimConfig.from_mapping(
             OmegaConf.to_container(cfg.dataset.sim, resolve=True), source="dataset.sim"
         ),
-        controller=instantiate_section(cfg.controller, "controller", ControllerConfig),
+        controller=structured_section(cfg.controller, "controller", ControllerConfig),
         drone=DroneConfig(**cfg.drone),
-        pilot=instantiate_section(cfg.pilot, "pilot", PilotConfig),
+        pilot=structured_section(cfg.pilot, "pilot", PilotConfig),
         bin_duration=bin_duration,
         n_bins=n_bins,
         min_events=check_int(

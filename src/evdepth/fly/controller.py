@@ -28,7 +28,8 @@ _SOURCE = "controller"
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """The ``controller`` config group.
+    """The ``controller`` config group, a structured config (``conf/__init__.py``); its defaults are the
+    paper's parameters (§3.4 and supplement).
 
     Attributes:
         n_bins: K, vertical bins of the depth map.

@@ -43,11 +43,14 @@ from evdepth.fly.dynamics import DroneState, predicted_path
 
 @dataclass(frozen=True)
 class PilotConfig:
-    """The ``pilot`` block of ``conf/fly.yaml`` (module docstring; lengths [m], times [s], rates [rad/s]).
+    """The ``pilot`` section of ``evdepth-fly``, a structured config (``conf/__init__.py``; module docstring;
+    lengths [m], times [s], rates [rad/s]).
 
-    ``align_gain`` [1/s]: yaw rate per radian of heading error while turning in place; ``path_step``: time
-    between predicted points [s]; ``ray_step`` and ``ray_reach``: sampling and reach of the free-space
-    rays [m]; ``corner_distance`` [m]: a wall intervention whose other wall is this close is a corner one.
+    ``distance`` within ``horizon`` at the current yaw rate is a real near-collision (an earlier 0.4 m
+    within 2 s took over from turning drones that were passing). ``align_gain`` [1/s]: yaw rate per radian
+    of heading error while turning in place; ``path_step``: time between predicted points [s]; ``ray_step``
+    and ``ray_reach``: sampling and reach of the free-space rays [m]; ``corner_distance`` [m]: a wall
+    intervention whose other wall is this close is a corner one.
     """
 
     distance: float = 0.3
