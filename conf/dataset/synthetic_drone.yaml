@@ -10,6 +10,5 @@ sim:
   room_length: 12.0   # m
   room_width: 10.0    # m
   room_height: 4.0    # m
-  forest_poles: 24
   drone_speed: 3.0    # m/s
   drone_height: 1.5   # m

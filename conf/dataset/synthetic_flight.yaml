@@ -17,12 +17,4 @@ sim:
   n_boxes: 10
   flight_panels: 6
   n_poles: 12
-  obstacle_clearance: 0.5    # m
-  obstacle_distance_max: 8.0 # m
-  forward_speed_min: 0.5     # m/s, drawn per sequence
-  forward_speed_max: 3.0     # m/s
-  forward_height: 1.3        # m
-  forward_yaw_rate_max: 0.5  # rad/s
-  forward_lateral_max: 1.5   # m
-  forward_bank_gain: 1.0
-  forward_wobble_deg: 0.5    # deg
+  obstacle_clearance: 0.5    # m; obstacle_distance_max and the forward_* path: SimConfig's defaults

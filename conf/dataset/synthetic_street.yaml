@@ -13,14 +13,10 @@ sim:
   room_length: 120.0         # m, along the street
   room_width: 40.0           # m
   room_height: 25.0          # m, the sky
-  obstacle_clearance: 1.0    # m
-  street_width: 18.0         # m, building line to building line
-  sidewalk_width: 3.0        # m
-  lane_offset: -1.75         # m, the right-hand lane
+  obstacle_clearance: 1.0    # m; the street's and lane's widths: SimConfig's defaults
   forward_speed_min: 5.0     # m/s, drawn per sequence
   forward_speed_max: 15.0    # m/s
   forward_height: 1.4        # m, a camera behind the windscreen
   forward_yaw_rate_max: 0.1  # rad/s, gentle turns
   forward_lateral_max: 0.5   # m, within the lane
   forward_bank_gain: 0.0     # a car does not bank
-  forward_wobble_deg: 0.5    # deg, small pitch and roll
