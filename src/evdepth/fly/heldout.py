@@ -134,16 +134,7 @@ class CheckpointScorer:
         )
         if "rsat" not in result.metrics:
             raise input_error(str(self.file), "events", "a test flight with events in its windows", "none")
-        point = CurvePoint(
-            step=step,
-            abs_rel=result.metrics.get("abs_rel", float("nan")),
-            rsat=result.metrics["rsat"],
-            cm_loss=result.metrics["cm_loss"],
-            baseline_abs_rel=result.baseline.get("abs_rel", float("nan")),
-            checkpoint=str(path),
-            mae=result.metrics.get(_MAE_KEY, float("nan")),
-            baseline_mae=result.baseline.get(_MAE_KEY, float("nan")),
-        )
+        point = CurvePoint.from_result(step, result, str(path), _MAE_KEY)
         scored = ScoredCheckpoint(point, depth)
         self.scored.append(scored)
         return scored

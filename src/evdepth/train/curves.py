@@ -24,7 +24,7 @@ import lightning as L
 
 from evdepth.atomic import atomic_path
 from evdepth.eval.depth_metrics import DEFAULT_CUTOFFS, cutoff_name
-from evdepth.eval.evaluate import evaluate_sequences
+from evdepth.eval.evaluate import EvalResult, evaluate_sequences
 from evdepth.eval.protocol import EvalSettings
 from evdepth.viz import save_figure
 
@@ -58,6 +58,23 @@ class CurvePoint:
     checkpoint: str
     mae: float = float("nan")
     baseline_mae: float = float("nan")
+
+    @classmethod
+    def from_result(cls, step: int, result: EvalResult, checkpoint: str, mae_key: str) -> CurvePoint:
+        """The point of an evaluation ``result`` of the checkpoint ``checkpoint`` after ``step`` learning
+        steps; ``mae_key``: the result's metric the point's MAE is (e.g. ``mae_30_dense``). Held-out files
+        without GT depth (UZH-FPV: poses only) give motion figures only: NaN depth."""
+        nan = float("nan")
+        return cls(
+            step=step,
+            abs_rel=result.metrics.get("abs_rel", nan),
+            rsat=result.metrics["rsat"],
+            cm_loss=result.metrics["cm_loss"],
+            baseline_abs_rel=result.baseline.get("abs_rel", nan),
+            checkpoint=checkpoint,
+            mae=result.metrics.get(mae_key, nan),
+            baseline_mae=result.baseline.get(mae_key, nan),
+        )
 
     @property
     def abs_rel_ratio(self) -> float:
@@ -158,17 +175,7 @@ class HeldOutCurve(L.Callback):
         result = evaluate_sequences(
             module.net, self.files, module.backend, self.settings, device=module.device, progress=False
         )
-        point = CurvePoint(
-            step=step,
-            # Held-out files without GT depth (UZH-FPV: poses only) give motion figures only: NaN depth.
-            abs_rel=result.metrics.get("abs_rel", float("nan")),
-            rsat=result.metrics["rsat"],
-            cm_loss=result.metrics["cm_loss"],
-            baseline_abs_rel=result.baseline.get("abs_rel", float("nan")),
-            checkpoint="" if ckpt is None else str(ckpt),
-            mae=result.metrics.get(_CURVE_MAE_KEY, float("nan")),
-            baseline_mae=result.baseline.get(_CURVE_MAE_KEY, float("nan")),
-        )
+        point = CurvePoint.from_result(step, result, "" if ckpt is None else str(ckpt), _CURVE_MAE_KEY)
         self.points.append(point)
         if self.on_point is not None:
             self.on_point(point)

@@ -288,6 +288,28 @@ def frames_with_gt(
 # --- MVSEC
 
 
+def mvsec_convert_train_evaluate(
+    run: Path, monkeypatch, capsys, root: Path, cfg, depth_times: dict[str, tuple[float, np.ndarray]]
+) -> tuple[str, dict, str, int]:
+    """``experiment=mvsec`` on the recording in ``root`` (:func:`convert_train_evaluate`), checked to have
+    evaluated the recipe's test sequences and every GT frame of them (``depth_times``: sequence -> (start
+    [s], depth frame times [s])); returns (printed, eval document, tables, that frame count)."""
+    printed, document, tables = convert_train_evaluate(
+        run,
+        monkeypatch,
+        capsys,
+        ["experiment=mvsec", f"data_root={root}"],
+        ["dataset=mvsec", f"dataset.root={root}"],
+    )
+    assert sequence_names(document) == list(cfg.sequences.test)
+    expected = sum(
+        frames_with_gt(times, start, cfg.bin_duration, EVAL_BINS, cfg.gt_timing)
+        for start, times in depth_times.values()
+    )
+    assert expected > 0 and document["n_frames"] == expected
+    return printed, document, tables, expected
+
+
 def test_mvsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     root = tmp_path / "mvsec"
     cfg = compose_recipe("mvsec", [f"data_root={root}"]).dataset
@@ -325,19 +347,9 @@ def test_mvsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
         if sequence in cfg.sequences.test:
             depth_times[sequence] = (start, times)
 
-    printed, document, tables = convert_train_evaluate(
-        tmp_path,
-        monkeypatch,
-        capsys,
-        ["experiment=mvsec", f"data_root={root}"],
-        ["dataset=mvsec", f"dataset.root={root}"],
+    printed, document, tables, expected = mvsec_convert_train_evaluate(
+        tmp_path, monkeypatch, capsys, root, cfg, depth_times
     )
-    assert sequence_names(document) == list(cfg.sequences.test)
-    expected = sum(
-        frames_with_gt(times, start, cfg.bin_duration, EVAL_BINS, cfg.gt_timing)
-        for start, times in depth_times.values()
-    )
-    assert expected > 0 and document["n_frames"] == expected
     [table] = document["tables"]
     assert table["title"].startswith(f"Table 1: depth MAE [m], per-frame median scaling ({expected} frames")
     # One column group per test sequence and one of all frames (the paper's layout), at 10 / 20 / 30 m.
@@ -406,19 +418,9 @@ def test_mvsec_recipe_on_the_published_bags_gives_the_hdf5_dataset(tmp_path, mon
         if sequence in cfg.sequences.test:
             depth_times[sequence] = (ros_seconds(T0_ROS_NS) + lead, ros_seconds(depth_ns))
 
-    printed, document, tables = convert_train_evaluate(
-        tmp_path / "run",
-        monkeypatch,
-        capsys,
-        ["experiment=mvsec", f"data_root={bag_root}"],
-        ["dataset=mvsec", f"dataset.root={bag_root}"],
+    printed, document, tables, _ = mvsec_convert_train_evaluate(
+        tmp_path / "run", monkeypatch, capsys, bag_root, cfg, depth_times
     )
-    assert sequence_names(document) == list(cfg.sequences.test)
-    expected = sum(
-        frames_with_gt(times, start, cfg.bin_duration, EVAL_BINS, cfg.gt_timing)
-        for start, times in depth_times.values()
-    )
-    assert expected > 0 and document["n_frames"] == expected
     assert_finite_figures(document)
     assert_printed_like_the_json(printed, document)
     assert "### Table 1" in tables
