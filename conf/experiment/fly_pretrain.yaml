@@ -2,7 +2,7 @@
 # Pre-training for the closed-loop flight (docs/design.md §15; jobs/fly_study.py): the main job's recipe on
 # the flight world itself, the obstacle arena of evdepth-fly, flown at 2-6 m/s (the arena holds a 2 s path up
 # to about 6 m/s) with obstacles anywhere in it, as in the fly arena, and references 10 bins apart, where the
-# CM loss sees more of the depth than at the main job's base 5 (docs/design.md §13: 13 % / 22 % at 4-8 m/s).
+# CM loss sees more of the depth than at the main job's base 5 (docs/design.md §13; figures: docs/benchmarks.md §10).
 #   evdepth-train experiment=fly_pretrain
 defaults:
   - main

@@ -130,7 +130,7 @@ def checkpoint_run(ckpt: Path) -> tuple[str, str] | None:
     """(tracking URI, run id) of the run that wrote ``ckpt``, from the run record next to it, if any.
 
     The record is ``evdepth.train.checkpoints.RUN_FILE`` (JSON with ``tracking_uri`` and ``run_id``), read
-    here directly: importing the training package pulls in Lightning (~10 s of imports on a small CPU).
+    here directly: importing the training package pulls in Lightning (seconds of imports).
     """
     record = ckpt.parent / RUN_RECORD
     if not record.is_file():

@@ -22,8 +22,8 @@ the classes per mode.
 It **hands back** once it has held control for at least ``min_bins`` bins, the straight path over
 ``handback_horizon`` [s] keeps ``distance`` clear, and so does the arc the controller's current command would
 fly over ``horizon`` — the take-over test itself, so that the controller is not handed a path the pilot
-would take back at once (without it, 40–60 % of the autonomous segments of the first study were shorter
-than 0.1 m). Stopping before turning makes the intervention itself
+would take back at once (without it, most short autonomous segments of the first study were the controller
+steering straight back; docs/benchmarks.md §7.1). Stopping before turning makes the intervention itself
 collision-free: the drone only moves along headings with free space (an earlier pilot that turned at
 speed, on a turning circle of v / turn_rate, could sweep into a neighbouring obstacle).
 """

@@ -234,8 +234,8 @@ def ros1_event_array(raw: bytes) -> tuple[np.ndarray, ...] | None:
 
 def _event_batches(path: Path, topic: str, msgtype: str, width: int, height: int):
     """(message index, (t [ROS ns], x, y, on)) of every message of the event topic, in bag order; ROS 1
-    EventArray messages through :func:`ros1_event_array` (about 55 times faster than deserializing each
-    event)."""
+    EventArray messages through :func:`ros1_event_array` (a fixed-layout read of the packed events, much
+    faster than deserializing each event)."""
     decoder = evt3.Decoder(sensor_width=width, sensor_height=height)
     fast = msgtype == EVENT_ARRAY and is_ros1_bag(path)
     with open_bag(path) as reader:
