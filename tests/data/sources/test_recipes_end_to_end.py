@@ -527,6 +527,27 @@ def test_dsec_recipe_end_to_end(tmp_path, monkeypatch, capsys):
 # --- UZH-FPV
 
 
+def uzh_fpv_convert_train_evaluate(
+    run: Path, monkeypatch, capsys, root: Path, sequences: str, val: list[str]
+) -> tuple[str, dict]:
+    """``experiment=uzh_fpv`` on the recording in ``root`` (:func:`convert_train_evaluate`), evaluated on
+    its ``val`` flights, checked to have scored their windows (no GT depth: no frames, no tables) with
+    finite figures; returns (printed, eval document)."""
+    printed, document, tables = convert_train_evaluate(
+        run,
+        monkeypatch,
+        capsys,
+        ["experiment=uzh_fpv", f"data_root={root}"],
+        ["dataset=uzh_fpv", f"dataset.root={root}", sequences],
+        ["split=val"],
+    )
+    assert sequence_names(document) == val
+    assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
+    assert document["n_windows"] == len(val) * (EVAL_BINS // WINDOW)
+    assert_finite_figures(document)
+    return printed, document
+
+
 def test_uzh_fpv_recipe_end_to_end(tmp_path, monkeypatch, capsys):
     root = tmp_path / "uzh_fpv"
     full = compose_recipe("uzh_fpv", [f"data_root={root}"]).dataset
@@ -559,18 +580,7 @@ def test_uzh_fpv_recipe_end_to_end(tmp_path, monkeypatch, capsys):
             root / name, events, np.column_stack([np.arange(len(gt_t)), gt_t, position, quaternion])
         )
 
-    printed, document, tables = convert_train_evaluate(
-        tmp_path,
-        monkeypatch,
-        capsys,
-        ["experiment=uzh_fpv", f"data_root={root}"],
-        ["dataset=uzh_fpv", f"dataset.root={root}", sequences],
-        ["split=val"],
-    )
-    assert sequence_names(document) == val
-    assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
-    assert document["n_windows"] == len(val) * (EVAL_BINS // WINDOW)
-    assert_finite_figures(document)
+    printed, document = uzh_fpv_convert_train_evaluate(tmp_path, monkeypatch, capsys, root, sequences, val)
     assert_printed_like_the_json(printed, document)
     # The recipe's held-out learning curve ran on the flight without GT depth: at the start and the end.
     curve = (tmp_path / "train" / "heldout_curve.csv").read_text().splitlines()
@@ -624,18 +634,7 @@ def test_uzh_fpv_recipe_on_the_published_bags_gives_the_text_dataset(tmp_path, m
                 for stamp, row in zip(gt_ns, groundtruth, strict=True):
                     bag.pose(topics.pose, int(stamp), tuple(row[2:5]), tuple(row[5:9]))
 
-    printed, document, tables = convert_train_evaluate(
-        tmp_path / "run",
-        monkeypatch,
-        capsys,
-        ["experiment=uzh_fpv", f"data_root={bag_root}"],
-        ["dataset=uzh_fpv", f"dataset.root={bag_root}", sequences],
-        ["split=val"],
-    )
-    assert sequence_names(document) == val
-    assert document["n_frames"] == 0 and document["tables"] == [] and tables == ""
-    assert document["n_windows"] == len(val) * (EVAL_BINS // WINDOW)
-    assert_finite_figures(document)
+    uzh_fpv_convert_train_evaluate(tmp_path / "run", monkeypatch, capsys, bag_root, sequences, val)
     from_bags = converted_files(tmp_path / "run" / "cache")
     from_text = converted_files(
         convert(
