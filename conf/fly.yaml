@@ -89,6 +89,8 @@ heldout:                          # the held-out test flight and the checkpoints
   every: 50                       # learning steps between checkpoints (steps of the mode, over its flights) ...
   max_step: 300                   # ... from step 0 up to this one (the paper: 300 steps, about 100 s)
   figure_bins: 3                  # test bins shown in Figure 7
+  steering_min_rate: 0.1          # rad/s: |GT yaw command| from which a test bin is a turn in the steering
+                                  # agreement (fly/steering.py: how the controller would steer on each checkpoint)
 bootstrap:                        # paired bootstrap 95 % intervals of PT/TFS, PT+OL/PT, GT/TFS (fly/bootstrap.py)
   _target_: evdepth.fly.bootstrap.BootstrapConfig
   resamples: 2000

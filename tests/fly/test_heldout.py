@@ -10,8 +10,10 @@ from hydra import compose, initialize_config_module
 
 from evdepth.apps import fly as fly_app
 from evdepth.components import build_net
+from evdepth.data.format import SequenceFile
 from evdepth.eval.evaluate import evaluate_sequences
 from evdepth.eval.protocol import EvalSettings
+from evdepth.fly.controller import yaw_rate_command
 from evdepth.fly.heldout import figure_edges
 
 TINY = [
@@ -57,6 +59,32 @@ def test_checkpoints_are_scored_on_the_test_flight(tmp_path):
         # Scored at the flight's threshold: evaluate_sequences' default of 10 gives another RSAT.
         default = evaluate_sequences(net, [test_file], "batched", EvalSettings(window=10, base=cfg.loss.base))
         assert default.metrics["rsat"] != pytest.approx(last.point.rsat, rel=1e-5)
+        # Its steering, recomputed from the re-scored depth with the controller and numpy: the same.
+        depths = {}
+        evaluate_sequences(
+            net,
+            [test_file],
+            "batched",
+            settings,
+            on_depth=lambda _k, e, d, kept=depths: kept.update({e: d}),
+            progress=False,
+        )
+        with SequenceFile(test_file) as sf:
+            gt_depth = sf.read_gt(0, sf.n_bins, ("depth",))["depth"]
+        edges = range(10, 31)  # past the first window
+        net_cmd = np.array([yaw_rate_command(2.0 * depths[e], cfg.controller) for e in edges])
+        gt_cmd = np.array([yaw_rate_command(gt_depth[e], cfg.controller) for e in edges])
+        assert last.steering.bins == 21
+        assert last.steering.correlation == pytest.approx(np.corrcoef(net_cmd, gt_cmd)[0, 1], abs=1e-6)
+        assert last.steering.mae == pytest.approx(np.mean(np.abs(net_cmd - gt_cmd)), abs=1e-6)
+        assert last.steering.constant_mae == pytest.approx(np.mean(np.abs(gt_cmd)), abs=1e-9)
+        turning = np.abs(gt_cmd) >= cfg.heldout.steering_min_rate
+        same = np.mean(np.sign(net_cmd[turning]) == np.sign(gt_cmd[turning]))
+        assert last.steering.sign_agreement == pytest.approx(same)
+        with open(run_dir / f"heldout_steering_{mode}.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        assert [int(r["step"]) for r in rows] == [0, 2, 4]
+        assert float(rows[-1]["correlation"]) == pytest.approx(last.steering.correlation)
         # Learning changed the weights between step 0 and step 4.
         first = torch.load(scored[0].point.checkpoint, weights_only=True)
         assert any(not torch.equal(first[k], v) for k, v in net.state_dict().items())
@@ -64,5 +92,12 @@ def test_checkpoints_are_scored_on_the_test_flight(tmp_path):
             assert [int(r["step"]) for r in csv.DictReader(f)] == [0, 2, 4]
     document = json.loads((run_dir / "result.json").read_text())
     assert [p["step"] for p in document["heldout"]["tfs"]] == [0, 2, 4]
-    for name in ("heldout_curves.png", "heldout_disparity.png"):
+    assert set(document["heldout"]["tfs"][-1]["steering"]) == {
+        "bins",
+        "correlation",
+        "sign_agreement",
+        "mae",
+        "constant_mae",
+    }
+    for name in ("heldout_curves.png", "heldout_disparity.png", "heldout_steering.png"):
         assert (run_dir / "figures" / name).stat().st_size > 0

@@ -49,6 +49,7 @@ from evdepth.fly.heldout import (
     ScoredCheckpoint,
     plot_disparity_rows,
     plot_heldout_curves,
+    plot_steering,
 )
 from evdepth.fly.modes import MODES, check_modes, load_checkpoint_for, seeded_init
 from evdepth.fly.perception import NetworkDepth
@@ -77,6 +78,7 @@ BOXPLOT = "distance_between_interventions.png"
 CHECKPOINTS = "checkpoints"
 HELDOUT_CURVES = "heldout_curves.png"  # Figure 5 (right)
 HELDOUT_DISPARITY = "heldout_disparity.png"  # Figure 7
+HELDOUT_STEERING = "heldout_steering.png"  # the controller's commands on the checkpoints' depth
 #: Figure 7: rows of the first learning mode's checkpoints shown at most (step 0 and the last included).
 DISPARITY_ROWS = 4
 CALIBRATE = "calibrate"  # perception.depth_scale: measured on a calibration flight
@@ -309,6 +311,8 @@ class FlightStudy:
                 ),
                 self.heldout,
                 self.run_dir / CHECKPOINTS / mode,
+                self.setup.controller,
+                self.setup.depth_scale,
             )
         steps_before = 0  # learning steps of the mode's earlier flights
         scoring = [0.0]  # wall seconds of checkpoint scoring in the current flight
@@ -415,12 +419,14 @@ def _mode_metrics(result: ModeResult) -> dict[str, float]:
 
 
 def write_heldout(
-    run_dir: Path, test_file: Path | None, results: dict[str, ModeResult], dpi: int
+    run_dir: Path, test_file: Path | None, results: dict[str, ModeResult], bin_duration: float, dpi: int
 ) -> list[Path]:
-    """The held-out outputs of the learning modes: ``heldout_<mode>.csv`` (their checkpoints' points),
-    Figure 5 right (MAE and RSAT against learning steps, every learning mode) and Figure 7 (the test bins'
-    disparity: the first learning mode at up to :data:`DISPARITY_ROWS` of its checkpoints, step 0 and the
-    last included, then every other learning mode at its last); returns the figures."""
+    """The held-out outputs of the learning modes: ``heldout_<mode>.csv`` (their checkpoints' points) and
+    ``heldout_steering_<mode>.csv`` (their steering agreement), Figure 5 right (MAE and RSAT against
+    learning steps, every learning mode), Figure 7 (the test bins' disparity: the first learning mode at up
+    to :data:`DISPARITY_ROWS` of its checkpoints, step 0 and the last included, then every other learning
+    mode at its last) and the steering figure (:func:`~evdepth.fly.heldout.plot_steering`, ``bin_duration``
+    [s]); returns the figures."""
     scored = {m: r.heldout for m, r in results.items() if r.heldout}
     if test_file is None or not scored:
         return []
@@ -436,6 +442,11 @@ def write_heldout(
         (f"{MODE_LABELS.get(m, m)}, step {scored[m][-1].point.step}", scored[m][-1].depth) for m in others
     ]
     figures.append(plot_disparity_rows(run_dir / FIGURES / HELDOUT_DISPARITY, test_file, rows, dpi))
+    for mode, checkpoints in scored.items():
+        rows = [{"step": c.point.step} | asdict(c.steering) for c in checkpoints]
+        write_csv_rows(run_dir / f"heldout_steering_{mode}.csv", list(rows[0]), rows)
+    labelled = {MODE_LABELS.get(m, m): cs for m, cs in scored.items()}
+    figures.append(plot_steering(run_dir / FIGURES / HELDOUT_STEERING, labelled, bin_duration, dpi))
     return figures
 
 
@@ -517,14 +528,20 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, ModeResult]:
         boxplot = plot_distances(
             run_dir / FIGURES / BOXPLOT, {m: r.records for m, r in results.items()}, cfg.plots.dpi
         )
-        heldout_figures = write_heldout(run_dir, study.test_file, results, cfg.plots.dpi)
+        heldout_figures = write_heldout(
+            run_dir, study.test_file, results, study.setup.bin_duration, cfg.plots.dpi
+        )
         document = {
             "modes": {
                 m: r.summary.as_row() | {"sim_s_per_wall_s": r.sim_s_per_wall_s} for m, r in results.items()
             },
             "times_s": {m: r.times.as_dict() for m, r in results.items()},
             "depth_scale": study.setup.depth_scale,
-            "heldout": {m: [asdict(c.point) for c in r.heldout] for m, r in results.items() if r.heldout},
+            "heldout": {
+                m: [asdict(c.point) | {"steering": asdict(c.steering)} for c in r.heldout]
+                for m, r in results.items()
+                if r.heldout
+            },
             "depth_scale_calibrated": calibrated is not None,
             "ratios": {k: {name: v.as_dict() for name, v in by.items()} for k, by in ratios.items()},
             "table": format_table(summaries) + format_ratios(ratios),

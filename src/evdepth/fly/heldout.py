@@ -10,7 +10,9 @@ learning) up to ``heldout.max_step``, and scores each checkpoint on the test fli
 evaluation (:func:`evdepth.eval.evaluate.evaluate_sequences`, a frozen copy, hidden state from zero): MAE to
 10 m (median-scaled per frame, dense) and RSAT, as a :class:`~evdepth.train.curves.CurvePoint` (its ``mae``
 here to 10 m), plotted by :func:`plot_heldout_curves`. It also keeps the network's depth at
-``heldout.figure_bins`` test bins for Figure 7 (:func:`plot_disparity_rows`).
+``heldout.figure_bins`` test bins for Figure 7 (:func:`plot_disparity_rows`), and scores how the
+controller would steer on each checkpoint's depth at the flight's scale against GT's commands
+(:mod:`evdepth.fly.steering`; :func:`plot_steering`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from evdepth.errors import input_error
 from evdepth.eval.depth_metrics import cutoff_name, median_scale
 from evdepth.eval.evaluate import evaluate_sequences
 from evdepth.eval.protocol import EvalSettings
+from evdepth.fly.controller import ControllerConfig
+from evdepth.fly.steering import SteeringAgreement, commands_of, steering_agreement
 from evdepth.train.curves import CurvePoint
 from evdepth.viz import save_figure
 
@@ -51,6 +55,8 @@ class HeldOutConfig:
         every: learning steps between checkpoints; max_step: the last step scored.
         figure_bins: how many test bins Figure 7 shows (evenly spread over the flight past its first
             window).
+        steering_min_rate: |ψ̇_GT| [rad/s] from which a test bin counts as a turn in the steering
+            agreement's sign share (:mod:`evdepth.fly.steering`).
     """
 
     enabled: bool = True
@@ -59,6 +65,7 @@ class HeldOutConfig:
     every: int = 50
     max_step: int = 300
     figure_bins: int = 3
+    steering_min_rate: float = 0.1
 
     def __post_init__(self) -> None:
         check_int("heldout.seed", "seed", self.seed, low=0)
@@ -66,14 +73,28 @@ class HeldOutConfig:
         check_int("heldout.every", "every", self.every, low=1)
         check_int("heldout.max_step", "max_step", self.max_step, low=0)
         check_int("heldout.figure_bins", "figure_bins", self.figure_bins, low=1)
+        check_positive("heldout.steering_min_rate", "steering_min_rate", self.steering_min_rate)
+
+
+@dataclass(frozen=True)
+class CommandSeries:
+    """The yaw commands [rad/s] (> 0: right) over the test flight: at its bin ``edges`` (N,), on GT's depth
+    ``gt`` (N,) and on the checkpoint's depth as flown ``flown`` (N,)."""
+
+    edges: np.ndarray
+    gt: np.ndarray
+    flown: np.ndarray
 
 
 @dataclass
 class ScoredCheckpoint:
-    """One checkpoint's point on the curve and its depth [m, network scale] (H, W) at the figure's bins."""
+    """One checkpoint's point on the curve, its depth [m, network scale] (H, W) at the figure's bins, and
+    its steering: the agreement with GT's commands and the commands themselves."""
 
     point: CurvePoint
     depth: dict[int, np.ndarray] = field(default_factory=dict)
+    steering: SteeringAgreement | None = None
+    commands: CommandSeries | None = None
 
 
 def figure_edges(n_bins: int, window: int, count: int) -> list[int]:
@@ -90,6 +111,8 @@ class CheckpointScorer:
         settings: how the test flight is scored (the loss window and base the mode learns with, the flight's
             empty-bin threshold ``dataset.min_events_per_bin``).
         cfg: the ``heldout`` settings; ckpt_dir: where ``step_XXXXXX.pt`` (state dicts) go.
+        controller, depth_scale: the flights' controller and network depth scale [m per unit]: the steering
+            is scored on the depth as flown.
     """
 
     def __init__(
@@ -99,13 +122,20 @@ class CheckpointScorer:
         settings: EvalSettings,
         cfg: HeldOutConfig,
         ckpt_dir: str | os.PathLike,
+        controller: ControllerConfig,
+        depth_scale: float,
     ) -> None:
         self.file, self.backend, self.cfg = Path(file), backend, cfg
         self.settings = settings
         window = settings.window
         self.ckpt_dir = Path(ckpt_dir)
+        self.controller, self.depth_scale = controller, depth_scale
         with SequenceFile(self.file) as sf:
             self.n_bins = sf.n_bins
+            # Past the first window, where the recurrent state has warmed up (as Figure 7's bins).
+            self.command_edges = np.arange(min(window, self.n_bins), self.n_bins + 1)
+            gt = sf.read_gt(0, self.n_bins, ("depth",))["depth"]
+        self.gt_commands = commands_of(gt[self.command_edges], controller)
         self.edges = figure_edges(self.n_bins, window, cfg.figure_bins)
         self.scored: list[ScoredCheckpoint] = []
 
@@ -124,10 +154,14 @@ class CheckpointScorer:
         with atomic_path(path) as tmp:
             torch.save({k: v.detach().clone() for k, v in net.state_dict().items()}, tmp)
         depth: dict[int, np.ndarray] = {}
+        commands: dict[int, float] = {}
+        first_edge = int(self.command_edges[0])
 
         def keep(_k: int, edge: int, frame: np.ndarray) -> None:
             if edge in self.edges:
                 depth[edge] = frame.astype(np.float32)
+            if edge >= first_edge:
+                commands[edge] = float(commands_of(frame[None], self.controller, self.depth_scale)[0])
 
         result = evaluate_sequences(
             net, [self.file], self.backend, self.settings, on_depth=keep, progress=False
@@ -135,7 +169,10 @@ class CheckpointScorer:
         if "rsat" not in result.metrics:
             raise input_error(str(self.file), "events", "a test flight with events in its windows", "none")
         point = CurvePoint.from_result(step, result, str(path), _MAE_KEY)
-        scored = ScoredCheckpoint(point, depth)
+        flown = np.array([commands[int(e)] for e in self.command_edges])
+        steering = steering_agreement(flown, self.gt_commands, self.cfg.steering_min_rate)
+        series = CommandSeries(self.command_edges, self.gt_commands, flown)
+        scored = ScoredCheckpoint(point, depth, steering, series)
         self.scored.append(scored)
         return scored
 
@@ -198,4 +235,50 @@ def plot_disparity_rows(
         axes[r, 0].set_ylabel(title, fontsize=8)
     if image is not None:
         fig.colorbar(image, ax=axes, shrink=0.6, label="disparity 1/depth [1/m] (median-scaled)")
+    return save_figure(fig, path, dpi)
+
+
+def plot_steering(
+    path: str | os.PathLike, scored: dict[str, Sequence[ScoredCheckpoint]], bin_duration: float, dpi: int
+) -> Path:
+    """How the controller would steer on each labelled mode's checkpoints over the test flight: left, the
+    correlation with GT's commands and the share of GT's turns taken the same way against learning steps;
+    right, the commands [rad/s] (> 0: right) against the flight's time (edges × ``bin_duration`` [s]): GT's
+    and each mode's first and last checkpoint."""
+    fig = Figure(figsize=(11.0, 3.6), layout="constrained")
+    agree_ax, series_ax = fig.subplots(1, 2, width_ratios=(1, 1.6))
+    first = next(iter(scored.values()))[0].commands
+    series_ax.plot(first.edges * bin_duration, first.gt, color="black", linewidth=1.4, label="GT depth")
+    for label, checkpoints in scored.items():
+        steps = [c.point.step for c in checkpoints]
+        line = agree_ax.plot(
+            steps, [c.steering.correlation for c in checkpoints], marker="o", label=f"{label} r"
+        )
+        colour = line[0].get_color()
+        agree_ax.plot(
+            steps,
+            [c.steering.sign_agreement for c in checkpoints],
+            marker="s",
+            linestyle="--",
+            color=colour,
+            label=f"{label} same turn",
+        )
+        for c, style in ((checkpoints[0], ":"), (checkpoints[-1], "-")):
+            series_ax.plot(
+                c.commands.edges * bin_duration,
+                c.commands.flown,
+                color=colour,
+                linestyle=style,
+                linewidth=0.9,
+                label=f"{label}, step {c.point.step}",
+            )
+    agree_ax.axhline(0.0, color="gray", linewidth=0.8)
+    agree_ax.set_xlabel("learning steps in flight")
+    agree_ax.set_ylabel("agreement with GT's commands")
+    series_ax.set_xlabel("test flight time [s]")
+    series_ax.set_ylabel("yaw command [rad/s] (> 0: right)")
+    for ax in (agree_ax, series_ax):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("what the controller would do on each checkpoint's depth (held-out test flight, as flown)")
     return save_figure(fig, path, dpi)
