@@ -31,15 +31,14 @@ threads: null                     # torch CPU threads (intra-op; also the kernel
 dataset:
   sim:
     obstacle_distance_max: 30.0   # m: obstacles anywhere in the arena (the layout keeps them clear of the start only)
-    # The arena of the paper's kind (issue 29: "a textured room with a handful of obstacles"): 8 obstacles in the
-    # 14 x 10 m room, all taller than the flight height (seen whole), no thin panels (edge-on they vanish from the
-    # depth bins); with arena.obstacle_gap they leave gaps to fly through. The dataset's 28 obstacles and panels
-    # made GT depth need the pilot every 2.9 m, 92 % of the time at obstacles (docs/design.md §15).
-    n_boxes: 4
+    # The arena of the paper's kind (issue 29: "a textured room with a handful of obstacles"; the paper names
+    # its wall and poles): 8 poles (radius 0.06-0.25 m, floor to ceiling) in the 14 x 10 m room, no boxes
+    # or thin panels, with arena.obstacle_gap between them. The dataset's 28 obstacles and panels made GT depth
+    # need the pilot every 2.9 m, 92 % of the time at obstacles; 4 tall boxes + 4 poles left GT grazing box
+    # corners (8 of 25 interventions on seeds 0-19, docs/benchmarks.md §7.1); poles only: 5 of 25.
+    n_boxes: 0
     flight_panels: 0
-    n_poles: 4
-    box_height_min: 2.0           # m
-    box_height_max: 2.5
+    n_poles: 8
     max_time_step: 0.02           # s: adaptive render step ceiling of one bin; at 0.5 m/s the image-motion and
                                   # log-intensity limits (max_px_step, max_log_step) set the renders (about 5 per bin)
     renderer: compiled            # the C++ renderer (built on first use, needs a C++ compiler; renderer=numpy without
