@@ -74,6 +74,10 @@ online:                           # online learning in pt_ol and tfs (docs/desig
   lr: 1.0e-5                      # Adam (the loss and its window: the loss group)
   grad_clip: 1.0
   fused_adam: true
+  asynchronous: false             # true: each learning step runs in a background thread while the next window
+                                  # flies, with a fixed one-step lag (window w + 1 flies with the weights after
+                                  # step w - 1; reproducible); torch's `threads` then serve each of the two
+                                  # threads (threads=1: one core each). false: the serial loop (docs/design.md §15)
 
 record:
   flights: 1                      # flights per mode written as sequence files (null: all; 0: none)

@@ -218,6 +218,9 @@ class FlightStudy:
         self.backend = build_backend(cfg.backend, cfg.loss.motion) if learning else None
         self.learning = learning_config(cfg.online, cfg.loss, "online") if learning else None
         self.carry_over = bool(cfg.online.carry_over)
+        self.asynchronous = cfg.online.asynchronous
+        if not isinstance(self.asynchronous, bool):
+            raise input_error("online.asynchronous", "asynchronous", "true or false", repr(self.asynchronous))
         self.random_checkpoint = cfg.ckpt is None and bool(cfg.allow_random_checkpoint)
         if self.calibrating and cfg.ckpt is None and not self.random_checkpoint:
             raise input_error(
@@ -244,7 +247,7 @@ class FlightStudy:
         if spec.checkpoint and not self.random_checkpoint:
             load_checkpoint_for(net, self.cfg.ckpt, self.height, self.width)
         learning = self.learning if spec.learns else None
-        return NetworkDepth(net, K, self.backend, learning, self.setup.min_events)
+        return NetworkDepth(net, K, self.backend, learning, self.setup.min_events, self.asynchronous)
 
     def calibrate(self) -> float | None:
         """Resolve ``perception.depth_scale: calibrate`` (None when there is nothing to calibrate): fly the

@@ -10,10 +10,31 @@ single-process Lightning ``Fabric`` instead of a ``Trainer``, because the stream
 itself. A frozen network (``pt``) runs without gradients. One :class:`NetworkDepth` may fly several
 flights in a row (:meth:`NetworkDepth.new_flight`): the hidden state starts afresh, the weights and the
 Adam state learned so far carry on (``online.carry_over``).
+
+Asynchronous learning (``online.asynchronous``, docs/design.md §15): the learning step on window w runs in
+a background thread while the main thread flies window w + 1, with a fixed one-step lag whatever the
+timing. Two flying copies of the network take turns window by window (ping-pong); the optimiser (and the
+Fabric) own the master network :attr:`NetworkDepth.net`. At the boundary after window w the main thread
+
+1. waits for step w − 1 (its error, if any, is raised here, the same exception as the serial loop's) and
+   calls ``after_step`` with the master at the weights after step w − 1;
+2. copies the master's weights into the other copy, the one that flew window w − 1, whose graph step
+   w − 1 has backpropagated (so no graph still being built or not yet backpropagated sees an in-place
+   update), and hands it the hidden state, detached (as truncated BPTT does);
+3. starts step w in the background: window w's loss and backward on the copy that flew it, its gradients
+   moved to the master, clip and Adam on the master.
+
+So window w + 1 flies with the weights after step w − 1, and step w applies the gradient of window w's loss
+at the weights window w was flown with (one step stale) to the weights after step w − 1. The flight's last
+step is waited for by :meth:`NetworkDepth.finish` at the flight's end; a partly filled window at the end is
+dropped, as in the serial loop; the next flight's first window flies with every step learned so far.
 """
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +45,12 @@ from torch import nn
 from evdepth.backends import CMBackend
 from evdepth.events.batch import collate_events
 from evdepth.events.types import Events
-from evdepth.train.recurrent import RecurrentSchedule, window_values
+from evdepth.train.recurrent import (
+    RecurrentSchedule,
+    recurrent_state,
+    restore_recurrent_state,
+    window_values,
+)
 from evdepth.train.step import LearningConfig
 
 
@@ -36,15 +62,46 @@ class LearningStats:
     loss: float | None = None
 
 
+@dataclass
+class _Window:
+    """One loss window's T bins: the network outputs (each depth (1, 1, H, W), pose (1, 6)) with their graph,
+    the bins' events, and ``where`` the errors name the step by."""
+
+    depths: list[torch.Tensor]
+    poses: list[torch.Tensor]
+    events: list[Events]
+    where: str
+
+
+@dataclass(frozen=True)
+class _StepResult:
+    """A window's learning step: whether the optimiser ``stepped`` (False: no gradient path), its ``loss``."""
+
+    stepped: bool
+    loss: float
+
+
+def copy_weights(target: nn.Module, source: nn.Module) -> None:
+    """Copy ``source``'s parameters and buffers into ``target``'s (a copy of the same architecture), in place:
+    the values exactly, ``target``'s memory layout kept."""
+    with torch.no_grad():
+        for t, s in zip(target.parameters(), source.parameters(), strict=True):
+            t.copy_(s)
+        for t, s in zip(target.buffers(), source.buffers(), strict=True):
+            t.copy_(s)
+
+
 class NetworkDepth:
     """The network's depth for each bin, learning online if ``learning`` is given (module docstring).
 
     Args:
-        net: the network, weights already loaded.
+        net: the network, weights already loaded (the master: the optimiser's, scored and saved).
         K: (3, 3) intrinsics [px] of the flight camera.
         backend, learning: the CM backend and the learning settings (T = ``learning.window``); None for
             ``learning``: frozen.
         min_events: empty-bin threshold of the window's events (docs/design.md §2).
+        asynchronous: learn in a background thread with a one-step lag (module docstring); False: the
+            serial loop (each step taken at its window's end, before the next bin).
     """
 
     def __init__(
@@ -54,35 +111,57 @@ class NetworkDepth:
         backend: CMBackend | None = None,
         learning: LearningConfig | None = None,
         min_events: int = 10,
+        asynchronous: bool = False,
     ) -> None:
         self.net = net
         self.K = torch.as_tensor(K, dtype=torch.float32)[None]
         self.min_events = min_events
         self.learns = learning is not None
+        self.asynchronous = self.learns and asynchronous
         self.schedule: RecurrentSchedule | None = None
+        #: The two flying copies of an asynchronous learner (ping-pong), and which one flies now.
+        self._copies: list[nn.Module] = []
+        self._turn = 0
+        self._pending: Future[_StepResult] | None = None
+        self._executor: ThreadPoolExecutor | None = None
+        if self.asynchronous:
+            self._copies = [copy.deepcopy(net), copy.deepcopy(net)]
+            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="evdepth-learning")
         self.new_flight()
         if self.learns:
             self.schedule = RecurrentSchedule(net, backend, learning)
             self.fabric = Fabric(accelerator="cpu", devices=1)
             self.fabric.setup(self.schedule, self.schedule.configure_optimizers())
-            net.train()
+            for module in [net, *self._copies]:
+                module.train()
         else:
             net.eval()
 
+    @property
+    def flying(self) -> nn.Module:
+        """The network that flies the current window: the master, or an asynchronous learner's copy."""
+        return self._copies[self._turn] if self._copies else self.net
+
     def new_flight(self) -> None:
         """Start a flight: zero hidden state, no bins waiting, learning steps counted from 0 (weights and
-        Adam state are kept)."""
+        Adam state are kept; an asynchronous learner's first window flies with the master's weights)."""
+        self._wait()
         self.net.reset()
+        for module in self._copies:
+            module.reset()
+        if self._copies:
+            self._turn = 0
+            copy_weights(self.flying, self.net)
         self.stats = LearningStats()
-        self._events: list[Events] = []
         self._depths: list[torch.Tensor] = []
         self._poses: list[torch.Tensor] = []
+        self._events: list[Events] = []
 
     def depth(self, frame: np.ndarray) -> np.ndarray:
         """(H, W) float32 predicted depth at the end of the bin of count ``frame`` (2, H, W)."""
         x = torch.from_numpy(np.ascontiguousarray(frame, dtype=np.float32))[None]
         with torch.set_grad_enabled(self.learns):
-            depth, pose = self.net(x)
+            depth, pose = self.flying(x)
         if self.learns:
             self._depths.append(depth)
             self._poses.append(pose)
@@ -97,14 +176,58 @@ class NetworkDepth:
         if self.learns:
             self._events.append(events)
 
-    def learn(self, where: str) -> None:
-        """One learning step on the last T bins (when :meth:`window_due`); ``where`` names it in errors."""
-        schedule = self.schedule
-        depths, poses = torch.stack(self._depths, dim=1), torch.stack(self._poses, dim=1)
-        batch = collate_events([self._events], self.min_events)
-        terms = schedule.window_loss(depths, poses, self.K, batch)
-        schedule.check_finite(window_values(depths, poses, terms), where)
-        if schedule.learning_step(terms.total, (depths, poses), where):
+    def learn(self, where: str, after_step: Callable[[], None] | None = None) -> None:
+        """One learning step on the last T bins (when :meth:`window_due`); ``where`` names it in errors.
+
+        ``after_step`` is called after each step with :attr:`net` at the weights after it, in step order:
+        serially at once; asynchronously when the step is waited for (at the next window's end or in
+        :meth:`finish`).
+        """
+        window = _Window(self._depths, self._poses, self._events, where)
+        self._depths, self._poses, self._events = [], [], []
+        if not self.asynchronous:
+            self._record(self._step(window, self.net))
+            if after_step is not None:
+                after_step()
+            return
+        self.finish(after_step)
+        flown = self.flying
+        self._turn = 1 - self._turn
+        copy_weights(self.flying, self.net)
+        restore_recurrent_state(self.flying, recurrent_state(flown))
+        self._pending = self._executor.submit(self._step, window, flown)
+
+    def finish(self, after_step: Callable[[], None] | None = None) -> None:
+        """Wait for an asynchronous learner's pending step, if any, and call ``after_step`` after it (its
+        error is raised here); at a flight's end its last step. Nothing to do for a serial learner."""
+        if self._pending is None:
+            return
+        pending, self._pending = self._pending, None
+        self._record(pending.result())
+        if after_step is not None:
+            after_step()
+
+    def _wait(self) -> None:
+        """Wait for a step left pending by a flight cut short by an error (its own error is raised here)."""
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            pending.result()
+
+    def _record(self, result: _StepResult) -> None:
+        if result.stepped:
             self.stats.steps += 1
-        self.stats.loss = float(terms.total.detach())
-        self._events, self._depths, self._poses = [], [], []
+        self.stats.loss = result.loss
+
+    def _step(self, window: _Window, flown: nn.Module) -> _StepResult:
+        """The learning step on ``window``, flown by ``flown`` (the master, or the asynchronous copy whose
+        gradients are moved to the master's parameters before the clip and Adam update the master)."""
+        schedule = self.schedule
+        depths, poses = torch.stack(window.depths, dim=1), torch.stack(window.poses, dim=1)
+        batch = collate_events([window.events], self.min_events)
+        terms = schedule.window_loss(depths, poses, self.K, batch)
+        schedule.check_finite(window_values(depths, poses, terms), window.where)
+        gradients_of = None if flown is self.net else flown
+        stepped = schedule.learning_step(
+            terms.total, (depths, poses), window.where, gradients_of=gradients_of
+        )
+        return _StepResult(stepped, float(terms.total.detach()))

@@ -12,13 +12,16 @@ so that a recurrent network has seen events before it steers; those bins count f
 3. the GT z-depth at the bin's end edge is rendered where needed (mode ``gt`` steers by it, a recorded
    flight keeps it, a depth check compares with it);
 4. the depth source gives the depth at the end of bin j: GT, or the network on the bin's count frame
-   (hidden state carried; online learning every T bins, :mod:`evdepth.fly.perception`) times the
+   (hidden state carried; online learning every T bins, serially or in a background thread with a one-step
+   lag, :mod:`evdepth.fly.perception`) times the
    configured ``depth_scale`` (a monocular network's depth has no metric scale; the controller's α is
    in 1/m); every ``check_every`` bins the network's depth is compared with the GT (:class:`DepthCheck`);
 5. the controller turns it into ψ̇ (right positive, :mod:`evdepth.fly.controller`), the world command −ψ̇;
 6. the safety pilot checks the GT geometry ahead and may override it (:mod:`evdepth.fly.pilot`).
 
-The wall-clock time of each phase is summed in :class:`PhaseTimes` (the speed benchmark's split).
+The wall-clock time of each phase is summed in :class:`PhaseTimes` (the speed benchmark's split); with
+asynchronous learning the ``learning`` phase is the loop's wait for the background step and the hand-over
+of the window, the step itself overlapping the next window's phases.
 """
 
 from __future__ import annotations
@@ -116,8 +119,9 @@ def fly(
         seed: seed of the event camera's thresholds and noise (the arena has its own).
         keep_data: keep events, GT depth and poses for writing the flight's sequence file.
         times: phase times to add to (a fresh :class:`PhaseTimes` if None; read it back from the caller's).
-        after_learning: called after every learning step of ``network`` (e.g. to save and score a
-            checkpoint; its time is no phase's).
+        after_learning: called after every learning step of ``network`` with its weights after the step,
+            in step order (e.g. to save and score a checkpoint; its time is no phase's). An asynchronous
+            learner's steps are waited for within the flight, its last one at the flight's end.
     """
     times = times if times is not None else PhaseTimes()
     drone, height = setup.drone, arena.height
@@ -143,6 +147,14 @@ def fly(
     segment_start, segment_distance = float(t_edges[min(setup.warmup_bins, n)]), 0.0
     world_command, speed, in_contact, collisions = 0.0, None, False, 0
     min_clearance = float(arena.clearance(state.xy)[0])
+    scoring = [0.0]  # wall seconds of after_learning within the current learning phase (no phase's time)
+
+    def after_step() -> None:
+        if after_learning is not None:
+            began = time.perf_counter()
+            after_learning()
+            scoring[0] += time.perf_counter() - began
+
     for j in range(n):
         step = Step(state, float(t_edges[j]), world_command, drone, height, speed)
         flown_by_pilot = pilot.active
@@ -184,11 +196,9 @@ def fly(
                     checks.append(check)
                 times.gt_depth += time.perf_counter() - started
             if network.window_due():
-                started = time.perf_counter()
-                network.learn(f"in flight {mode}/{seed} at bin {j}")
-                times.learning += time.perf_counter() - started
-                if after_learning is not None:
-                    after_learning()
+                started, scoring[0] = time.perf_counter(), 0.0
+                network.learn(f"in flight {mode}/{seed} at bin {j}", after_step)
+                times.learning += time.perf_counter() - started - scoring[0]
 
         started = time.perf_counter()
         commands[j] = yaw_rate_command(depth, setup.controller)
@@ -223,6 +233,10 @@ def fly(
             events_kept.append(events)
             depths.append(gt_depth)
             poses.append(pose)
+    if network is not None:  # an asynchronous learner's last step (a partly filled window is dropped)
+        started, scoring[0] = time.perf_counter(), 0.0
+        network.finish(after_step)
+        times.learning += time.perf_counter() - started - scoring[0]
     if not pilot.active:
         end_xy = (float(state.xy[0]), float(state.xy[1]))
         segments.append(Segment(segment_distance, segment_start, float(t_edges[-1]), ENDED_BY_END, end_xy))

@@ -610,6 +610,9 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
                           torch::Tensor, torch::Tensor, torch::Tensor, torch::Tensor, torch::Tensor,
                           torch::Tensor, torch::Tensor, torch::Tensor, torch::Tensor, int64_t, int64_t,
                           int64_t, int64_t, double, double, double, double, double, double>())
+      // Pure C++ (tensors in, tensors out): Python's GIL is released while it renders, so another Python
+      // thread (evdepth-fly's asynchronous learning step) runs meanwhile.
       .def("render", &CompiledScene::render, pybind11::arg("pose"),
+           pybind11::call_guard<pybind11::gil_scoped_release>(),
            "(log_intensity, depth, surface, dx, dy, dz) at camera-to-world pose (4, 4) float64");
 }

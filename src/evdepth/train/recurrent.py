@@ -142,7 +142,11 @@ class RecurrentSchedule(L.LightningModule):
         )
 
     def learning_step(
-        self, loss: Tensor, outputs: Sequence[Tensor] = (), where: str = "in a learning step"
+        self,
+        loss: Tensor,
+        outputs: Sequence[Tensor] = (),
+        where: str = "in a learning step",
+        gradients_of: nn.Module | None = None,
     ) -> bool:
         """One TBPTT step: backward, gradient clip, Adam step, then detach the recurrent state
         (:func:`~evdepth.train.step.optimizer_step` with Lightning's backward and clip).
@@ -153,6 +157,10 @@ class RecurrentSchedule(L.LightningModule):
                 without a gradient path backpropagates a zero through under DDP.
             where: the step, named by the error if the gradients are not finite (:class:`NonFiniteError`;
                 no optimiser step is taken then).
+            gradients_of: the copy of the net (same architecture) whose forward passes the loss was
+                computed from, if not ``self.net`` (evdepth-fly's asynchronous learner): after the
+                backward its gradients are moved to ``self.net``'s parameters, which the check, the clip
+                and the optimiser then see; the copy keeps none.
 
         Returns False (and skips the step) when the loss has no gradient path (e.g. a window whose
         loss is a constant), so no optimiser step is taken on a zero gradient. Under DDP the ranks
@@ -178,12 +186,18 @@ class RecurrentSchedule(L.LightningModule):
                     )
                 loss = sum(o.sum() for o in connected) * 0.0
             opt = self.optimizers()
+
+            def backward(loss: Tensor) -> None:
+                self.manual_backward(loss)
+                if gradients_of is not None:
+                    move_gradients(gradients_of, self.net)
+
             optimizer_step(
                 self.net,
                 opt,
                 loss,
                 self.learning.grad_clip,
-                backward=self.manual_backward,
+                backward=backward,
                 clip=lambda bound: self.clip_gradients(
                     opt, gradient_clip_val=bound, gradient_clip_algorithm="norm"
                 ),
@@ -215,6 +229,13 @@ class RecurrentSchedule(L.LightningModule):
         if gt_depth is not None:
             images["depth_gt"] = depth_rgb(gt_depth[0].float().cpu().numpy())
         return images
+
+
+def move_gradients(source: nn.Module, target: nn.Module) -> None:
+    """Give ``target``'s parameters the gradients of ``source``'s (a copy of the same architecture), the
+    tensors themselves (no copy); ``source``'s are set to None."""
+    for s, t in zip(source.parameters(), target.parameters(), strict=True):
+        t.grad, s.grad = s.grad, None
 
 
 def recurrent_state(net: nn.Module) -> Tensor | None:
