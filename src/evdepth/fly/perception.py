@@ -16,13 +16,18 @@ a background thread while the main thread flies window w + 1, with a fixed one-s
 timing. Two flying copies of the network take turns window by window (ping-pong); the optimiser (and the
 Fabric) own the master network :attr:`NetworkDepth.net`. At the boundary after window w the main thread
 
-1. waits for step w − 1 (its error, if any, is raised here, the same exception as the serial loop's) and
+1. computes window w's loss on the graph of the copy that flew it, and checks it finite;
+2. waits for step w − 1 (its error, if any, is raised here, the same exception as the serial loop's) and
    calls ``after_step`` with the master at the weights after step w − 1;
-2. copies the master's weights into the other copy, the one that flew window w − 1, whose graph step
+3. copies the master's weights into the other copy, the one that flew window w − 1, whose graph step
    w − 1 has backpropagated (so no graph still being built or not yet backpropagated sees an in-place
    update), and hands it the hidden state, detached (as truncated BPTT does);
-3. starts step w in the background: window w's loss and backward on the copy that flew it, its gradients
-   moved to the master, clip and Adam on the master.
+4. starts step w in the background: the backward on window w's graph, its gradients moved to the
+   master, the gradient check, clip and Adam on the master.
+
+The whole graph (forward passes and loss) is built in the main thread: the autograd engine orders ready
+nodes by a per-thread creation counter, so a graph built partly in another thread would be backpropagated
+in an order (hence float sums) that changes from flight to flight in one process.
 
 So window w + 1 flies with the weights after step w − 1, and step w applies the gradient of window w's loss
 at the weights window w was flown with (one step stale) to the weights after step w − 1. The flight's last
@@ -70,6 +75,16 @@ class _Window:
     depths: list[torch.Tensor]
     poses: list[torch.Tensor]
     events: list[Events]
+    where: str
+
+
+@dataclass(frozen=True)
+class _WindowTerms:
+    """A window's scalar loss ``total`` with its graph, the network ``outputs`` (depths (1, T, 1, H, W),
+    poses (1, T, 6)) it was computed from, and ``where``."""
+
+    total: torch.Tensor
+    outputs: tuple[torch.Tensor, torch.Tensor]
     where: str
 
 
@@ -126,7 +141,12 @@ class NetworkDepth:
         self._executor: ThreadPoolExecutor | None = None
         if self.asynchronous:
             self._copies = [copy.deepcopy(net), copy.deepcopy(net)]
-            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="evdepth-learning")
+            self._executor = ThreadPoolExecutor(
+                max_workers=1,
+                thread_name_prefix="evdepth-learning",
+                initializer=torch.set_num_threads,
+                initargs=(torch.get_num_threads(),),
+            )
         self.new_flight()
         if self.learns:
             self.schedule = RecurrentSchedule(net, backend, learning)
@@ -185,8 +205,13 @@ class NetworkDepth:
         """
         window = _Window(self._depths, self._poses, self._events, where)
         self._depths, self._poses, self._events = [], [], []
+        try:
+            loss = self._loss(window)
+        except Exception:
+            self._wait()  # an error of the pending (earlier) step comes first, as in the serial loop
+            raise
         if not self.asynchronous:
-            self._record(self._step(window, self.net))
+            self._record(self._step(loss, self.net))
             if after_step is not None:
                 after_step()
             return
@@ -195,7 +220,7 @@ class NetworkDepth:
         self._turn = 1 - self._turn
         copy_weights(self.flying, self.net)
         restore_recurrent_state(self.flying, recurrent_state(flown))
-        self._pending = self._executor.submit(self._step, window, flown)
+        self._pending = self._executor.submit(self._step, loss, flown)
 
     def finish(self, after_step: Callable[[], None] | None = None) -> None:
         """Wait for an asynchronous learner's pending step, if any, and call ``after_step`` after it (its
@@ -218,16 +243,18 @@ class NetworkDepth:
             self.stats.steps += 1
         self.stats.loss = result.loss
 
-    def _step(self, window: _Window, flown: nn.Module) -> _StepResult:
-        """The learning step on ``window``, flown by ``flown`` (the master, or the asynchronous copy whose
-        gradients are moved to the master's parameters before the clip and Adam update the master)."""
+    def _loss(self, window: _Window) -> _WindowTerms:
+        """``window``'s loss terms, checked finite (in the main thread, which built the forward graph)."""
         schedule = self.schedule
         depths, poses = torch.stack(window.depths, dim=1), torch.stack(window.poses, dim=1)
         batch = collate_events([window.events], self.min_events)
         terms = schedule.window_loss(depths, poses, self.K, batch)
         schedule.check_finite(window_values(depths, poses, terms), window.where)
+        return _WindowTerms(terms.total, (depths, poses), window.where)
+
+    def _step(self, loss: _WindowTerms, flown: nn.Module) -> _StepResult:
+        """The learning step on a window's ``loss``, flown by ``flown`` (the master, or the asynchronous copy
+        whose gradients are moved to the master's parameters before the clip and Adam update the master)."""
         gradients_of = None if flown is self.net else flown
-        stepped = schedule.learning_step(
-            terms.total, (depths, poses), window.where, gradients_of=gradients_of
-        )
-        return _StepResult(stepped, float(terms.total.detach()))
+        stepped = self.schedule.learning_step(loss.total, loss.outputs, loss.where, gradients_of=gradients_of)
+        return _StepResult(stepped, float(loss.total.detach()))
