@@ -6,7 +6,7 @@ pt >= 1, real time; pt_ol >= 0.5) and the wall-clock split render / ESIM / GT de
 / controller / pilot, as a CSV and a stacked-bar figure. A learning mode (pt_ol, tfs) is flown once with
 each ``--asynchronous`` setting (default both: the serial loop and the background learning step of
 ``online.asynchronous``, side by side in one run; a row each, column ``asynchronous``); before the measured
-flights every variant flies a ``--warmup`` s flight (one-time costs: primitive creation, first
+flights every variant flies a ``--warmup-flight`` s flight (one-time costs: primitive creation, first
 allocations). Without --ckpt the network is random (the speed does not depend on the weights, except
 through how much the drone turns, hence how often ESIM renders).
 
@@ -66,7 +66,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("outputs/bench_fly.csv"))
     ap.add_argument("--modes", nargs="+", default=["pt", "pt_ol"])
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per mode")
-    ap.add_argument("--warmup", type=float, default=1.0, help="simulated seconds of each variant's warm-up")
+    ap.add_argument(
+        "--warmup-flight",
+        type=float,
+        default=1.0,
+        help="simulated s of each variant's warm-up flight (0: none)",
+    )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument(
         "--asynchronous",
@@ -117,9 +122,9 @@ def main() -> None:
                 Path(tmp),
             )
 
-        if args.warmup > 0:
+        if args.warmup_flight > 0:
             for mode, asynchronous in variants:
-                study(mode, asynchronous, args.warmup).fly_mode(mode)
+                study(mode, asynchronous, args.warmup_flight).fly_mode(mode)
         for mode, asynchronous in variants:
             result = study(mode, asynchronous, args.duration).fly_mode(mode)
             simulated = result.records[0].t_edges[-1]
