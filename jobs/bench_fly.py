@@ -2,13 +2,14 @@
 
 Flies ``--modes`` (default pt and pt_ol) for one flight of ``--duration`` s each at the flight camera's size
 (default 128 x 160, kernel backend) and writes, per mode, the simulated s per wall s (goals on 2 CPU cores:
-pt >= 1, real time; pt_ol >= 0.5) and the wall-clock split render / ESIM / GT depth / network / learning step
-/ controller / pilot, as a CSV and a stacked-bar figure. A learning mode (pt_ol, tfs) is flown once with
-each ``--asynchronous`` setting (default both: the serial loop and the background learning step of
-``online.asynchronous``, side by side in one run; a row each, column ``asynchronous``); before the measured
-flights every variant flies a ``--warmup-flight`` s flight (one-time costs: primitive creation, first
-allocations). Without --ckpt the network is random (the speed does not depend on the weights, except
-through how much the drone turns, hence how often ESIM renders).
+pt >= 1, real time; pt_ol >= 0.5), the wall-clock split render / ESIM / GT depth / network / learning step /
+controller / pilot and the process's CPU time per simulated s (all its threads; on a loaded machine below
+``threads`` x the wall time, where other processes take the cores), as a CSV and a stacked-bar figure. A
+learning mode (pt_ol, tfs) is flown once with each ``--asynchronous`` setting (default both: the serial loop
+and the background learning step of ``online.asynchronous``, side by side in one run; a row each, column
+``asynchronous``); before the measured flights every variant flies a ``--warmup-flight`` s flight (one-time
+costs: primitive creation, first allocations). Without --ckpt the network is random (the speed does not
+depend on the weights, except through how much the drone turns, hence how often ESIM renders).
 
     python jobs/bench_fly.py --out outputs/bench_fly.csv
     python jobs/bench_fly.py --modes pt_ol --threads 1 --out outputs/bench_fly_async_t1.csv
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from pathlib import Path
 
 from hydra import compose, initialize_config_module
@@ -126,7 +128,10 @@ def main() -> None:
             for mode, asynchronous in variants:
                 study(mode, asynchronous, args.warmup_flight).fly_mode(mode)
         for mode, asynchronous in variants:
-            result = study(mode, asynchronous, args.duration).fly_mode(mode)
+            flight_study = study(mode, asynchronous, args.duration)
+            cpu_started = time.process_time()
+            result = flight_study.fly_mode(mode)
+            cpu = time.process_time() - cpu_started
             simulated = result.records[0].t_edges[-1]
             row = {
                 "mode": mode,
@@ -136,6 +141,7 @@ def main() -> None:
                 "threads": args.threads,
                 "simulated_s": simulated,
                 "sim_s_per_wall_s": round(result.sim_s_per_wall_s, 4),
+                "cpu_ms_per_sim_s": round(1e3 * cpu / simulated, 2),
             }
             row |= {
                 f"{p}_ms_per_sim_s": round(1e3 * v / simulated, 2) for p, v in result.times.as_dict().items()
