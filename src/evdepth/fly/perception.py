@@ -141,6 +141,8 @@ class NetworkDepth:
         self._executor: ThreadPoolExecutor | None = None
         if self.asynchronous:
             self._copies = [copy.deepcopy(net), copy.deepcopy(net)]
+            # The worker's OpenMP team size set before its first op: oneDNN reads it directly, before torch's
+            # lazy per-thread initialisation would.
             self._executor = ThreadPoolExecutor(
                 max_workers=1,
                 thread_name_prefix="evdepth-learning",
