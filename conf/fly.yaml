@@ -26,7 +26,8 @@ warmup: 0.5                       # s at the start of every flight (every mode) 
                                   # from its first frame; these bins count for no autonomous segment
 ckpt: null                        # evdepth-train checkpoint (or state_dict) of pt and pt_ol, trained at dataset.height x width
 allow_random_checkpoint: false    # true: without ckpt, pt and pt_ol fly a random network (plumbing checks only)
-threads: null                     # torch CPU threads (intra-op; also the kernel's); null keeps torch's default
+threads: null                     # torch CPU threads (intra-op; also the kernel's); null keeps torch's default;
+                                  # with online.asynchronous each of its two threads gets this many
 
 dataset:
   sim:
