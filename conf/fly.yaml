@@ -17,7 +17,7 @@ defaults:
   - _self_
   - experiment: null
 
-modes: [gt, pt, pt_ol, tfs]       # any of gt, pt, pt_ol, tfs
+modes: [gt, pt, pt_ol, tfs, straight]  # any of these; straight: a constant depth (fly/modes.py)
 flights: 10                       # per mode; flight i flies in the arena of seed seed + i in every mode
 seed: 0
 duration: 60.0                    # simulated seconds per flight

@@ -12,7 +12,7 @@
 3. The table: per mode the median distance between interventions with its quartiles, interventions,
    collisions, and the PT+OL / PT ratio; the goals (GT > PT+OL > PT > TFS, PT+OL >= 1.2 PT) are checked.
 
-    python jobs/fly_study.py                                  # pre-train 30 min, then 10 x 30 s per mode
+    python jobs/fly_study.py                                  # pre-train 30 min, then 20 x 30 s per mode
     python jobs/fly_study.py --ckpt outputs/.../checkpoints/last.ckpt --flights 10
     python jobs/fly_study.py --minutes 2 --flights 2 --duration 10   # a quick look
 """
@@ -123,7 +123,7 @@ def main() -> None:
         choices=("fly_pretrain", "fly_pretrain_hall"),
         help="pre-training experiment: the arena's own flight world, or the hall (another world)",
     )
-    ap.add_argument("--flights", type=int, default=10, help="flights per mode")
+    ap.add_argument("--flights", type=int, default=20, help="flights per mode")
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per flight")
     ap.add_argument("--train-overrides", nargs="*", default=[], help="further evdepth-train overrides")
     ap.add_argument("overrides", nargs="*", help="further evdepth-fly overrides")

@@ -1,5 +1,5 @@
 # @package _global_
-# A complete tiny closed-loop study in a few minutes on 2 CPU cores: all four modes, 2 flights of 4 s each at
+# A complete tiny closed-loop study in a few minutes on 2 CPU cores: all five modes, 2 flights of 4 s each at
 # 64x80 in a small arena; without ckpt= the modes pt and pt_ol fly a random network (allow_random_checkpoint:
 # the smoke run checks the plumbing, not the behaviour).
 #   evdepth-fly experiment=fly_smoke

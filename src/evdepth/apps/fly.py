@@ -83,7 +83,7 @@ HELDOUT_STEERING = "heldout_steering.png"  # the controller's commands on the ch
 DISPARITY_ROWS = 4
 CALIBRATE = "calibrate"  # perception.depth_scale: measured on a calibration flight
 #: The mode ratios with bootstrap intervals (numerator, denominator): the issue's goals.
-COMPARISONS = (("pt", "tfs"), ("pt_ol", "pt"), ("gt", "tfs"))
+COMPARISONS = (("pt", "tfs"), ("pt_ol", "pt"), ("gt", "tfs"), ("gt", "straight"), ("tfs", "straight"))
 
 
 @dataclass
@@ -350,6 +350,7 @@ class FlightStudy:
                 keep_data=keep,
                 times=times,
                 after_learning=score_if_due if scorer is not None else None,
+                constant_depth=MODES[mode].constant,
             )
             wall += time.perf_counter() - started - scoring[0]
             steps_before += record.learning_steps

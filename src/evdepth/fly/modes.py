@@ -6,6 +6,11 @@
 | `pt`    | the network                              | the checkpoint (`ckpt`) | no (frozen)   |
 | `pt_ol` | the network                              | the checkpoint          | yes           |
 | `tfs`   | the network                              | random (seeded)         | yes           |
+| `straight` | one constant depth (sees nothing)     | –                       | –             |
+
+``straight`` is the arena's reference without depth: a constant depth gives every controller bin the
+same inverse depth, so ψ̇ = 0 and the drone flies straight until the pilot turns it, what a network that
+has learned no depth does (TFS; the paper: it "mostly flies in straight lines"). It needs no event camera.
 
 A frozen mode starts every flight afresh (the checkpoint's weights), so its flights are independent
 samples. A learning mode starts its first flight from its init (the checkpoint, or a random init seeded by
@@ -32,11 +37,13 @@ from evdepth.eval.weights import load_torch_file, load_weights
 
 @dataclass(frozen=True)
 class ModeSpec:
-    """What a mode flies with: a ``network`` (else GT depth), from the ``checkpoint``, ``learns`` online."""
+    """What a mode flies with: a ``network`` (else GT depth, or a ``constant`` depth), from the
+    ``checkpoint``, ``learns`` online."""
 
     network: bool
     checkpoint: bool
     learns: bool
+    constant: bool = False
 
 
 MODES: dict[str, ModeSpec] = {
@@ -44,6 +51,7 @@ MODES: dict[str, ModeSpec] = {
     "pt": ModeSpec(network=True, checkpoint=True, learns=False),
     "pt_ol": ModeSpec(network=True, checkpoint=True, learns=True),
     "tfs": ModeSpec(network=True, checkpoint=False, learns=True),
+    "straight": ModeSpec(network=False, checkpoint=False, learns=False, constant=True),
 }
 
 

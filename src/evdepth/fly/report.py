@@ -45,7 +45,7 @@ SEGMENT_FIELDS = (
     "x_m",
     "y_m",
 )
-MODE_LABELS = {"gt": "GT", "pt": "PT", "pt_ol": "PT+OL", "tfs": "TFS"}
+MODE_LABELS = {"gt": "GT", "pt": "PT", "pt_ol": "PT+OL", "tfs": "TFS", "straight": "straight"}
 AUTONOMOUS_COLOUR, PILOTED_COLOUR = "tab:blue", "tab:red"
 #: ``depth_abs_rel_end`` averages the depth checks from this fraction of a flight's bins on.
 END_FRACTION = 0.75

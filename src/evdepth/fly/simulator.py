@@ -11,7 +11,8 @@ so that a recurrent network has seen events before it steers; those bins count f
    without recording the flight, where nothing reads them);
 3. the GT z-depth at the bin's end edge is rendered where needed (mode ``gt`` steers by it, a recorded
    flight keeps it, a depth check compares with it);
-4. the depth source gives the depth at the end of bin j: GT, or the network on the bin's count frame
+4. the depth source gives the depth at the end of bin j: GT, one constant depth (``constant_depth``: the
+   controller commands nothing), or the network on the bin's count frame
    (hidden state carried; online learning every T bins, serially or in a background thread with a one-step
    lag, :mod:`evdepth.fly.perception`) times the
    configured ``depth_scale`` (a monocular network's depth has no metric scale; the controller's α is
@@ -111,8 +112,10 @@ def fly(
     keep_data: bool,
     times: PhaseTimes | None = None,
     after_learning: Callable[[], None] | None = None,
+    constant_depth: bool = False,
 ) -> FlightRecord:
-    """Fly one flight in ``arena`` (module docstring); ``network`` None steers by GT depth.
+    """Fly one flight in ``arena`` (module docstring); ``network`` None steers by GT depth, or with
+    ``constant_depth`` by one constant depth (the mode ``straight``).
 
     Args:
         mode: the flight mode's name (recorded).
@@ -128,7 +131,9 @@ def fly(
     h, w = arena.renderer.height, arena.renderer.width
     state = DroneState(arena.start_xy.copy(), arena.start_heading, 0.0)
     pose = camera_pose(state, height, drone.pitch_deg)
-    # Steering by GT without recording, nothing reads the events: the camera is not run.
+    if constant_depth and network is not None:
+        raise ValueError("constant_depth flies without a network")
+    # Steering by GT or a constant without recording, nothing reads the events: the camera is not run.
     camera = None
     if network is not None or keep_data:
         camera = EventCamera(arena.renderer, setup.sim, np.random.default_rng(seed), 0.0, pose)
@@ -174,11 +179,14 @@ def fly(
 
         checked = network is not None and (j + 1) % setup.check_every == 0
         gt_depth = None
-        if network is None or keep_data or checked:
+        steers_by_gt = network is None and not constant_depth
+        if steers_by_gt or keep_data or checked:
             started = time.perf_counter()
             gt_depth = arena.renderer.depth(pose, depth_grid)
             times.gt_depth += time.perf_counter() - started
-        if network is None:
+        if constant_depth:
+            depth = np.ones((h, w), dtype=np.float32)
+        elif network is None:
             depth = gt_depth
         else:
             started = time.perf_counter()
