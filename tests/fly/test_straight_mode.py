@@ -52,3 +52,8 @@ def test_the_app_flies_straight_next_to_gt_with_its_ratio(tmp_path):
     assert not all(np.all(np.abs(r.command) < 1e-12) for r in results["gt"].records)
     document = json.loads((tmp_path / "run" / "result.json").read_text())
     assert "gt/straight" in document["ratios"] and "straight" in document["modes"]
+    # The table's columns line up under the longest label ("straight").
+    header, *rows = document["table"].splitlines()[:3]
+    start = header.index("flights")
+    assert [r[start : start + 7].strip() for r in rows] == ["2", "2"]
+    assert [r.split()[0] for r in rows] == ["GT", "straight"]

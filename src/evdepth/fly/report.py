@@ -152,15 +152,17 @@ def format_table(summaries: Sequence[ModeSummary]) -> str:
     def two_decimals(v: float | None) -> str:
         return "-" if v is None else f"{v:.2f}"
 
+    labels = [MODE_LABELS.get(s.mode, s.mode) for s in summaries]
+    width = max([len("mode"), *map(len, labels)])
     lines = [
-        f"{'mode':<7} {'flights':>7} {'interv.':>7} {'obst/wall/corner':>16} {'collis.':>7} "
+        f"{'mode':<{width}} {'flights':>7} {'interv.':>7} {'obst/wall/corner':>16} {'collis.':>7} "
         f"{'median m':>9} {'IQR m':>13} "
         f"{'m/interv.':>10} {'AbsRel':>7} {'AbsRel end':>10}"
     ]
-    for s in summaries:
+    for s, label in zip(summaries, labels, strict=True):
         iqr = f"{two_decimals(s.q1_m)}-{two_decimals(s.q3_m)}"
         lines.append(
-            f"{MODE_LABELS.get(s.mode, s.mode):<7} {s.flights:>7} {s.interventions:>7} "
+            f"{label:<{width}} {s.flights:>7} {s.interventions:>7} "
             f"{f'{s.by_obstacle}/{s.at_wall}/{s.at_corner}':>16} {s.collisions:>7} "
             f"{two_decimals(s.median_m):>9} {iqr:>13} {s.per_intervention_m:>10.2f} "
             f"{two_decimals(s.depth_abs_rel):>7} {two_decimals(s.depth_abs_rel_end):>10}"
