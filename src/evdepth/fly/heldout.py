@@ -34,7 +34,7 @@ from evdepth.errors import input_error
 from evdepth.eval.depth_metrics import cutoff_name, median_scale
 from evdepth.eval.evaluate import evaluate_sequences
 from evdepth.eval.protocol import EvalSettings
-from evdepth.fly.controller import ControllerConfig
+from evdepth.fly.controller import ControllerConfig, yaw_rate_command
 from evdepth.fly.steering import SteeringAgreement, commands_of, steering_agreement
 from evdepth.train.curves import CurvePoint
 from evdepth.viz import save_figure
@@ -161,7 +161,7 @@ class CheckpointScorer:
             if edge in self.edges:
                 depth[edge] = frame.astype(np.float32)
             if edge >= first_edge:
-                commands[edge] = float(commands_of(frame[None], self.controller, self.depth_scale)[0])
+                commands[edge] = yaw_rate_command(self.depth_scale * frame, self.controller)
 
         result = evaluate_sequences(
             net, [self.file], self.backend, self.settings, on_depth=keep, progress=False

@@ -96,16 +96,6 @@ class _StepResult:
     loss: float
 
 
-def copy_weights(target: nn.Module, source: nn.Module) -> None:
-    """Copy ``source``'s parameters and buffers into ``target``'s (a copy of the same architecture), in place:
-    the values exactly, ``target``'s memory layout kept."""
-    with torch.no_grad():
-        for t, s in zip(target.parameters(), source.parameters(), strict=True):
-            t.copy_(s)
-        for t, s in zip(target.buffers(), source.buffers(), strict=True):
-            t.copy_(s)
-
-
 class NetworkDepth:
     """The network's depth for each bin, learning online if ``learning`` is given (module docstring).
 
@@ -173,7 +163,7 @@ class NetworkDepth:
             module.reset()
         if self._copies:
             self._turn = 0
-            copy_weights(self.flying, self.net)
+            self.flying.load_state_dict(self.net.state_dict())  # in place, layout kept
         self.stats = LearningStats()
         self._depths: list[torch.Tensor] = []
         self._poses: list[torch.Tensor] = []
@@ -220,7 +210,7 @@ class NetworkDepth:
         self.finish(after_step)
         flown = self.flying
         self._turn = 1 - self._turn
-        copy_weights(self.flying, self.net)
+        self.flying.load_state_dict(self.net.state_dict())  # in place, layout kept
         restore_recurrent_state(self.flying, recurrent_state(flown))
         self._pending = self._executor.submit(self._step, loss, flown)
 

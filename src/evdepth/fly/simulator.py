@@ -153,6 +153,8 @@ def fly(
     world_command, speed, in_contact, collisions = 0.0, None, False, 0
     min_clearance = float(arena.clearance(state.xy)[0])
     scoring = [0.0]  # wall seconds of after_learning within the current learning phase (no phase's time)
+    steers_by_gt = network is None and not constant_depth
+    constant = np.ones((h, w), dtype=np.float32)  # the depth of constant_depth: every controller bin alike
 
     def after_step() -> None:
         if after_learning is not None:
@@ -179,13 +181,12 @@ def fly(
 
         checked = network is not None and (j + 1) % setup.check_every == 0
         gt_depth = None
-        steers_by_gt = network is None and not constant_depth
         if steers_by_gt or keep_data or checked:
             started = time.perf_counter()
             gt_depth = arena.renderer.depth(pose, depth_grid)
             times.gt_depth += time.perf_counter() - started
         if constant_depth:
-            depth = np.ones((h, w), dtype=np.float32)
+            depth = constant
         elif network is None:
             depth = gt_depth
         else:
